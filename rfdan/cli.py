@@ -1,0 +1,118 @@
+"""The ``rfdan`` command line: each command parses its options and calls one library function.
+
+Bad input (a malformed spec, an unknown controller, a wrong flag) prints one line,
+``rfdan <command>: error: ...``, and exits with code 2, never a traceback.
+"""
+from __future__ import annotations
+
+import contextlib
+import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import click
+
+from rfdan.atomic import atomic_write_json
+from rfdan.evaluate import evaluate, make_controller
+from rfdan.show import show_episode
+from rfdan.spec import RfdanError, load_spec
+
+@contextlib.contextmanager
+def progress_bar(length: int, label: str) -> Iterator[Callable[[int], None]]:
+    """A progress bar on stderr when it is a terminal; silent otherwise (logs, CI)."""
+    if not sys.stderr.isatty():
+        yield lambda done: None
+        return
+    with click.progressbar(length=length, label=label, file=sys.stderr) as bar:
+        yield bar.update
+
+
+SPEC_HELP = "spec file, or the name of a shipped spec (A, B1, B2, C1, C2, F1, F2, F3)"
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="rfdan")
+def cli() -> None:
+    """rfdan: learned sensor control for RF spectrum monitoring (Deep Anticipatory Networks)."""
+
+
+@cli.command("eval")
+@click.option("--controller", "controller_name", default="scan", show_default=True,
+              help="random or scan")
+@click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
+@click.option("--episodes", default=100, show_default=True, type=int)
+@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--block", default=5, show_default=True, type=int, help="block IoU length, steps")
+@click.option("--late-from", default=None, type=int,
+              help="first step of the late block-IoU average [default: 40% of the episode]")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="also write the results as JSON here")
+def eval_command(controller_name: str, spec_ref: str, episodes: int, seed: int, block: int,
+                 late_from: int | None, json_path: Path | None) -> None:
+    """Evaluate a controller on fresh episodes of a spec and print the IoU table."""
+    spec = load_spec(spec_ref)
+    controller = make_controller(controller_name)
+    with progress_bar(episodes, "evaluating") as update:
+        result = evaluate(controller, spec, episodes=episodes, seed=seed, block=block,
+                          late_from=late_from, label=controller_name, progress=update)
+    click.echo(result.table())
+    if json_path is not None:
+        atomic_write_json(json_path, result.to_json())
+        click.echo(f"wrote {json_path}")
+
+
+@cli.command("show")
+@click.option("--controller", "controller_name", default="scan", show_default=True)
+@click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
+@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--png", type=click.Path(dir_okay=False, path_type=Path),
+              help="also draw the episode as an image (needs matplotlib)")
+def show_command(controller_name: str, spec_ref: str, seed: int, png: Path | None) -> None:
+    """Draw one episode: signals, sampled bands, predictions and errors over time."""
+    click.echo(show_episode(make_controller(controller_name), load_spec(spec_ref), seed, png))
+    if png is not None:
+        click.echo(f"wrote {png}")
+
+
+@cli.group("spec")
+def spec_group() -> None:
+    """Spec files: validate and describe."""
+
+
+@spec_group.command("check")
+@click.argument("files", nargs=-1, required=True)
+def spec_check_command(files: tuple[str, ...]) -> None:
+    """Validate spec files and print what each describes."""
+    bad = []
+    for ref in files:
+        try:
+            click.echo(load_spec(ref).describe())
+        except RfdanError as exc:
+            bad.append(str(exc))
+    if bad:
+        raise RfdanError("; ".join(bad) if len(bad) > 1 else bad[0])
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console-script entry: runs the CLI, turning user errors into one line and exit code 2."""
+    try:
+        code = cli.main(args=argv, prog_name="rfdan", standalone_mode=False)
+    except click.exceptions.Abort:
+        click.echo("rfdan: interrupted", err=True)
+        sys.exit(130)
+    except click.ClickException as exc:
+        where = exc.ctx.command_path if getattr(exc, "ctx", None) else "rfdan"
+        hint = f" (see '{where} --help')" if isinstance(exc, click.UsageError) else ""
+        click.echo(f"{where}: error: {exc.format_message()}{hint}", err=True)
+        sys.exit(2)
+    except RfdanError as exc:
+        args = sys.argv[1:] if argv is None else argv
+        words = [a for a in args[:2] if not a.startswith("-")]
+        command = " ".join(["rfdan", *words[:1]] if words[:1] != ["spec"] else ["rfdan", *words])
+        click.echo(f"{command}: error: {exc}", err=True)
+        sys.exit(2)
+    sys.exit(code if isinstance(code, int) else 0)
+
+
+if __name__ == "__main__":
+    main()

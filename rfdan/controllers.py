@@ -1,0 +1,88 @@
+"""The batched controller interface, the persistent-state predictor, and the Random and
+Scan baselines.
+
+Paper section 3.1 (the per-step loop) and section 4.1 (Random, Scan). A controller drives
+``n`` episodes side by side. At every step ``t`` the harness (``rfdan/evaluate.py``) calls,
+in the order of section 3.1:
+
+1. ``act(t)`` -> ``(n,)`` actions, each the lowest band of the receiver's window;
+2. the environment reports what the receiver sees there (``sampled``, ``observed``);
+3. ``observe(t, actions, sampled, observed)`` -> ``(n, bands)`` float32: the
+   controller's prediction, the probability that each band is on at step ``t``;
+4. the harness scores the prediction against the full state.
+
+Hand-coded controllers here and trained networks later share this interface, so one
+harness, one JSON format and one ``rfdan show`` serve them all.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from rfdan.spec import Spec
+
+
+class Controller:
+    """Base class: the interface every controller implements (one level deep)."""
+
+    name = "controller"
+
+    def reset(self, spec: Spec, n: int, rng: np.random.Generator) -> None:
+        """Start ``n`` fresh episodes of ``spec``; ``rng`` is the controller's own stream."""
+        self.spec, self.n, self.rng = spec, n, rng
+
+    def act(self, t: int) -> np.ndarray:
+        """Actions for step ``t``: ``(n,)`` int64 in ``0..spec.n_actions-1``."""
+        raise NotImplementedError
+
+    def observe(self, t: int, actions: np.ndarray, sampled: np.ndarray,
+                observed: np.ndarray) -> np.ndarray:
+        """Take step ``t``'s observation; return the prediction ``(n, bands)`` float32."""
+        raise NotImplementedError
+
+
+class PersistentState:
+    """Section 4.1's predictor: each band keeps its last observed value; unseen bands are off."""
+
+    def __init__(self, n: int, bands: int):
+        self.memory = np.zeros((n, bands), dtype=np.float32)  # (n, bands)
+
+    def update(self, sampled: np.ndarray, observed: np.ndarray) -> np.ndarray:
+        self.memory[sampled] = observed[sampled]
+        return self.memory.copy()
+
+
+class PersistentController(Controller):
+    """A controller whose prediction is the persistent state; subclasses choose actions."""
+
+    def reset(self, spec: Spec, n: int, rng: np.random.Generator) -> None:
+        super().reset(spec, n, rng)
+        self.persistent = PersistentState(n, spec.bands)
+
+    def observe(self, t: int, actions: np.ndarray, sampled: np.ndarray,
+                observed: np.ndarray) -> np.ndarray:
+        return self.persistent.update(sampled, observed)
+
+
+class RandomController(PersistentController):
+    """Random: a uniformly random window every step, persistent-state prediction."""
+
+    name = "random"
+
+    def act(self, t: int) -> np.ndarray:
+        return self.rng.integers(0, self.spec.n_actions, size=self.n, dtype=np.int64)
+
+
+def scan_windows(bands: int, receiver_bands: int) -> np.ndarray:
+    """The windows a sequential scan visits in turn: 0, k, 2k, ... (the last one clipped)."""
+    starts = np.arange(0, bands, receiver_bands)
+    return np.minimum(starts, bands - receiver_bands).astype(np.int64)
+
+
+class ScanController(PersistentController):
+    """Scan: sweeps the spectrum in order from band 0, persistent-state prediction."""
+
+    name = "scan"
+
+    def act(self, t: int) -> np.ndarray:
+        windows = scan_windows(self.spec.bands, self.spec.receiver_bands)
+        return np.full(self.n, windows[t % len(windows)], dtype=np.int64)

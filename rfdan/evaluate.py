@@ -1,0 +1,158 @@
+"""The evaluation harness: run any controller over episodes of a spec and score it.
+
+Paper section 3.1 (the per-step order: act, observe, predict, score) and section 3.2.2
+(the IoU metrics). The environment does not depend on the actions, so each chunk of
+episodes is rendered up front (``rfdan/sim.py``) and the controller then looks at it one
+step at a time through its chosen actions.
+
+Seeding: the run seed gives two independent generators, one for the environment and one
+for the controller, so every controller evaluated with the same seed sees the same
+episodes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+import numpy as np
+
+from rfdan import metrics
+from rfdan.controllers import Controller, RandomController, ScanController
+from rfdan.sim import EpisodeBatch, generators, sample_episodes
+from rfdan.spec import RfdanError, Spec
+
+CHUNK = 1024  # episodes rendered and run together; bounds memory on long evaluations
+
+HAND_CODED = {"random": RandomController, "scan": ScanController}
+
+
+def controller_names() -> list[str]:
+    return list(HAND_CODED)
+
+
+def make_controller(name: str) -> Controller:
+    """A controller by name; unknown names raise :class:`RfdanError`."""
+    if name in HAND_CODED:
+        return HAND_CODED[name]()
+    raise RfdanError(f"--controller: unknown controller {name!r} "
+                     f"(choose from {', '.join(controller_names())})")
+
+
+@dataclass
+class Rollout:
+    """What a controller did on a batch: its actions and its predictions."""
+
+    actions: np.ndarray      # (n, steps) int64
+    predictions: np.ndarray  # (n, steps, bands) float32, P(band on at step t)
+
+
+def rollout(controller: Controller, batch: EpisodeBatch, rng: np.random.Generator) -> Rollout:
+    """Run ``controller`` over every episode of ``batch`` in the order of section 3.1."""
+    n, steps, bands = batch.state.shape
+    controller.reset(batch.spec, n, rng)
+    actions = np.empty((n, steps), dtype=np.int64)
+    predictions = np.empty((n, steps, bands), dtype=np.float32)
+    for t in range(steps):
+        actions[:, t] = controller.act(t)                                   # 1. act
+        sampled, observed = batch.observe(t, actions[:, t])                 # 2. observe
+        predictions[:, t] = controller.observe(t, actions[:, t], sampled, observed)  # 3. predict
+    return Rollout(actions, predictions)                                    # 4. scored by caller
+
+
+@dataclass
+class EvalResult:
+    """Scores of one evaluation, averaged over episodes."""
+
+    controller: str
+    spec: str
+    episodes: int
+    seed: int
+    block: int
+    late_from: int
+    per_step_iou: np.ndarray          # (steps,) mean instantaneous IoU
+    block_iou: np.ndarray             # (steps,) mean block IoU
+    cumulative_curve: np.ndarray      # (steps,) mean cumulative IoU up to each step
+    episode_cumulative: np.ndarray    # (episodes,) each episode's cumulative IoU
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def cumulative_iou(self) -> float:
+        return float(self.episode_cumulative.mean())
+
+    @property
+    def cumulative_iou_sem(self) -> float:
+        n = len(self.episode_cumulative)
+        return float(self.episode_cumulative.std(ddof=1) / np.sqrt(n)) if n > 1 else 0.0
+
+    @property
+    def block_iou_late(self) -> float:
+        return float(self.block_iou[self.late_from:].mean())
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "controller": self.controller, "spec": self.spec, "episodes": self.episodes,
+            "seed": self.seed, "block": self.block,
+            "per_step_iou": [float(x) for x in self.per_step_iou],
+            "block_iou": [float(x) for x in self.block_iou],
+            "cumulative_iou": self.cumulative_iou,
+            "cumulative_iou_sem": self.cumulative_iou_sem,
+            "cumulative_iou_per_step": [float(x) for x in self.cumulative_curve],
+            "late_from": self.late_from, "block_iou_late": self.block_iou_late,
+            **self.extra,
+        }
+
+    def table(self, every: int = 10) -> str:
+        steps = len(self.block_iou)
+        rows = sorted(set(range(0, steps, every)) | {steps - 1})
+        lines = [f"controller {self.controller} on spec {self.spec} "
+                 f"({self.episodes} episodes, seed {self.seed}, block {self.block})",
+                 f"{'step':>5}  {'instant IoU':>11}  {'block IoU':>9}  {'cumulative IoU':>14}"]
+        for t in rows:
+            lines.append(f"{t:>5}  {self.per_step_iou[t]:>11.3f}  {self.block_iou[t]:>9.3f}  "
+                         f"{self.cumulative_curve[t]:>14.3f}")
+        lines.append(f"cumulative IoU over the episode: {self.cumulative_iou:.3f} "
+                     f"+- {self.cumulative_iou_sem:.3f} (mean +- s.e. over {self.episodes} episodes)")
+        lines.append(f"block IoU over steps {self.late_from}..{steps - 1}: {self.block_iou_late:.3f}")
+        return "\n".join(lines)
+
+
+def score(batch: EpisodeBatch, result: Rollout, block: int) -> dict[str, np.ndarray]:
+    """Per-episode IoU curves of a rollout: each ``(n, steps)``."""
+    truth, pred = batch.state, result.predictions
+    return {"instant": metrics.instantaneous_iou(truth, pred),
+            "block": metrics.block_iou(truth, pred, block),
+            "cumulative": metrics.cumulative_iou(truth, pred)}
+
+
+def evaluate(controller: Controller, spec: Spec, episodes: int = 100, seed: int = 0,
+             block: int = 5, late_from: int | None = None, label: str | None = None,
+             progress: Callable[[int], None] | None = None) -> EvalResult:
+    """Evaluate ``controller`` on ``episodes`` fresh episodes of ``spec``.
+
+    ``late_from`` (default 40% of the episode) is the first step of the "late" block-IoU
+    average that the figures in the docs quote. ``progress`` is called with the number
+    of episodes finished in each chunk.
+    """
+    if episodes < 1:
+        raise RfdanError(f"--episodes: must be at least 1, got {episodes}")
+    if block < 1:
+        raise RfdanError(f"--block: must be at least 1, got {block}")
+    late_from = int(0.4 * spec.steps) if late_from is None else late_from
+    if not 0 <= late_from < spec.steps:
+        raise RfdanError(f"--late-from: must lie in 0..{spec.steps - 1}, got {late_from}")
+    env_rng, ctrl_rng = generators(seed, 2)
+    sums = {k: np.zeros(spec.steps) for k in ("instant", "block", "cumulative")}
+    finals = []
+    for lo in range(0, episodes, CHUNK):
+        batch = sample_episodes(spec, min(CHUNK, episodes - lo), env_rng)
+        curves = score(batch, rollout(controller, batch, ctrl_rng), block)
+        for key in sums:
+            sums[key] += curves[key].sum(axis=0)
+        finals.append(curves["cumulative"][:, -1])
+        if progress is not None:
+            progress(batch.n)
+    return EvalResult(
+        controller=label or controller.name, spec=spec.name, episodes=episodes, seed=seed,
+        block=block, late_from=late_from, per_step_iou=sums["instant"] / episodes,
+        block_iou=sums["block"] / episodes, cumulative_curve=sums["cumulative"] / episodes,
+        episode_cumulative=np.concatenate(finals))

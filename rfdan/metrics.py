@@ -1,0 +1,93 @@
+"""IoU metrics and rewards over (time, band) positions.
+
+Paper section 3.2.2 ("Rewards and Metrics"). *Intersection* counts the (time, band)
+positions where a true signal and a predicted one coincide; *union* counts the positions
+where either is present: ``U = sum(y) + sum(p) - I``. (The paper's wording, "true plus
+predicted", leaves out the ``- I``; without it a perfect prediction would score 0.5,
+while the paper reports scores up to 0.75, so the usual IoU is meant.)
+
+Predictions may be probabilities. Binary metrics threshold them first (``p >= 0.5`` is
+on, so a 50/50 split between two bands predicts both); with ``soft=True`` the
+probabilities themselves enter: ``I = sum(y * p)``, ``U = sum(y) + sum(p) - I``.
+
+Variants, all batched over episodes, for ``truth`` and ``pred`` of shape
+``(n, steps, bands)`` and returning ``(n, steps)``:
+
+- :func:`instantaneous_iou`: one step.
+- :func:`cumulative_iou`: all steps up to ``t``, summing intersections and unions (not
+  averaging per-step ratios).
+- :func:`block_iou`: the last ``block`` steps up to ``t`` (fewer at the start).
+- :func:`differential_block_iou`: the change in a block's IoU that step ``t`` brings,
+  ``BIoU(t-N..t) - BIoU(t-N..t-1)``.
+
+Convention: where the union is empty (no signal and none predicted), the IoU is 1, a
+perfect report of an empty spectrum. A block of no steps (before step 0) scores 0, so
+the differential reward at ``t = 0`` is the instantaneous IoU.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+THRESHOLD = 0.5
+
+
+def _positions(truth: np.ndarray, pred: np.ndarray, soft: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Per-step intersection and union, each ``(n, steps)`` float64, summed over bands."""
+    if truth.shape != pred.shape:
+        raise ValueError(f"truth {truth.shape} and pred {pred.shape} differ in shape")
+    y = truth.astype(np.float64)
+    p = pred.astype(np.float64) if soft else (pred >= THRESHOLD).astype(np.float64)
+    inter = (y * p).sum(axis=-1)
+    union = y.sum(axis=-1) + p.sum(axis=-1) - inter
+    return inter, union
+
+
+def _ratio(inter: np.ndarray, union: np.ndarray) -> np.ndarray:
+    safe = np.where(union > 0, union, 1.0)
+    return np.where(union > 0, inter / safe, 1.0)
+
+
+def _window_sum(x: np.ndarray, block: int) -> np.ndarray:
+    """Sum of ``x[..., t-block+1 .. t]`` along the last axis, for every ``t``."""
+    c = np.cumsum(x, axis=-1)
+    out = c.copy()
+    out[..., block:] -= c[..., :-block]
+    return out
+
+
+def intersection_union(truth: np.ndarray, pred: np.ndarray,
+                       soft: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Intersection and union of each step, ``(n, steps)`` each."""
+    return _positions(truth, pred, soft)
+
+
+def instantaneous_iou(truth: np.ndarray, pred: np.ndarray, soft: bool = False) -> np.ndarray:
+    """IoU of each step alone: ``(n, steps)``."""
+    return _ratio(*_positions(truth, pred, soft))
+
+
+def cumulative_iou(truth: np.ndarray, pred: np.ndarray, soft: bool = False) -> np.ndarray:
+    """IoU over steps ``0..t`` for every ``t``: ``(n, steps)``; the last column scores the episode."""
+    inter, union = _positions(truth, pred, soft)
+    return _ratio(np.cumsum(inter, axis=-1), np.cumsum(union, axis=-1))
+
+
+def block_iou(truth: np.ndarray, pred: np.ndarray, block: int, soft: bool = False) -> np.ndarray:
+    """IoU over steps ``t-block+1..t`` (fewer at the start): ``(n, steps)``."""
+    if block < 1:
+        raise ValueError(f"block must be at least 1, got {block}")
+    inter, union = _positions(truth, pred, soft)
+    return _ratio(_window_sum(inter, block), _window_sum(union, block))
+
+
+def differential_block_iou(truth: np.ndarray, pred: np.ndarray, block: int,
+                           soft: bool = False) -> np.ndarray:
+    """``BIoU(t-block..t) - BIoU(t-block..t-1)``: what step ``t`` adds to a block, ``(n, steps)``."""
+    if block < 1:
+        raise ValueError(f"block must be at least 1, got {block}")
+    inter, union = _positions(truth, pred, soft)
+    with_t = _ratio(_window_sum(inter, block + 1), _window_sum(union, block + 1))
+    before_i = _window_sum(inter, block)[..., :-1]
+    before_u = _window_sum(union, block)[..., :-1]
+    before = np.concatenate([np.zeros_like(with_t[..., :1]), _ratio(before_i, before_u)], axis=-1)
+    return with_t - before
