@@ -17,6 +17,7 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/rfdan eval --controller random --spec A
 	$(BIN)/rfdan eval --controller scan --spec A
+	$(BIN)/rfdan eval --controller expert --spec A
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
@@ -26,6 +27,7 @@ test-all: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/sim_throughput.py
+	$(BIN)/python benchmarks/controller_throughput.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

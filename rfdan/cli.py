@@ -38,8 +38,10 @@ def cli() -> None:
 
 @cli.command("eval")
 @click.option("--controller", "controller_name", default="scan", show_default=True,
-              help="random or scan")
+              help="random, scan, scan-and-dwell or expert")
 @click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
+@click.option("--assume-spec", "assume_ref", default=None,
+              help="the spec scan-and-dwell and expert assume [default: --spec]")
 @click.option("--episodes", default=100, show_default=True, type=int)
 @click.option("--seed", default=0, show_default=True, type=int)
 @click.option("--block", default=5, show_default=True, type=int, help="block IoU length, steps")
@@ -47,11 +49,11 @@ def cli() -> None:
               help="first step of the late block-IoU average [default: 40% of the episode]")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
               help="also write the results as JSON here")
-def eval_command(controller_name: str, spec_ref: str, episodes: int, seed: int, block: int,
-                 late_from: int | None, json_path: Path | None) -> None:
+def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, episodes: int,
+                 seed: int, block: int, late_from: int | None, json_path: Path | None) -> None:
     """Evaluate a controller on fresh episodes of a spec and print the IoU table."""
     spec = load_spec(spec_ref)
-    controller = make_controller(controller_name)
+    controller = make_controller(controller_name, load_spec(assume_ref) if assume_ref else None)
     with progress_bar(episodes, "evaluating") as update:
         result = evaluate(controller, spec, episodes=episodes, seed=seed, block=block,
                           late_from=late_from, label=controller_name, progress=update)
@@ -64,12 +66,16 @@ def eval_command(controller_name: str, spec_ref: str, episodes: int, seed: int, 
 @cli.command("show")
 @click.option("--controller", "controller_name", default="scan", show_default=True)
 @click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
+@click.option("--assume-spec", "assume_ref", default=None,
+              help="the spec scan-and-dwell and expert assume [default: --spec]")
 @click.option("--seed", default=0, show_default=True, type=int)
 @click.option("--png", type=click.Path(dir_okay=False, path_type=Path),
               help="also draw the episode as an image (needs matplotlib)")
-def show_command(controller_name: str, spec_ref: str, seed: int, png: Path | None) -> None:
+def show_command(controller_name: str, spec_ref: str, assume_ref: str | None, seed: int,
+                 png: Path | None) -> None:
     """Draw one episode: signals, sampled bands, predictions and errors over time."""
-    click.echo(show_episode(make_controller(controller_name), load_spec(spec_ref), seed, png))
+    controller = make_controller(controller_name, load_spec(assume_ref) if assume_ref else None)
+    click.echo(show_episode(controller, load_spec(spec_ref), seed, png))
     if png is not None:
         click.echo(f"wrote {png}")
 

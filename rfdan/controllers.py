@@ -39,6 +39,10 @@ class Controller:
         """Take step ``t``'s observation; return the prediction ``(n, bands)`` float32."""
         raise NotImplementedError
 
+    def describe(self, e: int) -> str:
+        """What the controller believes about episode ``e`` now (for ``rfdan show``)."""
+        return ""
+
 
 class PersistentState:
     """Section 4.1's predictor: each band keeps its last observed value; unseen bands are off."""

@@ -18,22 +18,30 @@ import numpy as np
 
 from rfdan import metrics
 from rfdan.controllers import Controller, RandomController, ScanController
+from rfdan.expert import EliminationController, ExpertController, ScanAndDwellController
 from rfdan.sim import EpisodeBatch, generators, sample_episodes
 from rfdan.spec import RfdanError, Spec
 
 CHUNK = 1024  # episodes rendered and run together; bounds memory on long evaluations
 
 HAND_CODED = {"random": RandomController, "scan": ScanController}
+ESTIMATING = {"scan-and-dwell": ScanAndDwellController, "expert": ExpertController}
 
 
 def controller_names() -> list[str]:
-    return list(HAND_CODED)
+    return [*HAND_CODED, *ESTIMATING]
 
 
-def make_controller(name: str) -> Controller:
-    """A controller by name; unknown names raise :class:`RfdanError`."""
+def make_controller(name: str, assume_spec: Spec | None = None) -> Controller:
+    """A controller by name; unknown names raise :class:`RfdanError`.
+
+    ``assume_spec`` is the spec the estimating controllers (Scan-and-Dwell, Expert) assume;
+    by default they assume the spec they are evaluated on.
+    """
     if name in HAND_CODED:
         return HAND_CODED[name]()
+    if name in ESTIMATING:
+        return ESTIMATING[name](assume_spec)
     raise RfdanError(f"--controller: unknown controller {name!r} "
                      f"(choose from {', '.join(controller_names())})")
 
@@ -104,7 +112,8 @@ class EvalResult:
     def table(self, every: int = 10) -> str:
         steps = len(self.block_iou)
         rows = sorted(set(range(0, steps, every)) | {steps - 1})
-        lines = [f"controller {self.controller} on spec {self.spec} "
+        assumes = f" assuming spec {self.extra['assume_spec']}" if "assume_spec" in self.extra else ""
+        lines = [f"controller {self.controller}{assumes} on spec {self.spec} "
                  f"({self.episodes} episodes, seed {self.seed}, block {self.block})",
                  f"{'step':>5}  {'instant IoU':>11}  {'block IoU':>9}  {'cumulative IoU':>14}"]
         for t in rows:
@@ -126,12 +135,14 @@ def score(batch: EpisodeBatch, result: Rollout, block: int) -> dict[str, np.ndar
 
 def evaluate(controller: Controller, spec: Spec, episodes: int = 100, seed: int = 0,
              block: int = 5, late_from: int | None = None, label: str | None = None,
-             progress: Callable[[int], None] | None = None) -> EvalResult:
+             progress: Callable[[int], None] | None = None,
+             backend: str = "numba") -> EvalResult:
     """Evaluate ``controller`` on ``episodes`` fresh episodes of ``spec``.
 
     ``late_from`` (default 40% of the episode) is the first step of the "late" block-IoU
     average that the figures in the docs quote. ``progress`` is called with the number
-    of episodes finished in each chunk.
+    of episodes finished in each chunk. ``backend`` picks the simulator's kernels or
+    their numpy twins (for benchmarks).
     """
     if episodes < 1:
         raise RfdanError(f"--episodes: must be at least 1, got {episodes}")
@@ -144,15 +155,19 @@ def evaluate(controller: Controller, spec: Spec, episodes: int = 100, seed: int 
     sums = {k: np.zeros(spec.steps) for k in ("instant", "block", "cumulative")}
     finals = []
     for lo in range(0, episodes, CHUNK):
-        batch = sample_episodes(spec, min(CHUNK, episodes - lo), env_rng)
+        batch = sample_episodes(spec, min(CHUNK, episodes - lo), env_rng, backend=backend)
         curves = score(batch, rollout(controller, batch, ctrl_rng), block)
         for key in sums:
             sums[key] += curves[key].sum(axis=0)
         finals.append(curves["cumulative"][:, -1])
         if progress is not None:
             progress(batch.n)
+    extra = {}
+    if isinstance(controller, EliminationController):
+        extra["assume_spec"] = (controller.assume_spec or spec).name
     return EvalResult(
         controller=label or controller.name, spec=spec.name, episodes=episodes, seed=seed,
         block=block, late_from=late_from, per_step_iou=sums["instant"] / episodes,
         block_iou=sums["block"] / episodes, cumulative_curve=sums["cumulative"] / episodes,
-        episode_cumulative=np.concatenate(finals))
+        episode_cumulative=np.concatenate(finals),
+        extra=extra)

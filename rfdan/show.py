@@ -10,7 +10,9 @@ full state with actions, M's prediction, per-step IoU). Three panels share the t
 - **errors** of the thresholded prediction: ``#`` hit, ``x`` false alarm, ``-`` missed
   signal, ``.`` correctly idle;
 
-and the instantaneous IoU of each step on the right. ``--png`` draws the same as an image
+and the instantaneous IoU of each step on the right. Controllers that hold beliefs (the
+estimating ones) add what they believe at the end, e.g. each track's surviving
+hypotheses. ``--png`` draws the same as an image
 when matplotlib is installed.
 """
 from __future__ import annotations
@@ -71,6 +73,7 @@ def episode_png(batch: EpisodeBatch, result: Rollout, path: str | Path, e: int =
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+        from matplotlib.ticker import MaxNLocator
     except ImportError:
         raise RfdanError("--png: needs matplotlib (pip install 'rfdan[plot]')") from None
     truth = batch.state[e].T                 # (bands, steps): frequency up, time right
@@ -92,6 +95,8 @@ def episode_png(batch: EpisodeBatch, result: Rollout, path: str | Path, e: int =
     axes[1].scatter(t_on, b_on, s=4, color="tab:blue")
     axes[1].set_ylabel("band")
     axes[1].set_title("prediction P(on) (black >= 0.5), true signals (blue)")
+    for ax in axes[:2]:
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     axes[2].plot(np.arange(steps), iou, color="tab:green")
     axes[2].set_ylim(0, 1.05)
     axes[2].set_ylabel("IoU")
@@ -113,4 +118,5 @@ def show_episode(controller: Controller, spec: Spec, seed: int = 0,
     result = rollout(controller, batch, ctrl_rng)
     if png is not None:
         episode_png(batch, result, png, title=f"{controller.name} on spec {spec.name}, seed {seed}")
-    return episode_text(batch, result)
+    belief = controller.describe(0)
+    return episode_text(batch, result) + (f"\nbeliefs at the end:\n{belief}" if belief else "")

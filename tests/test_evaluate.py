@@ -166,3 +166,9 @@ def test_console_script_runs():
     out = subprocess.run([sys.executable, "-m", "rfdan.cli", "spec", "check", "F3"],
                          capture_output=True, text=True, check=True)
     assert "spec F3" in out.stdout
+
+
+def test_show_png(run_cli, tmp_path):
+    png = tmp_path / "episode.png"
+    res = run_cli("show", "--controller", "random", "--spec", "B1", "--png", png)
+    assert res.code == 0 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
