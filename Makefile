@@ -5,7 +5,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo test test-all bench clean
+.PHONY: install demo train test test-all bench clean
 
 $(STAMP): setup.cfg pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -19,6 +19,9 @@ demo: $(STAMP)
 	$(BIN)/rfdan eval --controller scan --spec A
 	$(BIN)/rfdan eval --controller expert --spec A
 
+train: $(STAMP)
+	$(BIN)/rfdan train --spec specs/A.yaml
+
 test: $(STAMP)
 	$(BIN)/python -m pytest
 
@@ -28,6 +31,7 @@ test-all: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/sim_throughput.py
 	$(BIN)/python benchmarks/controller_throughput.py
+	$(BIN)/python benchmarks/train_throughput.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

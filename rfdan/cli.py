@@ -15,6 +15,7 @@ import click
 from rfdan.atomic import atomic_write_json
 from rfdan.evaluate import evaluate, make_controller
 from rfdan.show import show_episode
+from rfdan.config import AGENTS, REWARDS, resolve_train_config
 from rfdan.spec import RfdanError, load_spec
 
 @contextlib.contextmanager
@@ -38,7 +39,7 @@ def cli() -> None:
 
 @cli.command("eval")
 @click.option("--controller", "controller_name", default="scan", show_default=True,
-              help="random, scan, scan-and-dwell or expert")
+              help="random, scan, scan-and-dwell, expert, or a trained runs/NAME/model.pt")
 @click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
 @click.option("--assume-spec", "assume_ref", default=None,
               help="the spec scan-and-dwell and expert assume [default: --spec]")
@@ -61,6 +62,44 @@ def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, ep
     if json_path is not None:
         atomic_write_json(json_path, result.to_json())
         click.echo(f"wrote {json_path}")
+
+
+@cli.command("train")
+@click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
+@click.option("--agent", type=click.Choice(AGENTS), default=None,
+              help="which DAN [default: the config's, convlstm]")
+@click.option("--config", "config_ref", default=None,
+              help="training config file or shipped preset [default: the agent's preset]")
+@click.option("--reward", type=click.Choice(REWARDS), default=None, help="Q's IoU reward")
+@click.option("--budget", type=click.Choice(["default", "long"]), default="default",
+              show_default=True, help="training episodes: the config's episodes or long_episodes")
+@click.option("--episodes", type=int, default=None, help="training episodes (overrides --budget)")
+@click.option("--seed", type=int, default=None, help="[default: the config's, 0]")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="run directory [default: runs/SPEC-AGENT-seedN]")
+@click.option("--threads", type=int, default=None, help="torch threads [default: the config's, 2]")
+@click.option("--resume", is_flag=True, help="continue the run in --out from its checkpoint")
+def train_command(spec_ref: str, agent: str | None, config_ref: str | None, reward: str | None,
+                  budget: str, episodes: int | None, seed: int | None, threads: int | None,
+                  out: Path | None, resume: bool) -> None:
+    """Train a DAN agent; writes config, metrics, timing and checkpoints to --out."""
+    from rfdan.train import train  # torch loads only for the commands that need it
+
+    config = resolve_train_config(config_ref, agent, reward, budget, episodes, seed, threads)
+    spec = load_spec(spec_ref)
+    out = out or Path("runs") / f"{spec.name}-{config.agent}-seed{config.seed}"
+    with progress_bar(config.episodes, "training") as update:
+        def show(done: int, row: dict) -> None:
+            update(done)
+            if "eval_cumulative_iou" in row and not sys.stderr.isatty():
+                click.echo(f"episodes {row['episodes']}: eval cumulative IoU "
+                           f"{row['eval_cumulative_iou']}, block IoU late "
+                           f"{row['eval_block_iou_late']} ({row['wall_s']:.0f} s, "
+                           f"{row['env_steps_per_s']} env-steps/s)", err=True)
+        summary = train(spec, config, out, resume=resume, progress=show)
+    click.echo(f"trained {summary['episodes']} episodes in {summary['wall_s']:.0f} s; "
+               f"eval cumulative IoU {summary['eval_cumulative_iou']}, block IoU late "
+               f"{summary['eval_block_iou_late']}; model: {out / 'model.pt'}")
 
 
 @cli.command("show")

@@ -39,6 +39,10 @@ class Controller:
         """Take step ``t``'s observation; return the prediction ``(n, bands)`` float32."""
         raise NotImplementedError
 
+    def action_values(self) -> np.ndarray | None:
+        """The values behind the last ``act`` call, ``(n, actions)``, if the controller has any."""
+        return None
+
     def describe(self, e: int) -> str:
         """What the controller believes about episode ``e`` now (for ``rfdan show``)."""
         return ""

@@ -12,6 +12,7 @@ episodes.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
@@ -36,14 +37,18 @@ def make_controller(name: str, assume_spec: Spec | None = None) -> Controller:
     """A controller by name; unknown names raise :class:`RfdanError`.
 
     ``assume_spec`` is the spec the estimating controllers (Scan-and-Dwell, Expert) assume;
-    by default they assume the spec they are evaluated on.
+    by default they assume the spec they are evaluated on. A path to a ``model.pt`` loads a
+    trained DAN agent.
     """
     if name in HAND_CODED:
         return HAND_CODED[name]()
     if name in ESTIMATING:
         return ESTIMATING[name](assume_spec)
+    if name.endswith(".pt") or Path(name).is_file():
+        from rfdan.agent import load_agent  # torch loads only when a trained agent is asked for
+        return load_agent(name)
     raise RfdanError(f"--controller: unknown controller {name!r} "
-                     f"(choose from {', '.join(controller_names())})")
+                     f"(choose from {', '.join(controller_names())}, or a trained model.pt)")
 
 
 @dataclass
@@ -52,6 +57,7 @@ class Rollout:
 
     actions: np.ndarray      # (n, steps) int64
     predictions: np.ndarray  # (n, steps, bands) float32, P(band on at step t)
+    values: np.ndarray | None = None  # (n, steps, actions): Q of each action, trained agents
 
 
 def rollout(controller: Controller, batch: EpisodeBatch, rng: np.random.Generator) -> Rollout:
@@ -60,11 +66,16 @@ def rollout(controller: Controller, batch: EpisodeBatch, rng: np.random.Generato
     controller.reset(batch.spec, n, rng)
     actions = np.empty((n, steps), dtype=np.int64)
     predictions = np.empty((n, steps, bands), dtype=np.float32)
+    values = None
     for t in range(steps):
         actions[:, t] = controller.act(t)                                   # 1. act
+        q = controller.action_values()
+        if q is not None:
+            values = np.empty((n, steps, q.shape[1]), np.float32) if values is None else values
+            values[:, t] = q
         sampled, observed = batch.observe(t, actions[:, t])                 # 2. observe
         predictions[:, t] = controller.observe(t, actions[:, t], sampled, observed)  # 3. predict
-    return Rollout(actions, predictions)                                    # 4. scored by caller
+    return Rollout(actions, predictions, values)                            # 4. scored by caller
 
 
 @dataclass

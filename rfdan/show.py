@@ -80,8 +80,9 @@ def episode_png(batch: EpisodeBatch, result: Rollout, path: str | Path, e: int =
     pred = result.predictions[e].T
     steps = truth.shape[1]
     iou = metrics.instantaneous_iou(batch.state[e][None], result.predictions[e][None])[0]
-    fig, axes = plt.subplots(3, 1, figsize=(10, 7), sharex=True,
-                             gridspec_kw={"height_ratios": [3, 3, 1]})
+    panels = 4 if result.values is not None else 3
+    fig, axes = plt.subplots(panels, 1, figsize=(10, 2.3 * panels), sharex=True,
+                             gridspec_kw={"height_ratios": [3] * (panels - 1) + [1]})
     axes[0].imshow(truth, cmap="Greys", origin="lower", aspect="auto", vmin=0, vmax=1)
     k = batch.spec.receiver_bands
     for offset in range(k):
@@ -95,12 +96,19 @@ def episode_png(batch: EpisodeBatch, result: Rollout, path: str | Path, e: int =
     axes[1].scatter(t_on, b_on, s=4, color="tab:blue")
     axes[1].set_ylabel("band")
     axes[1].set_title("prediction P(on) (black >= 0.5), true signals (blue)")
-    for ax in axes[:2]:
+    if result.values is not None:  # Q's values, as in the paper's Figure 3, third row
+        axes[2].imshow(result.values[e].T, cmap="Greys", origin="lower", aspect="auto")
+        axes[2].scatter(np.arange(steps), result.actions[e], s=14, marker="s",
+                        facecolors="none", edgecolors="goldenrod")
+        axes[2].scatter(t_on, b_on, s=4, color="tab:blue")
+        axes[2].set_ylabel("action")
+        axes[2].set_title("Q values (dark = high), action taken (gold), true signals (blue)")
+    for ax in axes[:-1]:
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
-    axes[2].plot(np.arange(steps), iou, color="tab:green")
-    axes[2].set_ylim(0, 1.05)
-    axes[2].set_ylabel("IoU")
-    axes[2].set_xlabel("step")
+    axes[-1].plot(np.arange(steps), iou, color="tab:green")
+    axes[-1].set_ylim(0, 1.05)
+    axes[-1].set_ylabel("IoU")
+    axes[-1].set_xlabel("step")
     fig.tight_layout()
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp.png")

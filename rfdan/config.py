@@ -1,0 +1,146 @@
+"""Training configs: the settings of a DAN training run, in YAML, refusing unknown keys.
+
+Paper section 3.2 and section 4.2 give some settings (dueling Q: yes; double DQN: no; WBCE
+weight 0.1; information-gain weight 10); the rest are rfdan's documented defaults, chosen
+for learning per CPU minute (``docs/dan.md``). A run saves its resolved config beside its
+checkpoint. Shipped presets live in ``configs/`` (one per agent); each names only what
+differs from the defaults below.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from rfdan.spec import RfdanError
+
+CONFIG_DIR = Path(__file__).parent / "configs"
+AGENTS = ("convlstm", "predictive", "infomax", "dense-separate", "dense-shared")
+REWARDS = ("db_iou", "in_iou")
+
+
+class ConfigError(RfdanError, ValueError):
+    """A training config that cannot be used."""
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    agent: str = "convlstm"          # which DAN (see AGENTS)
+    reward: str = "in_iou"           # Q's IoU reward: in_iou or db_iou
+    q_targets: str = "all"           # all: every action's counterfactual target; taken: DQN
+    counterfactual_stride: int = 4   # all-action targets at every n-th step only (saves CPU)
+    episodes: int = 40_000           # training episodes of the default budget
+    long_episodes: int = 180_000     # ... of --budget long
+    batch_episodes: int = 64         # episodes collected per iteration, side by side
+    learn_batch: int = 32            # episodes per gradient step (replayed whole)
+    updates_per_iteration: int = 1
+    replay_episodes: int = 4096      # replay capacity, whole episodes
+    lr: float = 0.002
+    gamma: float = 0.9
+    epsilon_start: float = 1.0
+    epsilon_end: float = 0.05
+    epsilon_decay_episodes: int = 6000  # episodes over which epsilon decays linearly
+    target_update: int = 20          # gradient steps between target-network copies
+    grad_clip: float = 10.0
+    empty_weight: float = 0.3        # WBCE weight of no-signal positions (paper: 0.1)
+    infogain_weight: float = 10.0    # Predictive-DAN's auxiliary reward weight (paper: 10)
+    soft_reward: bool = True         # IoU reward from probabilities instead of thresholded
+    block: int = 5                   # db_iou block length
+    channels: int = 24
+    layers: int = 2
+    kernel_size: int = 3
+    eval_every: int = 10             # iterations between evaluations and checkpoints
+    eval_episodes: int = 100
+    threads: int = 2                 # torch threads
+    seed: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes: Any) -> "TrainConfig":
+        return config_from_dict({**self.to_dict(), **changes}, "<overrides>")
+
+
+def config_from_dict(data: Any, source: str) -> TrainConfig:
+    """Validate a config mapping: unknown keys, wrong types and bad values are refused."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: a config must be a mapping of keys to values")
+    types = {f.name: f.type for f in fields(TrainConfig)}
+    defaults = TrainConfig()
+    values = {}
+    for key, value in data.items():
+        if key not in types:
+            raise ConfigError(f"{source}: {key}: unknown key (allowed: {', '.join(types)})")
+        kind = type(getattr(defaults, key))
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+            raise ConfigError(f"{source}: {key}: must be {kind.__name__}, got {value!r}")
+        values[key] = value
+    config = TrainConfig(**values)
+    checks = [
+        ("agent", config.agent in AGENTS, f"must be one of {', '.join(AGENTS)}"),
+        ("reward", config.reward in REWARDS, f"must be one of {', '.join(REWARDS)}"),
+        ("q_targets", config.q_targets in ("all", "taken"), "must be all or taken"),
+        ("gamma", 0 <= config.gamma < 1, "must be in [0, 1)"),
+        ("epsilon_end", 0 <= config.epsilon_end <= config.epsilon_start <= 1,
+         "needs 0 <= epsilon_end <= epsilon_start <= 1"),
+        ("lr", config.lr > 0, "must be positive"),
+        ("kernel_size", config.kernel_size % 2 == 1, "must be odd"),
+        ("learn_batch", config.learn_batch <= config.replay_episodes,
+         "must not exceed replay_episodes"),
+    ]
+    for key in ("episodes", "long_episodes", "batch_episodes", "learn_batch",
+                "updates_per_iteration", "replay_episodes", "counterfactual_stride",
+                "epsilon_decay_episodes", "target_update", "block",
+                "channels", "layers", "eval_every", "eval_episodes", "threads"):
+        checks.append((key, getattr(config, key) >= 1, "must be at least 1"))
+    for key, ok, problem in checks:
+        if not ok:
+            raise ConfigError(f"{source}: {key}: {problem}, got {getattr(config, key)!r}")
+    return config
+
+
+def load_config(ref: str | Path | None = None, agent: str | None = None) -> TrainConfig:
+    """A config file (path or shipped name); by default the shipped preset of ``agent``."""
+    if ref is None:
+        ref = agent or "convlstm"
+    path = Path(ref)
+    if not path.is_file():
+        shipped = CONFIG_DIR / f"{path.stem}.yaml"
+        if path.parent != Path(".") or not shipped.is_file():
+            names = ", ".join(sorted(p.stem for p in CONFIG_DIR.glob("*.yaml")))
+            raise ConfigError(f"{ref}: no such config file, and no shipped config of that "
+                              f"name (shipped: {names})")
+        path = shipped
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: YAML syntax error: {getattr(exc, 'problem', exc)}") from None
+    return config_from_dict(data or {}, str(path))
+
+
+def resolve_train_config(ref: str | Path | None, agent: str | None, reward: str | None,
+                         budget: str = "default", episodes: int | None = None,
+                         seed: int | None = None, threads: int | None = None) -> TrainConfig:
+    """A config with the CLI's overrides applied (``None`` leaves a setting alone)."""
+    config = load_config(ref, agent)
+    changes: dict[str, Any] = {}
+    if agent is not None:
+        changes["agent"] = agent
+    if reward is not None:
+        changes["reward"] = reward
+    if budget == "long":
+        changes["episodes"] = config.long_episodes
+    if episodes is not None:
+        if episodes < 1:
+            raise ConfigError(f"--episodes: must be at least 1, got {episodes}")
+        changes["episodes"] = episodes
+    if seed is not None:
+        changes["seed"] = seed
+    if threads is not None:
+        changes["threads"] = threads
+    return config.replace(**changes) if changes else config

@@ -1,0 +1,4 @@
+# ConvLSTM-DAN (paper section 3.2.1): shared ConvLSTM trunk, M head, dueling Q head.
+# Keys not named here take the defaults of rfdan/config.py (TrainConfig).
+agent: convlstm
+reward: in_iou

@@ -1,0 +1,75 @@
+"""The networks' input: what the receiver did and saw, per band and step.
+
+Paper section 3.2 (the history ``h_t = (a_0, z_1, ..., a_{t-1}, z_t)`` that Q and M read).
+Each step gives every band four channels, ``(B, 4, F)``:
+
+0. ``sampled``: 1 where the receiver looked at this step;
+1. ``observed``: the detection there (0 elsewhere);
+2. ``last``: the last detection ever made at the band (0 if never looked at);
+3. ``age``: steps since the band was last looked at, ``min(age, AGE_CAP) / AGE_CAP``
+   (1 if never).
+
+Channels 0 and 1 are the paper's action and observation. Channels 2 and 3 are functions of
+the history that a recurrent network could learn to keep itself; handing them over lets M
+start from the persistent-state predictor instead of from nothing, which is where most of
+the CPU minutes went otherwise (``docs/dan.md``). A sequence starts with a blank step
+(nothing seen, every age 1), whose Q chooses the first action.
+
+The same encoding is built two ways: for whole replayed episodes at once
+(:func:`episode_inputs`) and one step at a time while acting (:class:`StepEncoder`); the
+tests hold them equal.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+CHANNELS = 4
+AGE_CAP = 32
+
+
+def window_mask(actions: torch.Tensor, bands: int, k: int) -> torch.Tensor:
+    """Bands each action's window covers: actions (...,) -> (..., F) float."""
+    band = torch.arange(bands)
+    return ((band >= actions[..., None]) & (band < actions[..., None] + k)).float()
+
+
+def episode_inputs(detections: torch.Tensor, actions: torch.Tensor, k: int) -> torch.Tensor:
+    """Inputs of whole episodes: detections (B, T, F) uint8 and actions (B, T)
+    -> (B, T+1, 4, F); position 0 is the blank step, position t+1 is step t."""
+    batch, steps, bands = detections.shape
+    sampled = window_mask(actions, bands, k)                                # (B, T, F)
+    observed = sampled * detections.float()
+    t = torch.arange(steps).view(1, steps, 1)
+    last_step = torch.where(sampled > 0, t, torch.full_like(t, -1)).cummax(dim=1).values
+    seen = last_step >= 0
+    last = torch.where(seen, observed.gather(1, last_step.clamp_min(0)), torch.zeros(()))
+    age = torch.where(seen, (t - last_step).clamp_max(AGE_CAP) / AGE_CAP, torch.ones(()))
+    x = torch.stack([sampled, observed, last, age.float()], dim=2)          # (B, T, 4, F)
+    blank = torch.zeros(batch, 1, CHANNELS, bands)
+    blank[:, :, 3] = 1.0
+    return torch.cat([blank, x], dim=1)
+
+
+class StepEncoder:
+    """The same encoding, built one step at a time for ``n`` episodes."""
+
+    def __init__(self, n: int, bands: int):
+        self.t = 0
+        self.last = np.zeros((n, bands), np.float32)
+        self.last_step = np.full((n, bands), -1, np.int64)
+
+    def blank(self) -> torch.Tensor:
+        x = np.zeros((self.last.shape[0], CHANNELS, self.last.shape[1]), np.float32)
+        x[:, 3] = 1.0
+        return torch.from_numpy(x)
+
+    def step(self, sampled: np.ndarray, observed: np.ndarray) -> torch.Tensor:
+        """(n, F) bool and (n, F) detections of step ``t`` -> (n, 4, F)."""
+        self.last[sampled] = observed[sampled]
+        self.last_step[sampled] = self.t
+        seen = self.last_step >= 0
+        age = np.where(seen, np.minimum(self.t - self.last_step, AGE_CAP) / AGE_CAP, 1.0)
+        self.t += 1
+        x = np.stack([sampled, observed * sampled, self.last, age], axis=1)
+        return torch.from_numpy(x.astype(np.float32))

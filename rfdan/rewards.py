@@ -1,0 +1,70 @@
+"""Losses and rewards of the DAN agents, on torch tensors.
+
+Paper section 3.2.1 (M's weighted binary cross-entropy; Predictive-DAN's information gain)
+and section 3.2.2 (IoU rewards). The IoU rewards are the metrics of ``rfdan/metrics.py``
+computed on M's prediction; the tests hold the two implementations equal.
+
+Shapes: ``B`` episodes, ``T`` steps, ``F`` bands.
+"""
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F_
+
+THRESHOLD = 0.5
+
+
+def wbce(logits: torch.Tensor, truth: torch.Tensor, empty_weight: float = 0.1) -> torch.Tensor:
+    """Weighted BCE: positions with no signal weigh ``empty_weight`` (the expected signal
+    density), positions with a signal weigh 1, tilting BCE towards IoU. Mean over positions."""
+    truth = truth.float()
+    weight = truth + (1 - truth) * empty_weight
+    return F_.binary_cross_entropy_with_logits(logits, truth, weight=weight)
+
+
+def _inter_union(truth: torch.Tensor, prob: torch.Tensor, soft: bool):
+    y = truth.float()
+    p = prob if soft else (prob >= THRESHOLD).float()
+    inter = (y * p).sum(-1)
+    return inter, y.sum(-1) + p.sum(-1) - inter                     # (B, T) each
+
+
+def _ratio(inter: torch.Tensor, union: torch.Tensor) -> torch.Tensor:
+    return torch.where(union > 0, inter / union.clamp_min(1e-12), torch.ones_like(union))
+
+
+def _window_sum(x: torch.Tensor, block: int) -> torch.Tensor:
+    c = x.cumsum(-1)
+    out = c.clone()
+    out[..., block:] -= c[..., :-block]
+    return out
+
+
+def instantaneous_iou(truth: torch.Tensor, prob: torch.Tensor, soft: bool = False) -> torch.Tensor:
+    """The ``in_iou`` reward: IoU of each step, (B, T, F) -> (B, T)."""
+    return _ratio(*_inter_union(truth, prob, soft))
+
+
+def differential_block_iou(truth: torch.Tensor, prob: torch.Tensor, block: int,
+                           soft: bool = False) -> torch.Tensor:
+    """The ``db_iou`` reward: ``BIoU(t-block..t) - BIoU(t-block..t-1)``, (B, T, F) -> (B, T)."""
+    inter, union = _inter_union(truth, prob, soft)
+    with_t = _ratio(_window_sum(inter, block + 1), _window_sum(union, block + 1))
+    before = _ratio(_window_sum(inter, block), _window_sum(union, block))[..., :-1]
+    return with_t - torch.cat([torch.zeros_like(with_t[..., :1]), before], dim=-1)
+
+
+def information_gain(p_before: torch.Tensor, m_after: torch.Tensor) -> torch.Tensor:
+    """``mean(|P_t - M_{t+1}|)`` over bands: how much an observation changed the belief
+    about the state it observed. Probabilities (..., F) -> (...)."""
+    return (p_before - m_after).abs().mean(-1)
+
+
+def step_reward(kind: str, truth: torch.Tensor, prob: torch.Tensor, block: int,
+                soft: bool = False) -> torch.Tensor:
+    """The IoU reward of each step, ``in_iou`` or ``db_iou``: (B, T)."""
+    if kind == "in_iou":
+        return instantaneous_iou(truth, prob, soft)
+    if kind == "db_iou":
+        return differential_block_iou(truth, prob, block, soft)
+    raise ValueError(f"reward must be in_iou or db_iou, got {kind!r}")

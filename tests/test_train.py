@@ -1,0 +1,136 @@
+"""The trainer: checkpoints, resume, determinism, the CLI, and a real learning test."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from rfdan.agent import load_agent, read_checkpoint
+from rfdan.config import ConfigError, TrainConfig, config_from_dict, load_config
+from rfdan.evaluate import evaluate, make_controller
+from rfdan.spec import RfdanError, load_spec, spec_from_dict
+from rfdan.train import Trainer, train
+
+TINY = {"number": 1, "width": 2, "period": 4, "duty_cycle": 2, "freq": "rand", "start": 0,
+        "phase": 0, "bands": 8, "steps": 24}
+QUICK = dict(episodes=64, batch_episodes=16, learn_batch=8, replay_episodes=64,
+             channels=8, layers=1, eval_every=2, eval_episodes=16, threads=1)
+
+
+def quick(**changes) -> TrainConfig:
+    return TrainConfig().replace(**{**QUICK, **changes})
+
+
+@pytest.mark.parametrize("agent", ["convlstm", "predictive", "infomax", "dense-shared",
+                                   "dense-separate"])
+def test_every_agent_trains_and_evaluates(tmp_path, agent):
+    spec = spec_from_dict(TINY)
+    summary = train(spec, quick(agent=agent, episodes=32), tmp_path / agent)
+    assert summary["episodes"] == 32 and 0 <= summary["eval_cumulative_iou"] <= 1
+    agent_ctrl = load_agent(tmp_path / agent / "model.pt")
+    r = evaluate(agent_ctrl, spec, episodes=10, seed=0)
+    assert 0 <= r.cumulative_iou <= 1
+
+
+def test_taken_action_dqn_and_db_iou_train(tmp_path):
+    spec = spec_from_dict(TINY)
+    train(spec, quick(q_targets="taken", reward="db_iou", episodes=32), tmp_path / "a")
+    train(spec, quick(reward="db_iou", counterfactual_stride=3, episodes=32), tmp_path / "b")
+    assert (tmp_path / "a" / "metrics.csv").read_text().count("\n") == 3
+
+
+def test_same_seed_identical_metrics(tmp_path):
+    spec = spec_from_dict(TINY)
+    train(spec, quick(), tmp_path / "a")
+    train(spec, quick(), tmp_path / "b")
+    train(spec, quick(seed=1), tmp_path / "c")
+    a, b, c = ((tmp_path / d / "metrics.csv").read_bytes() for d in "abc")
+    assert a == b != c
+
+
+def test_resume_gives_the_uninterrupted_result(tmp_path):
+    spec = spec_from_dict(TINY)
+    train(spec, quick(), tmp_path / "whole")
+
+    def interrupt(done, row):
+        if row["iteration"] == 2:  # just after the checkpoint of iteration 2
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(spec, quick(), tmp_path / "cut", progress=interrupt)
+    assert read_checkpoint(tmp_path / "cut" / "checkpoint.pt")["counters"][0] == 2
+    train(spec, quick(), tmp_path / "cut", resume=True)
+    for name in ("metrics.csv", "config.yaml"):
+        assert (tmp_path / "whole" / name).read_bytes() == (tmp_path / "cut" / name).read_bytes()
+    whole = torch.load(tmp_path / "whole" / "model.pt", weights_only=True)["state_dict"]
+    cut = torch.load(tmp_path / "cut" / "model.pt", weights_only=True)["state_dict"]
+    assert all(torch.equal(whole[k], cut[k]) for k in whole)
+
+
+def test_run_directory_is_not_overwritten(tmp_path):
+    spec = spec_from_dict(TINY)
+    train(spec, quick(episodes=16), tmp_path / "run")
+    with pytest.raises(RfdanError, match="already holds a run"):
+        train(spec, quick(episodes=16), tmp_path / "run")
+    with pytest.raises(RfdanError, match="no checkpoint.pt"):
+        train(spec, quick(), tmp_path / "other", resume=True)
+    files = sorted(p.name for p in (tmp_path / "run").iterdir())
+    assert files == ["best.pt", "checkpoint.pt", "config.yaml", "metrics.csv", "model.pt",
+                     "spec.yaml", "timing.csv"]
+
+
+def test_config_validation(tmp_path):
+    with pytest.raises(ConfigError, match="colour: unknown key"):
+        config_from_dict({"colour": 1}, "c.yaml")
+    with pytest.raises(ConfigError, match="lr: must be float"):
+        config_from_dict({"lr": "fast"}, "c.yaml")
+    with pytest.raises(ConfigError, match="gamma: must be in"):
+        config_from_dict({"gamma": 1.5}, "c.yaml")
+    with pytest.raises(ConfigError, match="agent: must be one of"):
+        config_from_dict({"agent": "ppo"}, "c.yaml")
+    for agent in ("convlstm", "predictive", "infomax", "dense-shared", "dense-separate"):
+        assert load_config(agent=agent).agent == agent
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("episodes: 10\nbatch: 3\n")
+    with pytest.raises(ConfigError, match=f"{bad}: batch: unknown key"):
+        load_config(bad)
+
+
+def test_cli_train_eval_and_bad_checkpoints(run_cli, tmp_path):
+    spec = tmp_path / "tiny.yaml"
+    spec.write_text("\n".join(f"{k}: {v}" for k, v in TINY.items()) + "\n")
+    cfg = tmp_path / "quick.yaml"
+    cfg.write_text("\n".join(f"{k}: {v}" for k, v in QUICK.items()) + "\n")
+    out = tmp_path / "run"
+    res = run_cli("train", "--spec", spec, "--config", cfg, "--episodes", "32", "--out", out)
+    assert res.code == 0, res.err
+    assert "trained 32 episodes" in res.out
+    res = run_cli("eval", "--controller", out / "model.pt", "--spec", spec, "--episodes", "5")
+    assert res.code == 0 and "cumulative IoU over the episode" in res.out
+    res = run_cli("show", "--controller", out / "model.pt", "--spec", spec)
+    assert res.code == 0 and "Q's next choices" in res.out
+    res = run_cli("train", "--spec", spec, "--config", cfg, "--out", out)
+    assert res.code == 2 and "already holds a run" in res.err
+    res = run_cli("eval", "--controller", out / "model.pt", "--spec", "A")
+    assert res.code == 2 and "model was built for 8" in res.err
+    missing = tmp_path / "nope.pt"
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(b"not a checkpoint")
+    for path, message in ((missing, "no such model"), (corrupt, "not a readable rfdan model")):
+        res = run_cli("eval", "--controller", path)
+        assert res.code == 2 and message in res.err and len(res.err.strip().splitlines()) == 1
+    res = run_cli("train", "--config", tmp_path / "none.yaml")
+    assert res.code == 2 and "no such config file" in res.err
+
+
+def test_learns_a_tiny_spec(tmp_path):
+    """One fixed pair in 8 bands: the trained agent must clearly beat scan."""
+    spec = spec_from_dict(TINY)
+    config = TrainConfig().replace(episodes=6000, batch_episodes=16, learn_batch=32,
+                                   channels=16, layers=1, eval_every=1000, eval_episodes=50,
+                                   epsilon_decay_episodes=2000, threads=1)
+    train(spec, config, tmp_path / "run")
+    agent = evaluate(load_agent(tmp_path / "run" / "model.pt"), spec, episodes=200, seed=0)
+    scan = evaluate(make_controller("scan"), spec, episodes=200, seed=0)
+    # measured: 0.76 against scan's 0.32, in about 30 s on one core
+    assert agent.cumulative_iou > scan.cumulative_iou + 0.2, (agent.cumulative_iou, scan.cumulative_iou)
