@@ -19,12 +19,16 @@ from rfdan.config import AGENTS, REWARDS, resolve_train_config
 from rfdan.spec import RfdanError, load_spec
 
 @contextlib.contextmanager
-def progress_bar(length: int, label: str) -> Iterator[Callable[[int], None]]:
-    """A progress bar on stderr when it is a terminal; silent otherwise (logs, CI)."""
+def progress_bar(length: int, label: str) -> Iterator[Callable[..., None]]:
+    """A progress bar on stderr when it is a terminal; silent otherwise (logs, CI).
+
+    Yields ``update(done, info=None)``; ``info`` is shown beside the bar.
+    """
     if not sys.stderr.isatty():
-        yield lambda done: None
+        yield lambda done, info=None: None
         return
-    with click.progressbar(length=length, label=label, file=sys.stderr) as bar:
+    with click.progressbar(length=length, label=label, file=sys.stderr,
+                           item_show_func=lambda info: info) as bar:
         yield bar.update
 
 
@@ -90,7 +94,7 @@ def train_command(spec_ref: str, agent: str | None, config_ref: str | None, rewa
     out = out or Path("runs") / f"{spec.name}-{config.agent}-seed{config.seed}"
     with progress_bar(config.episodes, "training") as update:
         def show(done: int, row: dict) -> None:
-            update(done)
+            update(done, f"train IoU {row['train_iou']:.3f}, {row['env_steps_per_s']} env-steps/s")
             if "eval_cumulative_iou" in row and not sys.stderr.isatty():
                 click.echo(f"episodes {row['episodes']}: eval cumulative IoU "
                            f"{row['eval_cumulative_iou']}, block IoU late "

@@ -97,12 +97,13 @@ def episode_png(batch: EpisodeBatch, result: Rollout, path: str | Path, e: int =
     axes[1].set_ylabel("band")
     axes[1].set_title("prediction P(on) (black >= 0.5), true signals (blue)")
     if result.values is not None:  # Q's values, as in the paper's Figure 3, third row
-        axes[2].imshow(result.values[e].T, cmap="Greys", origin="lower", aspect="auto")
+        advantage = result.values[e] - result.values[e].mean(axis=1, keepdims=True)  # per step
+        axes[2].imshow(advantage.T, cmap="Greys", origin="lower", aspect="auto")
         axes[2].scatter(np.arange(steps), result.actions[e], s=14, marker="s",
                         facecolors="none", edgecolors="goldenrod")
         axes[2].scatter(t_on, b_on, s=4, color="tab:blue")
         axes[2].set_ylabel("action")
-        axes[2].set_title("Q values (dark = high), action taken (gold), true signals (blue)")
+        axes[2].set_title("Q - mean Q of the step (dark = high), action taken (gold), signals (blue)")
     for ax in axes[:-1]:
         ax.yaxis.set_major_locator(MaxNLocator(integer=True))
     axes[-1].plot(np.arange(steps), iou, color="tab:green")
