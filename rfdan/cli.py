@@ -82,7 +82,8 @@ def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, ep
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="run directory [default: runs/SPEC-AGENT-seedN]")
 @click.option("--threads", type=int, default=None, help="torch threads [default: the config's, 2]")
-@click.option("--resume", is_flag=True, help="continue the run in --out from its checkpoint")
+@click.option("--resume", is_flag=True,
+              help="continue the run in --out from its checkpoint, with its saved config")
 def train_command(spec_ref: str, agent: str | None, config_ref: str | None, reward: str | None,
                   budget: str, episodes: int | None, seed: int | None, threads: int | None,
                   out: Path | None, resume: bool) -> None:

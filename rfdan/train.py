@@ -10,10 +10,11 @@ Paper section 3.2 (DAN: M supervised on the full state, Q rewarded when M predic
 3. store the episodes (full state, detections, actions) in a replay of whole episodes;
 4. for each of ``updates_per_iteration`` gradient steps, replay ``learn_batch`` episodes:
    unroll the network over each whole episode (back-propagation through time), and add
-   M's weighted BCE on the full state, Q's TD loss (rewards recomputed from the current M,
-   targets from the target network; dueling yes, double DQN no, as the paper says) or,
-   for InfoMax-DAN, Q's regression on every action's information gain
-   (``rfdan/infomax.py``), and Predictive-DAN's P loss.
+   M's weighted BCE on the full state, Predictive-DAN's P loss, and Q's loss: by default
+   a regression on every action's counterfactual target (``q_targets: all``,
+   ``rfdan/counterfactual.py``; InfoMax-DAN always), or the paper's one-step TD loss on
+   the taken action (``q_targets: taken``: rewards recomputed from the current M, targets
+   from the target network). Dueling yes, double DQN no, as the paper says.
 
 Every random draw comes from generators seeded from the config's seed; a checkpoint
 holds the full training state, so ``--resume`` continues to the same result.
@@ -255,11 +256,10 @@ class Trainer:
         atomic_write_bytes(self.out / "checkpoint.pt", buffer.getvalue())
 
     @classmethod
-    def resume(cls, out: Path, episodes: int | None = None) -> "Trainer":
+    def resume(cls, out: Path) -> "Trainer":
+        """The trainer of run directory ``out`` as its last checkpoint left it."""
         data = read_checkpoint(out / "checkpoint.pt")
         config = TrainConfig(**data["train_config"])
-        if episodes is not None:
-            config = config.replace(episodes=episodes)
         trainer = cls(spec_from_dict(data["spec"], str(out / "spec.yaml")), config, out)
         trainer.net.load_state_dict(data["state_dict"])
         trainer.target.load_state_dict(data["target"])
@@ -276,7 +276,11 @@ class Trainer:
 
 def train(spec: Spec, config: TrainConfig, out: str | Path, resume: bool = False,
           progress: Callable[[int, dict[str, Any]], None] | None = None) -> dict[str, Any]:
-    """Train a DAN agent into run directory ``out`` (or continue it with ``resume``)."""
+    """Train a DAN agent into run directory ``out``.
+
+    With ``resume``, continue the run there from its checkpoint, with the config and spec
+    it saved (``spec`` and ``config`` are then not used).
+    """
     out = Path(out)
     if resume:
         if not (out / "checkpoint.pt").is_file():
