@@ -71,18 +71,6 @@ def every_action(net, state, detections_t: torch.Tensor, previous: torch.Tensor,
             out.q.reshape(batch, actions, actions), p, states)
 
 
-def _inter_union(truth_t: torch.Tensor, prob: torch.Tensor, soft: bool):
-    """Intersection and union of one step; truth (B, F) against prob (B, ..., F)."""
-    y = truth_t.float().reshape(truth_t.shape[0], *([1] * (prob.dim() - 2)), truth_t.shape[1])
-    p = prob if soft else (prob >= rewards.THRESHOLD).float()
-    inter = (y * p).sum(-1)
-    return inter, y.sum(-1) + p.sum(-1) - inter
-
-
-def _ratio(inter, union):
-    return torch.where(union > 0, inter / union.clamp_min(1e-12), torch.ones_like(union))
-
-
 def counterfactual_losses(online, target, inputs: torch.Tensor, truth: torch.Tensor,
                           detections: torch.Tensor, actions: torch.Tensor, config,
                           k: int, offset: int = 0) -> dict[str, torch.Tensor]:
@@ -116,8 +104,8 @@ def counterfactual_losses(online, target, inputs: torch.Tensor, truth: torch.Ten
         with torch.no_grad():
             if (t - offset) % config.counterfactual_stride != 0:
                 tg_out, tg_state = target.step(inputs[:, t + 1], tg_state)  # the taken action
-                history.append(_inter_union(truth[:, t], torch.sigmoid(tg_out.m),
-                                            config.soft_reward))
+                history.append(rewards.intersection_union(truth[:, t], torch.sigmoid(tg_out.m),
+                                                          config.soft_reward))
                 tg_p = torch.sigmoid(tg_out.p) if tg_out.p is not None else None
                 continue
         q_values.append(out.q)
@@ -128,15 +116,16 @@ def counterfactual_losses(online, target, inputs: torch.Tensor, truth: torch.Ten
             if infomax:
                 reward = rewards.information_gain(tg_p[:, None], m_after)
             else:
-                inter, union = _inter_union(truth[:, t], m_after, config.soft_reward)  # (B, A)
+                inter, union = rewards.intersection_union(truth[:, t, None], m_after,
+                                                          config.soft_reward)  # (B, A)
                 if config.reward == "db_iou":
                     past = history[-config.block:]
                     pi = sum((i for i, _ in past), torch.zeros(batch))[:, None]
                     pu = sum((u for _, u in past), torch.zeros(batch))[:, None]
-                    before = _ratio(pi, pu) if past else torch.zeros_like(pi)
-                    reward = _ratio(pi + inter, pu + union) - before
+                    before = rewards.iou_ratio(pi, pu) if past else torch.zeros_like(pi)
+                    reward = rewards.iou_ratio(pi + inter, pu + union) - before
                 else:
-                    reward = _ratio(inter, union)
+                    reward = rewards.iou_ratio(inter, union)
                 if tg_p is not None:
                     reward = reward + config.infogain_weight * rewards.information_gain(
                         tg_p[:, None], m_after)
@@ -146,7 +135,8 @@ def counterfactual_losses(online, target, inputs: torch.Tensor, truth: torch.Ten
             taken = actions[:, t]
             tg_state = _select(states, rows * n_actions + taken)
             tg_p = p_after[rows, taken] if p_after is not None else None
-            history.append(_inter_union(truth[:, t], m_after[rows, taken], config.soft_reward))
+            history.append(rewards.intersection_union(truth[:, t], m_after[rows, taken],
+                                                      config.soft_reward))
     losses = {"loss_m": rewards.wbce(torch.stack(m_logits, 1), truth, config.empty_weight)}
     if p_logits:
         losses["loss_p"] = rewards.wbce(torch.stack(p_logits, 1), truth, config.empty_weight)

@@ -22,14 +22,17 @@ def wbce(logits: torch.Tensor, truth: torch.Tensor, empty_weight: float = 0.1) -
     return F_.binary_cross_entropy_with_logits(logits, truth, weight=weight)
 
 
-def _inter_union(truth: torch.Tensor, prob: torch.Tensor, soft: bool):
+def intersection_union(truth: torch.Tensor, prob: torch.Tensor, soft: bool = False):
+    """Intersection and union over the band axis; ``truth`` broadcasts against ``prob``
+    (e.g. (B, 1, F) against every action's (B, A, F))."""
     y = truth.float()
     p = prob if soft else (prob >= THRESHOLD).float()
     inter = (y * p).sum(-1)
     return inter, y.sum(-1) + p.sum(-1) - inter                     # (B, T) each
 
 
-def _ratio(inter: torch.Tensor, union: torch.Tensor) -> torch.Tensor:
+def iou_ratio(inter: torch.Tensor, union: torch.Tensor) -> torch.Tensor:
+    """``inter / union``, 1 where the union is empty."""
     return torch.where(union > 0, inter / union.clamp_min(1e-12), torch.ones_like(union))
 
 
@@ -42,15 +45,15 @@ def _window_sum(x: torch.Tensor, block: int) -> torch.Tensor:
 
 def instantaneous_iou(truth: torch.Tensor, prob: torch.Tensor, soft: bool = False) -> torch.Tensor:
     """The ``in_iou`` reward: IoU of each step, (B, T, F) -> (B, T)."""
-    return _ratio(*_inter_union(truth, prob, soft))
+    return iou_ratio(*intersection_union(truth, prob, soft))
 
 
 def differential_block_iou(truth: torch.Tensor, prob: torch.Tensor, block: int,
                            soft: bool = False) -> torch.Tensor:
     """The ``db_iou`` reward: ``BIoU(t-block..t) - BIoU(t-block..t-1)``, (B, T, F) -> (B, T)."""
-    inter, union = _inter_union(truth, prob, soft)
-    with_t = _ratio(_window_sum(inter, block + 1), _window_sum(union, block + 1))
-    before = _ratio(_window_sum(inter, block), _window_sum(union, block))[..., :-1]
+    inter, union = intersection_union(truth, prob, soft)
+    with_t = iou_ratio(_window_sum(inter, block + 1), _window_sum(union, block + 1))
+    before = iou_ratio(_window_sum(inter, block), _window_sum(union, block))[..., :-1]
     return with_t - torch.cat([torch.zeros_like(with_t[..., :1]), before], dim=-1)
 
 

@@ -34,7 +34,7 @@ import torch
 import torch.nn.functional as F_
 import yaml
 
-from rfdan import rewards
+from rfdan import metrics, rewards
 from rfdan.agent import FORMAT, DANController, EpsilonGreedy, read_checkpoint, save_model
 from rfdan.atomic import atomic_write_bytes, atomic_write_text
 from rfdan.config import TrainConfig
@@ -184,8 +184,7 @@ class Trainer:
         self.net.eval()
         result = rollout(EpsilonGreedy(DANController(self.net), epsilon), batch, self.act_rng)
         self.replay.add(batch.state, batch.detections, result.actions)
-        train_iou = float(rewards.instantaneous_iou(torch.from_numpy(batch.state.copy()),
-                                                    torch.from_numpy(result.predictions)).mean())
+        train_iou = float(metrics.instantaneous_iou(batch.state, result.predictions).mean())
         losses: dict[str, list[float]] = {}
         for _ in range(c.updates_per_iteration):
             for k, v in self.learn().items():
