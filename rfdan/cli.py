@@ -16,6 +16,7 @@ from rfdan.atomic import atomic_write_json
 from rfdan.evaluate import evaluate, make_controller
 from rfdan.show import show_episode
 from rfdan.config import AGENTS, REWARDS, resolve_train_config
+from rfdan.pool import load_source
 from rfdan.spec import RfdanError, load_spec
 
 @contextlib.contextmanager
@@ -32,7 +33,8 @@ def progress_bar(length: int, label: str) -> Iterator[Callable[..., None]]:
         yield bar.update
 
 
-SPEC_HELP = "spec file, or the name of a shipped spec (A, B1, B2, C1, C2, F1, F2, F3)"
+SPEC_HELP = ("spec file, pool file, or the name of a shipped spec "
+             "(A, B1, B2, C1, C2, F1, F2, F3)")
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -57,7 +59,7 @@ def cli() -> None:
 def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, episodes: int,
                  seed: int, block: int, late_from: int | None, json_path: Path | None) -> None:
     """Evaluate a controller on fresh episodes of a spec and print the IoU table."""
-    spec = load_spec(spec_ref)
+    spec = load_source(spec_ref)
     controller = make_controller(controller_name, load_spec(assume_ref) if assume_ref else None)
     with progress_bar(episodes, "evaluating") as update:
         result = evaluate(controller, spec, episodes=episodes, seed=seed, block=block,
@@ -91,7 +93,7 @@ def train_command(spec_ref: str, agent: str | None, config_ref: str | None, rewa
     from rfdan.train import train  # torch loads only for the commands that need it
 
     config = resolve_train_config(config_ref, agent, reward, budget, episodes, seed, threads)
-    spec = load_spec(spec_ref)
+    spec = load_source(spec_ref)
     out = out or Path("runs") / f"{spec.name}-{config.agent}-seed{config.seed}"
     with progress_bar(config.episodes, "training") as update:
         def show(done: int, row: dict) -> None:
@@ -141,6 +143,103 @@ def spec_check_command(files: tuple[str, ...]) -> None:
             bad.append(str(exc))
     if bad:
         raise RfdanError("; ".join(bad) if len(bad) > 1 else bad[0])
+
+
+@cli.group("feedback")
+def feedback_group() -> None:
+    """Experience feedback: deploy in a field, estimate its spec, retrain, bootstrap."""
+
+
+@feedback_group.command("estimate")
+@click.option("--controller", "controller_name", default="expert", show_default=True,
+              help="the deployed controller: random, scan, scan-and-dwell, expert, or a model.pt")
+@click.option("--field", "field_ref", required=True, help="the field spec (simulates the field only)")
+@click.option("--assume-spec", "assume_ref", default=None,
+              help="what scan-and-dwell and expert assume [default: the search space, since "
+                   "the field spec is hidden]")
+@click.option("--episodes", default=50, show_default=True, type=int, help="field episodes")
+@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+              help="the estimated spec file to write")
+@click.option("--records", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="also keep the deployment records (.npz) here")
+def feedback_estimate_command(controller_name: str, field_ref: str, assume_ref: str | None,
+                              episodes: int, seed: int, out: Path, records: Path | None) -> None:
+    """Deploy a controller in the field and estimate the field spec from what it saw."""
+    from rfdan.feedback import deploy_and_estimate
+    click.echo(deploy_and_estimate(controller_name, field_ref, assume_ref, episodes, seed,
+                                   out, records))
+
+
+@feedback_group.command("retrain")
+@click.option("--from", "parent", required=True, type=click.Path(path_type=Path),
+              help="the trained model.pt to continue")
+@click.option("--pool", "pool_items", multiple=True, required=True,
+              help="SPEC:WEIGHT entries, for example --pool est.yaml:0.7 specs/A.yaml:0.3")
+@click.argument("more_pool_items", nargs=-1)
+@click.option("--episodes", default=4000, show_default=True, type=int)
+@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--threads", type=int, default=None, help="torch threads [default: the parent's]")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="run directory [default: runs/PARENT-retrained-seedN]")
+@click.option("--resume", is_flag=True, help="continue the run in --out from its checkpoint")
+def feedback_retrain_command(parent: Path, pool_items: tuple[str, ...],
+                             more_pool_items: tuple[str, ...], episodes: int, seed: int,
+                             threads: int | None, out: Path | None, resume: bool) -> None:
+    """Fine-tune a trained model on a weighted pool of specs, as a new run naming its parent."""
+    from rfdan.feedback import retrain
+    from rfdan.pool import parse_pool_args
+    pool = parse_pool_args([*pool_items, *more_pool_items])
+    out = out or Path("runs") / f"{parent.parent.name}-retrained-seed{seed}"
+    summary = retrain(parent, pool, out, episodes, seed, threads, resume)
+    click.echo(f"retrained {summary['episodes']} episodes in {summary['wall_s']:.0f} s on "
+               f"{pool.name} ({', '.join(f'{s.name} {w:.2f}' for s, w in zip(pool.specs, pool.weights))}); "
+               f"eval cumulative IoU {summary['eval_cumulative_iou']}; model: {out / 'model.pt'}")
+
+
+BUDGET_HELP = "quick (a smoke test), default (the documented figures) or long"
+
+
+@feedback_group.command("bootstrap")
+@click.option("--lab", "lab_ref", default="A", show_default=True, help="the lab spec")
+@click.option("--field", "field_refs", multiple=True, required=True,
+              help="field specs, in the order deployed")
+@click.argument("more_fields", nargs=-1)
+@click.option("--from", "start", default=None, help="start from this model.pt [default: "
+              "train one on the lab spec]")
+@click.option("--budget", default="default", show_default=True, help=BUDGET_HELP)
+@click.option("--agent", type=click.Choice(AGENTS), default="convlstm", show_default=True)
+@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("results/bootstrap-loop"), show_default=True)
+def feedback_bootstrap_command(lab_ref: str, field_refs: tuple[str, ...],
+                               more_fields: tuple[str, ...], start: str | None, budget: str,
+                               agent: str, seed: int, out: Path) -> None:
+    """The whole loop for each field in turn: deploy, estimate, pool, retrain, redeploy."""
+    from rfdan.feedback_experiments import run_bootstrap
+    path = run_bootstrap(lab_ref, [*field_refs, *more_fields], out, budget, agent, start, seed,
+                         log=lambda line: click.echo(line, err=True))
+    click.echo(path.read_text())
+
+
+@feedback_group.command("experiment")
+@click.argument("names", nargs=-1, required=True)
+@click.option("--budget", default="default", show_default=True, help=BUDGET_HELP)
+@click.option("--agent", type=click.Choice(AGENTS), default="convlstm", show_default=True)
+@click.option("--threads", type=int, default=None, help="torch threads [default: the config's, 2]")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="workspace [default: results/feedback-BUDGET]")
+def feedback_experiment_command(names: tuple[str, ...], budget: str, agent: str,
+                                threads: int | None, out: Path | None) -> None:
+    """The paper's experiments: estimate (Fig. 5a), retrain (Fig. 5b), bootstrap (Fig. 6), all.
+
+    Resumable: run it again after an interruption and finished steps are kept.
+    """
+    from rfdan.feedback_experiments import run_feedback_experiments
+    paths = run_feedback_experiments(list(names), budget, out or Path(f"results/feedback-{budget}"),
+                                     agent, threads, log=lambda line: click.echo(line, err=True))
+    for path in paths:
+        click.echo(path.read_text())
 
 
 def main(argv: list[str] | None = None) -> None:

@@ -56,6 +56,7 @@ class TrainConfig:
     eval_episodes: int = 100
     threads: int = 2                 # torch threads
     seed: int = 0
+    parent: str = ""                 # model.pt to start from (fine-tuning); "" = from scratch
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -67,6 +67,8 @@ def enumerate_hypotheses(spec: Spec) -> Hypotheses:
         for T in spec.period.values():
             phases = range(T) if spec.phase is None else spec.phase.values()
             for d in spec.duty_cycle.values():
+                if d >= T:
+                    continue  # a covering spec (rfdan/pool.py) may pair a duty with a shorter period
                 for s in spec.start.values():
                     for ph in phases:
                         freqs = range(spec.bands - w + 1) if spec.freq is None else spec.freq.values()

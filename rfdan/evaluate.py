@@ -20,7 +20,8 @@ import numpy as np
 from rfdan import metrics
 from rfdan.controllers import Controller, RandomController, ScanController
 from rfdan.expert import EliminationController, ExpertController, ScanAndDwellController
-from rfdan.sim import EpisodeBatch, generators, sample_episodes
+from rfdan.pool import Source, geometry_of, sample_source
+from rfdan.sim import EpisodeBatch, generators
 from rfdan.spec import RfdanError, Spec
 
 CHUNK = 1024  # episodes rendered and run together; bounds memory on long evaluations
@@ -144,11 +145,11 @@ def score(batch: EpisodeBatch, result: Rollout, block: int) -> dict[str, np.ndar
             "cumulative": metrics.cumulative_iou(truth, pred)}
 
 
-def evaluate(controller: Controller, spec: Spec, episodes: int = 100, seed: int = 0,
+def evaluate(controller: Controller, source: Source, episodes: int = 100, seed: int = 0,
              block: int = 5, late_from: int | None = None, label: str | None = None,
              progress: Callable[[int], None] | None = None,
              backend: str = "numba") -> EvalResult:
-    """Evaluate ``controller`` on ``episodes`` fresh episodes of ``spec``.
+    """Evaluate ``controller`` on ``episodes`` fresh episodes of a spec or a pool.
 
     ``late_from`` (default 40% of the episode) is the first step of the "late" block-IoU
     average that the figures in the docs quote. ``progress`` is called with the number
@@ -159,6 +160,7 @@ def evaluate(controller: Controller, spec: Spec, episodes: int = 100, seed: int 
         raise RfdanError(f"--episodes: must be at least 1, got {episodes}")
     if block < 1:
         raise RfdanError(f"--block: must be at least 1, got {block}")
+    spec = geometry_of(source)
     late_from = int(0.4 * spec.steps) if late_from is None else late_from
     if not 0 <= late_from < spec.steps:
         raise RfdanError(f"--late-from: must lie in 0..{spec.steps - 1}, got {late_from}")
@@ -166,7 +168,7 @@ def evaluate(controller: Controller, spec: Spec, episodes: int = 100, seed: int 
     sums = {k: np.zeros(spec.steps) for k in ("instant", "block", "cumulative")}
     finals = []
     for lo in range(0, episodes, CHUNK):
-        batch = sample_episodes(spec, min(CHUNK, episodes - lo), env_rng, backend=backend)
+        batch = sample_source(source, min(CHUNK, episodes - lo), env_rng, backend=backend)
         curves = score(batch, rollout(controller, batch, ctrl_rng), block)
         for key in sums:
             sums[key] += curves[key].sum(axis=0)

@@ -73,6 +73,7 @@ class EpisodeBatch:
     state: np.ndarray       # (n, steps, bands) uint8: the full state y
     detections: np.ndarray  # (n, steps, bands) uint8: the detector's report where it looks
     params: PairParams
+    origin: np.ndarray | None = None  # (n,) which spec of a pool each episode came from
 
     @property
     def n(self) -> int:

@@ -35,15 +35,15 @@ import torch.nn.functional as F_
 import yaml
 
 from rfdan import metrics, rewards
-from rfdan.agent import FORMAT, DANController, EpsilonGreedy, read_checkpoint, save_model
+from rfdan.agent import FORMAT, DANController, EpsilonGreedy, load_network, read_checkpoint, save_model
 from rfdan.atomic import atomic_write_bytes, atomic_write_text
 from rfdan.config import TrainConfig
 from rfdan.dan import NetConfig, build_network, unroll
 from rfdan.encoding import episode_inputs
 from rfdan.evaluate import evaluate, rollout
 from rfdan.counterfactual import counterfactual_losses
-from rfdan.sim import sample_episodes
-from rfdan.spec import RfdanError, Spec, spec_from_dict
+from rfdan.pool import Source, geometry_of, sample_source, source_from_dict
+from rfdan.spec import RfdanError, Spec
 
 TRAIN_TAG, VALIDATION_TAG = 0x74726169, 0x76616C69  # keep training and eval streams apart
 METRIC_FIELDS = ["iteration", "episodes", "epsilon", "loss_m", "loss_q", "loss_p",
@@ -132,10 +132,18 @@ def _read_csv(path: Path, upto: int) -> list[dict[str, Any]]:
 class Trainer:
     """One training run in its run directory; see the module docstring."""
 
-    def __init__(self, spec: Spec, config: TrainConfig, out: Path):
-        self.spec, self.config, self.out = spec, config, Path(out)
+    def __init__(self, source: Source, config: TrainConfig, out: Path):
+        self.source, self.config, self.out = source, config, Path(out)
+        self.spec = spec = geometry_of(source)  # the shape: bands, steps, receiver_bands
         torch.manual_seed(config.seed)
         self.net = build_network(net_config_for(config, spec))
+        if config.parent:  # fine-tuning: start from the parent run's weights
+            parent, _ = load_network(config.parent)
+            if parent.config != self.net.config:
+                raise RfdanError(f"{config.parent}: the parent model's network "
+                                 f"({parent.config.to_dict()}) differs from this run's "
+                                 f"({self.net.config.to_dict()})")
+            self.net.load_state_dict(parent.state_dict())
         self.target = build_network(self.net.config)
         self.target.load_state_dict(self.net.state_dict())
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)
@@ -180,7 +188,7 @@ class Trainer:
         """Collect one batch of episodes and learn from the replay."""
         c = self.config
         epsilon = self.epsilon()
-        batch = sample_episodes(self.spec, c.batch_episodes, self.env_rng)
+        batch = sample_source(self.source, c.batch_episodes, self.env_rng)
         self.net.eval()
         result = rollout(EpsilonGreedy(DANController(self.net), epsilon), batch, self.act_rng)
         self.replay.add(batch.state, batch.detections, result.actions)
@@ -197,7 +205,7 @@ class Trainer:
         return row
 
     def evaluate(self) -> tuple[float, float]:
-        r = evaluate(DANController(self.net), self.spec, episodes=self.config.eval_episodes,
+        r = evaluate(DANController(self.net), self.source, episodes=self.config.eval_episodes,
                      seed=VALIDATION_TAG + self.config.seed)
         return round(r.cumulative_iou, 6), round(r.block_iou_late, 6)
 
@@ -232,18 +240,18 @@ class Trainer:
     def write_run_files(self) -> None:
         resolved = {"train": self.config.to_dict(), "net": self.net.config.to_dict()}
         atomic_write_text(self.out / "config.yaml", yaml.safe_dump(resolved, sort_keys=False))
-        atomic_write_text(self.out / "spec.yaml", self.spec.to_yaml())
+        atomic_write_text(self.out / "spec.yaml", self.source.to_yaml())
 
     def save(self, best: bool = False) -> None:
         """Write the logs, model.pt (latest), best.pt (best evaluation so far), checkpoint.pt."""
         _write_csv(self.out / "metrics.csv", METRIC_FIELDS, self.metrics)
         _write_csv(self.out / "timing.csv", TIMING_FIELDS, self.timing)
-        save_model(self.out / "model.pt", self.net, self.config.to_dict(), self.spec)
+        save_model(self.out / "model.pt", self.net, self.config.to_dict(), self.source)
         if best:
             self.best = float(self.metrics[-1]["eval_cumulative_iou"])
-            save_model(self.out / "best.pt", self.net, self.config.to_dict(), self.spec)
+            save_model(self.out / "best.pt", self.net, self.config.to_dict(), self.source)
         state = {"format": FORMAT, "train_config": self.config.to_dict(),
-                 "spec": self.spec.to_dict(), "net_config": self.net.config.to_dict(),
+                 "spec": self.source.to_dict(), "net_config": self.net.config.to_dict(),
                  "state_dict": self.net.state_dict(), "target": self.target.state_dict(),
                  "optimizer": self.optimizer.state_dict(), "replay": self.replay.to_dict(),
                  "rngs": [json.dumps(g.bit_generator.state) for g in
@@ -259,7 +267,9 @@ class Trainer:
         """The trainer of run directory ``out`` as its last checkpoint left it."""
         data = read_checkpoint(out / "checkpoint.pt")
         config = TrainConfig(**data["train_config"])
-        trainer = cls(spec_from_dict(data["spec"], str(out / "spec.yaml")), config, out)
+        config = config.replace(parent="")  # the checkpoint's weights replace the parent's
+        trainer = cls(source_from_dict(data["spec"], str(out / "spec.yaml")), config, out)
+        trainer.config = TrainConfig(**data["train_config"])
         trainer.net.load_state_dict(data["state_dict"])
         trainer.target.load_state_dict(data["target"])
         trainer.optimizer.load_state_dict(data["optimizer"])
@@ -273,10 +283,12 @@ class Trainer:
         return trainer
 
 
-def train(spec: Spec, config: TrainConfig, out: str | Path, resume: bool = False,
+def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = False,
           progress: Callable[[int, dict[str, Any]], None] | None = None) -> dict[str, Any]:
     """Train a DAN agent into run directory ``out``.
 
+    ``spec`` may be a spec or a pool (``rfdan/pool.py``); with ``config.parent`` set, the
+    run starts from that model's weights (fine-tuning) and its config.yaml names it.
     With ``resume``, continue the run there from its checkpoint, with the config and spec
     it saved (``spec`` and ``config`` are then not used).
     """

@@ -1,0 +1,317 @@
+"""The paper's experience-feedback experiments (section 4.3, Figures 5a, 5b and 6).
+
+Each is one function over a :class:`~rfdan.experiment.Workspace`, so it is cached and
+resumable, and all three share one workspace: the lab model of a seed is trained once.
+
+- ``estimate`` (Figure 5a, "Estimating Spec from Feedback"): the expert, assuming only the
+  search space, is deployed in field F3; a DAN is trained from scratch on the estimated
+  spec alone. Rows: Lab on Lab, Lab on Field, Field on Field, Field Est on Field, and the
+  expert that assumes the true field spec.
+- ``retrain`` (Figure 5b, "Estimating Spec for Retraining"): lab A (2 pairs, width 2),
+  field F1 (1 pair, width 3). The lab DAN is deployed in the field; it is fine-tuned on
+  the estimate alone and on the pool estimate 0.7 + lab 0.3. Tested on an even mix of A
+  and F1 (and on each).
+- ``bootstrap`` (Figure 6): lab A, then fields F1, F2, F3 in turn; at each, the current
+  DAN is deployed, the field spec estimated, and the DAN fine-tuned on lab 0.3 plus 0.7
+  shared by the estimates so far ("estimated"), by the current estimate only
+  ("current"), or by the true field specs so far ("truth"). Tested on all four specs.
+
+Choices where the paper is silent are in ``docs/feedback.md``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from rfdan.atomic import atomic_write_json, atomic_write_text
+from rfdan.config import TrainConfig, load_config
+from rfdan.experiment import (Workspace, fmt, markdown_table, mean_curve, plot_curves,
+                              read_curve, summarise)
+from rfdan.feedback import SearchSpace
+from rfdan.pool import Source, cover_spec, load_source, make_pool
+from rfdan.spec import RfdanError, Spec, load_spec
+
+DEPLOY_TAG = 0x6465706C  # deployment episodes: a stream apart from training and testing
+LAB_WEIGHT = 0.3
+
+
+@dataclass(frozen=True)
+class FeedbackBudget:
+    train_episodes: int     # a DAN trained from scratch
+    retrain_episodes: int   # a fine-tuning run
+    deploy_episodes: int    # field episodes per deployment
+    test_episodes: int      # per evaluation
+    seeds: tuple[int, ...]
+    config: tuple[tuple[str, Any], ...] = ()  # overrides of the agent's preset
+
+
+BUDGETS = {
+    # A smoke test (CI): tiny networks, a few episodes, one seed.
+    "quick": FeedbackBudget(64, 32, 8, 16, (0,), (("batch_episodes", 16), ("learn_batch", 8),
+                            ("replay_episodes", 64), ("channels", 8), ("layers", 1),
+                            ("eval_every", 2), ("eval_episodes", 8), ("threads", 1))),
+    # All three experiments in about 70 minutes on 2 cores (docs/results.md).
+    "default": FeedbackBudget(12_000, 4_000, 50, 100, (0, 1, 2)),
+    "long": FeedbackBudget(40_000, 10_000, 50, 100, (0, 1, 2)),
+}
+EXPERIMENTS = ("estimate", "retrain", "bootstrap")
+
+
+class Context:
+    """What the three experiments share: workspace, budget, agent, controller makers."""
+
+    def __init__(self, ws: Workspace, budget: FeedbackBudget, agent: str):
+        self.ws, self.budget, self.agent = ws, budget, agent
+        self.space = SearchSpace().as_spec(20, 100, 1)
+
+    def config(self, seed: int) -> TrainConfig:
+        return load_config(None, self.agent).replace(
+            agent=self.agent, episodes=self.budget.train_episodes, seed=seed,
+            **dict(self.budget.config))
+
+    def lab_model(self, seed: int) -> Path:
+        return self.ws.train(f"lab-A-seed{seed}", load_spec("A"), self.config(seed))
+
+    def dan(self, path: Path) -> Callable:
+        def make():
+            from rfdan.agent import load_agent
+            return load_agent(path)
+        return make
+
+    @staticmethod
+    def expert(assume: Spec) -> Callable:
+        def make():
+            from rfdan.expert import ExpertController
+            return ExpertController(assume)
+        return make
+
+    def test(self, name: str, make: Callable, source: Source, seed: int, label: str) -> dict:
+        return self.ws.evaluate(name, make, source, self.budget.test_episodes, seed, label)
+
+    def deploy(self, name: str, make: Callable, field: Spec, seed: int) -> Spec:
+        path = self.ws.estimate(name, make, field, self.budget.deploy_episodes, DEPLOY_TAG + seed)
+        return load_source(path)
+
+
+def _rows_table(rows: dict[str, dict[str, list[dict]]], columns: list[str]) -> tuple[str, dict]:
+    """Markdown and JSON of ``rows[label][column] = [eval result per seed]``."""
+    data, lines = {}, []
+    for label, per_column in rows.items():
+        data[label] = {}
+        cells = [label]
+        for column in columns:
+            results = per_column[column]
+            cum = summarise([r["cumulative_iou"] for r in results])
+            late = summarise([r["block_iou_late"] for r in results])
+            data[label][column] = {"cumulative_iou": cum, "block_iou_late": late,
+                                   "block_iou_curve": mean_curve(results)}
+            cells.append(f"{fmt(cum)} / {late['mean']:.3f}")
+        lines.append(cells)
+    header = ["controller"] + [f"{c}: cumulative IoU / late block IoU" for c in columns]
+    return markdown_table(header, lines), data
+
+
+def _write(ctx: Context, name: str, title: str, table: str, data: dict, runs: list[str],
+           curves: dict[str, list[float]], note: str) -> Path:
+    folder = ctx.ws.root / name
+    seeds = ", ".join(map(str, ctx.budget.seeds))
+    text = (f"# {title}\n\n{note}\n\nMean ± standard deviation over seeds {seeds}; "
+            f"{ctx.budget.test_episodes} test episodes per seed; late block IoU = mean block "
+            f"IoU (block 5) over steps 40..99.\n\n{table}")
+    atomic_write_text(folder / "table.md", text)
+    curves_of_runs = {r: read_curve(ctx.ws.root / "runs" / r) for r in runs}
+    atomic_write_json(folder / "results.json", {"title": title, "budget": ctx.budget.__dict__,
+                                                "agent": ctx.agent, "rows": data,
+                                                "learning_curves": curves_of_runs})
+    plot_curves(folder / "curves.png", title, curves, "block IoU (block 5)")
+    return folder / "table.md"
+
+
+def estimate_experiment(ctx: Context) -> Path:
+    """Figure 5a: train on the spec estimated from the expert's field deployment."""
+    lab, field = load_spec("A"), load_spec("F3")
+    labels = ["1 Lab on Lab", "2 Lab on Field", "3 Field on Field", "4 Field Est on Field",
+              "5 Expert on Field"]
+    rows: dict[str, dict[str, list]] = {k: {"test": []} for k in labels}
+    runs = []
+    for seed in ctx.budget.seeds:
+        lab_model = ctx.lab_model(seed)
+        field_model = ctx.ws.train(f"field-F3-seed{seed}", field, ctx.config(seed))
+        estimated = ctx.deploy(f"F3-by-expert-seed{seed}", ctx.expert(ctx.space), field, seed)
+        est_model = ctx.ws.train(f"est-F3-by-expert-seed{seed}", estimated, ctx.config(seed))
+        runs += [f"lab-A-seed{seed}", f"field-F3-seed{seed}", f"est-F3-by-expert-seed{seed}"]
+        cases = [(labels[0], "lab-A", ctx.dan(lab_model), lab),
+                 (labels[1], "lab-A", ctx.dan(lab_model), field),
+                 (labels[2], "field-F3", ctx.dan(field_model), field),
+                 (labels[3], "est-F3-by-expert", ctx.dan(est_model), field),
+                 (labels[4], "expert-F3", ctx.expert(field), field)]
+        for label, model, make, spec in cases:
+            rows[label]["test"].append(ctx.test(f"{model}-seed{seed}-on-{spec.name}", make,
+                                                spec, seed, label))
+    table, data = _rows_table(rows, ["test"])
+    curves = {k: v["test"]["block_iou_curve"] for k, v in data.items()}
+    return _write(ctx, "estimate", "Estimating spec from feedback (Figure 5a)", table, data,
+                  runs, curves, "Lab spec A, field spec F3 (hidden). The expert assumes only the "
+                  "search space while deployed; row 5 assumes the true field spec.")
+
+
+def retrain_experiment(ctx: Context) -> Path:
+    """Figure 5b: fine-tune the lab DAN on estimate 0.7 + lab 0.3; test on a mix."""
+    lab, field = load_spec("A"), load_spec("F1")
+    mix = make_pool([lab, field], [0.5, 0.5], "mix-A-F1")
+    labels = ["1 Lab", "2 Field", "3 Re Field Est", "4 Re Lab Field Est", "5 Expert"]
+    columns = ["mix", "A", "F1"]
+    rows: dict[str, dict[str, list]] = {k: {c: [] for c in columns} for k in labels}
+    runs = []
+    for seed in ctx.budget.seeds:
+        lab_model = ctx.lab_model(seed)
+        field_model = ctx.ws.train(f"field-F1-seed{seed}", field, ctx.config(seed))
+        estimated = ctx.deploy(f"F1-by-lab-seed{seed}", ctx.dan(lab_model), field, seed)
+        n = ctx.budget.retrain_episodes
+        re_est = ctx.ws.retrain(f"re-est-F1-seed{seed}", lab_model, estimated, n, seed)
+        pool = make_pool([estimated, lab], [1 - LAB_WEIGHT, LAB_WEIGHT], "est-F1+A")
+        re_mix = ctx.ws.retrain(f"re-lab-est-F1-seed{seed}", lab_model, pool, n, seed)
+        runs += [f"field-F1-seed{seed}", f"re-est-F1-seed{seed}", f"re-lab-est-F1-seed{seed}"]
+        makers = {labels[0]: ("lab-A", ctx.dan(lab_model)),
+                  labels[1]: ("field-F1", ctx.dan(field_model)),
+                  labels[2]: ("re-est-F1", ctx.dan(re_est)),
+                  labels[3]: ("re-lab-est-F1", ctx.dan(re_mix)),
+                  labels[4]: ("expert-cover-A-F1", ctx.expert(cover_spec([lab, field], "A+F1")))}
+        for label, (model, make) in makers.items():
+            for column, source in zip(columns, (mix, lab, field)):
+                rows[label][column].append(ctx.test(f"{model}-seed{seed}-on-{column}", make,
+                                                    source, seed, label))
+    table, data = _rows_table(rows, columns)
+    curves = {k: v["mix"]["block_iou_curve"] for k, v in data.items()}
+    return _write(ctx, "retrain", "Estimating spec for retraining (Figure 5b)", table, data,
+                  runs, curves, "Lab spec A (2 pairs, width 2), field spec F1 (1 pair, width 3); "
+                  "the lab DAN is deployed in the field. Test: an even mix of A and F1. The "
+                  "expert assumes the smallest spec covering both.")
+
+
+def bootstrap_chain(ctx: Context, chain: str, seed: int, fields: list[Spec],
+                    lab: Spec, start: Path) -> tuple[Path, list[str]]:
+    """One bootstrap loop from model ``start``; returns the final model and its runs."""
+    model, estimates, runs = start, [], []
+    for i, field in enumerate(fields, start=1):
+        # The first iteration of "estimated" and "current" is the same run: share it.
+        tag = "estimated" if chain == "current" and i == 1 else chain
+        if chain != "truth":
+            estimates.append(ctx.deploy(f"boot-{tag}-{i}-{field.name}-seed{seed}",
+                                        ctx.dan(model), field, seed))
+        members = {"estimated": estimates, "current": estimates[-1:],
+                   "truth": fields[:i]}[chain]
+        share = (1 - LAB_WEIGHT) / len(members)
+        pool = make_pool([lab, *members], [LAB_WEIGHT] + [share] * len(members),
+                         f"boot-{chain}-{i}")
+        name = f"boot-{tag}-{i}-seed{seed}"
+        model = ctx.ws.retrain(name, model, pool, ctx.budget.retrain_episodes, seed)
+        runs.append(name)
+    return model, runs
+
+
+def bootstrap_experiment(ctx: Context) -> Path:
+    """Figure 6: three bootstrap iterations (F1, F2, F3); test on A, F1, F2, F3."""
+    lab = load_spec("A")
+    fields = [load_spec(n) for n in ("F1", "F2", "F3")]
+    tests = [lab, *fields]
+    labels = {"estimated": "1 Retrain Estimated", "current": "2 Retrain Current Estimate",
+              "truth": "3 Retrain Ground Truth"}
+    rows: dict[str, dict[str, list]] = {}
+    runs = []
+    for seed in ctx.budget.seeds:
+        lab_model = ctx.lab_model(seed)
+        makers = {"0 Lab only": ("lab-A", ctx.dan(lab_model))}
+        for chain, label in labels.items():
+            final, chain_runs = bootstrap_chain(ctx, chain, seed, fields, lab, lab_model)
+            makers[label] = (f"boot-{chain}-final", ctx.dan(final))
+            runs += chain_runs
+        makers["4 Expert"] = ("expert-cover-A-F", ctx.expert(cover_spec(tests, "A+F1+F2+F3")))
+        for label, (model, make) in makers.items():
+            for spec in tests:
+                rows.setdefault(label, {s.name: [] for s in tests})[spec.name].append(
+                    ctx.test(f"{model}-seed{seed}-on-{spec.name}", make, spec, seed, label))
+    table, data = _rows_table(rows, [s.name for s in tests])
+    mean_rows = []
+    for label, per in data.items():
+        means = [per[s.name]["cumulative_iou"]["mean"] for s in tests]
+        per["mean of the four"] = sum(means) / len(means)
+        mean_rows.append([label, f"{per['mean of the four']:.3f}"])
+    table += "\nMean cumulative IoU over the four specs:\n\n" + markdown_table(
+        ["controller", "mean over A, F1, F2, F3"], mean_rows)
+    curves = {k: [sum(v[s.name]["block_iou_curve"][t] for s in tests) / len(tests)
+                  for t in range(len(v["A"]["block_iou_curve"]))] for k, v in data.items()}
+    return _write(ctx, "bootstrap", "Bootstrapping (Figure 6)", table, data, runs, curves,
+                  "Lab spec A, then fields F1, F2, F3; each iteration retrains the previous "
+                  "model on lab 0.3 + 0.7 shared by its field specs. Curves: block IoU "
+                  "averaged over the four test specs.")
+
+
+def claim_workspace(root: Path, settings: dict[str, Any]) -> None:
+    """Refuse to mix budgets or agents in one workspace: cached steps would be reused."""
+    import json
+    path = root / "settings.json"
+    if path.is_file():
+        saved = json.loads(path.read_text())
+        if saved != settings:
+            raise RfdanError(f"--out: {root} holds an experiment run with {saved}; this one "
+                             f"asks for {settings} (choose another --out)")
+    else:
+        atomic_write_json(path, settings)
+
+
+def run_bootstrap(lab_ref: str, field_refs: list[str], out: str | Path, budget: str = "default",
+                  agent: str = "convlstm", start: str | None = None, seed: int = 0,
+                  log: Callable[[str], None] = print) -> Path:
+    """The bootstrap loop for any lab and fields (``rfdan feedback bootstrap``): train on
+    the lab (or start from ``start``), then per field deploy, estimate, pool, retrain."""
+    if budget not in BUDGETS:
+        raise RfdanError(f"--budget: unknown budget {budget!r} (choose from {', '.join(BUDGETS)})")
+    lab, fields = load_spec(lab_ref), [load_spec(f) for f in field_refs]
+    b = BUDGETS[budget]
+    tests = [lab, *fields]
+    ws = Workspace(out, 1 + 2 * len(fields) + len(tests), log)
+    claim_workspace(ws.root, {"budget": budget, "agent": agent, "lab": lab.name,
+                              "fields": [f.name for f in fields], "from": start})
+    ctx = Context(ws, FeedbackBudget(b.train_episodes, b.retrain_episodes, b.deploy_episodes,
+                                     b.test_episodes, (seed,), b.config), agent)
+    first = Path(start) if start else ws.train(f"lab-{lab.name}-seed{seed}", lab, ctx.config(seed))
+    final, runs = bootstrap_chain(ctx, "estimated", seed, fields, lab, first)
+    rows = {label: {s.name: [ctx.test(f"{tag}-on-{s.name}", ctx.dan(model), s, seed, label)]
+                    for s in tests}
+            for label, tag, model in (("start", "start", first), ("bootstrapped", "final", final))}
+    table, data = _rows_table(rows, [s.name for s in tests])
+    curves = {k: v[lab.name]["block_iou_curve"] for k, v in data.items()}
+    return _write(ctx, "bootstrap-loop", f"Bootstrap from {lab.name} through "
+                  + ", ".join(f.name for f in fields), table, data, runs, curves,
+                  "The start model and the model after the last retraining, on every spec.")
+
+
+STEPS_PER_SEED = {"estimate": 9, "retrain": 20, "bootstrap": 36}
+
+
+def run_feedback_experiments(names: list[str], budget: str = "default", out: str | Path =
+                             "results/feedback", agent: str = "convlstm",
+                             threads: int | None = None, log: Callable[[str], None] = print
+                             ) -> list[Path]:
+    """Run the named experiments (or ``all``) in one shared, resumable workspace."""
+    if budget not in BUDGETS:
+        raise RfdanError(f"--budget: unknown budget {budget!r} (choose from {', '.join(BUDGETS)})")
+    names = list(EXPERIMENTS) if names == ["all"] else names
+    for name in names:
+        if name not in EXPERIMENTS:
+            raise RfdanError(f"experiment: unknown experiment {name!r} "
+                             f"(choose from {', '.join(EXPERIMENTS)}, all)")
+    b = BUDGETS[budget]
+    total = sum(STEPS_PER_SEED[n] for n in names) * len(b.seeds)
+    ctx = Context(Workspace(out, total, log, threads), b, agent)
+    claim_workspace(ctx.ws.root, {"budget": budget, "agent": agent})
+    functions = {"estimate": estimate_experiment, "retrain": retrain_experiment,
+                 "bootstrap": bootstrap_experiment}
+    written = []
+    for name in names:
+        path = functions[name](ctx)
+        log(f"wrote {path}")
+        written.append(path)
+    return written

@@ -1,0 +1,188 @@
+"""Spec pools, deployment records, field spec estimation, retraining and the experiments."""
+from __future__ import annotations
+
+import inspect
+
+import numpy as np
+import pytest
+import yaml
+
+from rfdan.evaluate import make_controller
+from rfdan.feedback import (DeploymentRecords, SearchSpace, compare_specs, deploy,
+                            estimate_spec, ml_range, range_overlap)
+from rfdan.feedback_experiments import run_feedback_experiments
+from rfdan.pool import (SpecPool, load_source, make_pool, parse_pool_args, sample_source,
+                        source_from_dict)
+from rfdan.sim import sample_episodes
+from rfdan.spec import IntRange, SpecError, load_spec, spec_from_dict
+
+SPACE = SearchSpace().as_spec(20, 100, 1)
+
+
+def test_single_spec_draws_as_before():
+    spec = load_spec("A")
+    a = sample_source(spec, 20, np.random.default_rng(3))
+    b = sample_episodes(spec, 20, np.random.default_rng(3))
+    assert np.array_equal(a.state, b.state) and a.origin is None
+
+
+def test_pool_draws_with_its_weights_and_is_deterministic():
+    pool = parse_pool_args(["A:0.7", "F1:0.3"])
+    assert pool.weights == pytest.approx((0.7, 0.3))
+    batch = pool.sample(4000, np.random.default_rng(0))
+    assert abs((batch.origin == 0).mean() - 0.7) < 0.03
+    again = pool.sample(4000, np.random.default_rng(0))
+    assert batch.state.tobytes() == again.state.tobytes()
+    # Episodes from F1 hold one width-3 pair; those from A two width-2 pairs.
+    assert set(batch.params.count[batch.origin == 1]) == {1}
+    assert set(batch.params.width[batch.origin == 1, 0]) == {3}
+    assert set(batch.params.count[batch.origin == 0]) == {2}
+    assert (batch.state[batch.origin == 1].sum(axis=2) == 1).all()
+
+
+def test_pool_file_relative_paths_inline_specs_and_round_trip(tmp_path):
+    (tmp_path / "est.yaml").write_text(load_spec("F1").to_yaml())
+    (tmp_path / "pool.yaml").write_text(yaml.safe_dump({"name": "mix", "pool": [
+        {"spec": "est.yaml", "weight": 2}, {"spec": "A", "weight": 1},
+        {"spec": load_spec("F2").to_dict(), "weight": 1}]}))
+    pool = load_source(tmp_path / "pool.yaml")
+    assert isinstance(pool, SpecPool) and pool.name == "mix"
+    assert [s.name for s in pool.specs] == ["F1", "A", "F2"]
+    assert pool.weights == pytest.approx((0.5, 0.25, 0.25))
+    assert source_from_dict(pool.to_dict()) == pool
+    assert pool.geometry.number == IntRange(1, 2) and pool.geometry.width == IntRange(2, 3)
+
+
+@pytest.mark.parametrize("data, message", [
+    ({"pool": []}, "pool: must be a list"),
+    ({"pool": [{"spec": "A"}]}, "exactly the keys spec and weight"),
+    ({"pool": [{"spec": "A", "weight": -1}]}, "weight: must be a positive number"),
+    ({"pool": [{"spec": "A", "weight": 1}], "extra": 1}, "extra: unknown key"),
+    ({"pool": [{"spec": "A", "weight": 1}, {"spec": {**load_spec("A").to_dict(), "bands": 30},
+                                             "weight": 1}]}, "pool: bands: every spec"),
+])
+def test_bad_pools_are_refused_with_one_line(data, message):
+    with pytest.raises(SpecError, match=message) as info:
+        source_from_dict(data, source="p.yaml")
+    assert "\n" not in str(info.value) and str(info.value).startswith("p.yaml")
+
+
+def test_pool_arguments_are_checked():
+    with pytest.raises(SpecError, match="expected SPEC:WEIGHT"):
+        parse_pool_args(["A"])
+    with pytest.raises(SpecError, match="is not a number"):
+        parse_pool_args(["A:lots"])
+
+
+def test_ml_range():
+    exact = [np.array([v]) for v in (4, 6, 5)]
+    assert ml_range(exact, 0, 10) == (4, 6)
+    # Censored: every set holds 0, so the single value 0 explains them all best.
+    assert ml_range([np.arange(0, 4), np.arange(0, 8)], 0, 10) == (0, 0)
+    # Two disjoint sets: [2, 8] holds both whole, (2/7)^2 > [3, 7]'s (1/5)^2.
+    assert ml_range([np.array([2, 3]), np.array([7, 8])], 0, 10) == (2, 8)
+    assert range_overlap(IntRange(5, 10), IntRange(6, 8)) == pytest.approx(0.5)
+
+
+@pytest.mark.parametrize("field", ["F1", "F3"])
+def test_expert_deployment_estimates_the_field_spec(field):
+    truth = load_spec(field)
+    records = deploy(make_controller("expert", SPACE), truth, 30, seed=1)
+    estimate = estimate_spec(records)
+    accuracy = compare_specs(estimate.spec, truth)
+    for key in ("number", "width", "period", "duty_cycle"):
+        assert accuracy[key]["overlap"] == 1.0, (key, accuracy[key])
+    assert estimate.spec.start.lo >= truth.start.lo and estimate.spec.start.hi <= truth.start.hi
+
+
+def test_records_alone_give_the_estimate(tmp_path):
+    """Nothing of the field spec reaches the estimator: its inputs are the records."""
+    assert list(inspect.signature(estimate_spec).parameters) == ["records", "space", "name"]
+    records = deploy(make_controller("scan"), load_spec("F2"), 12, seed=4)
+    assert set(vars(records)) == {"actions", "observed", "predictions", "bands", "controller"}
+    records.save(tmp_path / "r.npz")
+    loaded = DeploymentRecords.load(tmp_path / "r.npz")
+    assert estimate_spec(loaded).spec == estimate_spec(records).spec
+    # A field of another spec that happens to produce the same records: same estimate.
+    other = DeploymentRecords(loaded.actions, loaded.observed, np.zeros_like(loaded.predictions),
+                              loaded.bands, "someone else")
+    assert estimate_spec(other).spec.to_dict() | {"description": ""} == \
+        estimate_spec(records).spec.to_dict() | {"description": ""}
+
+
+def test_records_keep_only_the_window():
+    spec = load_spec("A")
+    records = deploy(make_controller("random"), spec, 5, seed=0)
+    batch = sample_episodes(spec, 5, np.random.default_rng(
+        np.random.SeedSequence(0).spawn(2)[0]))
+    t = 17
+    seen = records.observed_bands(t)
+    rows = np.arange(5)
+    assert np.array_equal(seen[rows, records.actions[:, t]], batch.state[rows, t, records.actions[:, t]])
+    assert seen.sum() == seen[rows, records.actions[:, t]].sum()
+
+
+def test_estimate_without_any_detection_is_a_clear_error():
+    empty = spec_from_dict({"number": 0, "width": 2, "period": 4, "duty_cycle": 2,
+                            "freq": "rand", "start": 0})
+    records = deploy(make_controller("scan"), empty, 3, seed=0)
+    with pytest.raises(Exception, match="found no signal pair"):
+        estimate_spec(records)
+
+
+def test_feedback_cli_estimate_retrain_and_errors(run_cli, tmp_path):
+    r = run_cli("feedback", "estimate", "--field", "F1", "--episodes", "10", "--out",
+                tmp_path / "est.yaml")
+    assert r.code == 0 and "overlap 1.00" in r.out
+    assert load_spec(tmp_path / "est.yaml").width == IntRange(3, 3)
+    r = run_cli("feedback", "retrain", "--from", tmp_path / "missing.pt", "--pool", "A:1")
+    assert r.code == 2 and "no such model" in r.err and "Traceback" not in r.err
+    r = run_cli("feedback", "retrain", "--from", tmp_path / "m.pt", "--pool", "A:x")
+    assert r.code == 2 and "is not a number" in r.err
+    r = run_cli("feedback", "experiment", "figure9", "--budget", "quick", "--out", tmp_path / "w")
+    assert r.code == 2 and "unknown experiment 'figure9'" in r.err
+
+
+def test_train_on_a_pool_and_retrain_from_a_parent(run_cli, tmp_path):
+    import torch
+    from tests.test_train import QUICK, TINY
+    from rfdan.agent import read_checkpoint
+    from rfdan.config import TrainConfig
+    from rfdan.feedback import retrain
+    from rfdan.train import train
+    one = spec_from_dict(TINY)
+    two = spec_from_dict({**TINY, "width": 3, "name": "wide"})
+    pool = make_pool([one, two], [0.5, 0.5], "tiny-pool")
+    config = TrainConfig().replace(**{**QUICK, "episodes": 32})
+    train(pool, config, tmp_path / "lab")
+    assert load_source(tmp_path / "lab" / "spec.yaml") == pool
+    retrain(tmp_path / "lab" / "model.pt", one, tmp_path / "re", episodes=16, seed=1)
+    saved = yaml.safe_load((tmp_path / "re" / "config.yaml").read_text())
+    assert saved["train"]["parent"] == str(tmp_path / "lab" / "model.pt")
+    assert saved["train"]["episodes"] == 16 and saved["train"]["epsilon_start"] == 0.3
+    # With no steps of its own yet, a child starts from exactly the parent's weights.
+    from rfdan.train import Trainer
+    child = Trainer(one, TrainConfig(**saved["train"]), tmp_path / "unused")
+    parent = read_checkpoint(tmp_path / "lab" / "model.pt", "model")["state_dict"]
+    for k, v in child.net.state_dict().items():
+        assert torch.equal(v, parent[k])
+    # The CLI: a pool of SPEC:WEIGHT entries.
+    (tmp_path / "tiny.yaml").write_text(one.to_yaml())
+    (tmp_path / "wide.yaml").write_text(two.to_yaml())
+    r = run_cli("feedback", "retrain", "--from", tmp_path / "lab" / "model.pt", "--pool",
+                f"{tmp_path / 'tiny.yaml'}:0.7", f"{tmp_path / 'wide.yaml'}:0.3",
+                "--episodes", "16", "--out", tmp_path / "cli")
+    assert r.code == 0 and "tiny-pool" not in r.out and "0.70" in r.out
+
+
+def test_quick_experiments_run_resume_and_repeat(tmp_path):
+    lines: list[str] = []
+    first = run_feedback_experiments(["estimate"], "quick", tmp_path / "w", log=lines.append)
+    assert any("train lab-A-seed0" in line for line in lines)
+    table = first[0].read_text()
+    assert "5 Expert on Field" in table and (tmp_path / "w" / "estimate" / "results.json").is_file()
+    lines.clear()
+    again = run_feedback_experiments(["estimate"], "quick", tmp_path / "w", log=lines.append)
+    assert again[0].read_text() == table and not any("train" in line for line in lines)
+    with pytest.raises(Exception, match="holds an experiment run"):
+        run_feedback_experiments(["estimate"], "default", tmp_path / "w", log=lines.append)
