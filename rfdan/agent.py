@@ -34,12 +34,16 @@ class DANController(Controller):
     def reset(self, spec: Spec, n: int, rng: np.random.Generator) -> None:
         super().reset(spec, n, rng)
         config = self.net.config
-        if (spec.bands, spec.receiver_bands) != (config.bands, config.receiver_bands):
-            raise RfdanError(f"--spec: {spec.name} has {spec.bands} bands and receiver_bands "
-                             f"{spec.receiver_bands}; the model was built for {config.bands} "
-                             f"and {config.receiver_bands}")
+        if ((spec.bands, spec.receiver_bands, spec.n_classes)
+                != (config.bands, config.receiver_bands, config.classes)):
+            raise RfdanError(f"--spec: {spec.name} has {spec.bands} bands, receiver_bands "
+                             f"{spec.receiver_bands} and {spec.n_classes} classes; the model "
+                             f"was built for {config.bands}, {config.receiver_bands} and "
+                             f"{config.classes}")
         self.net.eval()
-        self.encoder = StepEncoder(n, spec.bands)
+        self.encoder = StepEncoder(n, spec.bands, config.classes)
+        self.scores = None
+        self.class_logits = None
         with torch.no_grad():
             self.state = self.net.initial_state(n)
             out, self.state = self.net.step(self.encoder.blank(), self.state)
@@ -51,9 +55,19 @@ class DANController(Controller):
     def observe(self, t: int, actions: np.ndarray, sampled: np.ndarray,
                 observed: np.ndarray) -> np.ndarray:
         with torch.no_grad():
-            out, self.state = self.net.step(self.encoder.step(sampled, observed), self.state)
+            x = self.encoder.step(sampled, observed, self.scores)
+            out, self.state = self.net.step(x, self.state)
         self.q = out.q.numpy()
+        self.class_logits = out.c
         return torch.sigmoid(out.m).numpy()
+
+    def observe_reports(self, t: int, sampled: np.ndarray, scores: np.ndarray) -> None:
+        self.scores = scores
+
+    def class_probabilities(self) -> np.ndarray | None:
+        if self.class_logits is None:
+            return None
+        return torch.softmax(self.class_logits, -1).numpy()
 
     def action_values(self) -> np.ndarray:
         return self.q
@@ -82,6 +96,12 @@ class EpsilonGreedy(Controller):
 
     def observe(self, t, actions, sampled, observed):
         return self.inner.observe(t, actions, sampled, observed)
+
+    def observe_reports(self, t, sampled, scores):
+        self.inner.observe_reports(t, sampled, scores)
+
+    def class_probabilities(self):
+        return self.inner.class_probabilities()
 
 
 def save_model(path: str | Path, net: torch.nn.Module, train_config: dict[str, Any],

@@ -242,6 +242,23 @@ def feedback_experiment_command(names: tuple[str, ...], budget: str, agent: str,
         click.echo(path.read_text())
 
 
+@cli.command("table")
+@click.argument("number", type=click.Choice(["2"]))
+@click.option("--budget", default="default", show_default=True,
+              help="quick (a smoke test), default (about an hour and a half here) or long")
+@click.option("--jobs", default=1, show_default=True, type=int,
+              help="cells trained side by side (each with one torch thread when > 1)")
+@click.option("--threads", type=int, default=None, help="torch threads per cell")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="results folder [default: results/table2-BUDGET]")
+def table_command(number: str, budget: str, jobs: int, threads: int | None,
+                  out: Path | None) -> None:
+    """Reproduce a table of the paper (2: agents x environments). Resumable."""
+    from rfdan.table2 import run_table2
+    path = run_table2(budget, out, jobs, threads, log=lambda line: click.echo(line, err=True))
+    click.echo(path.read_text())
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console-script entry: runs the CLI, turning user errors into one line and exit code 2."""
     try:

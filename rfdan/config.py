@@ -32,6 +32,7 @@ class TrainConfig:
     reward: str = "in_iou"           # Q's IoU reward: in_iou or db_iou
     q_targets: str = "all"           # all: every action's counterfactual target; taken: DQN
     counterfactual_stride: int = 4   # all-action targets at every n-th step only (saves CPU)
+    counterfactual_actions: int = 0  # 0: every action; N: N random actions per such step
     episodes: int = 40_000           # training episodes of the default budget
     long_episodes: int = 180_000     # ... of --budget long
     batch_episodes: int = 64         # episodes collected per iteration, side by side
@@ -93,6 +94,7 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
         ("kernel_size", config.kernel_size % 2 == 1, "must be odd"),
         ("learn_batch", config.learn_batch <= config.replay_episodes,
          "must not exceed replay_episodes"),
+        ("counterfactual_actions", config.counterfactual_actions >= 0, "must be at least 0"),
     ]
     for key in ("episodes", "long_episodes", "batch_episodes", "learn_batch",
                 "updates_per_iteration", "replay_episodes", "counterfactual_stride",

@@ -43,6 +43,14 @@ class Controller:
         """The values behind the last ``act`` call, ``(n, actions)``, if the controller has any."""
         return None
 
+    def observe_reports(self, t: int, sampled: np.ndarray, scores: np.ndarray) -> None:
+        """Multi-class world only, just before ``observe``: the classifier's score vectors
+        ``(n, bands, C)`` at the sampled bands (0 elsewhere, and where nothing is there)."""
+
+    def class_probabilities(self) -> np.ndarray | None:
+        """Multi-class world: P(class | a signal is there), ``(n, bands, C)``; None = no idea."""
+        return None
+
     def describe(self, e: int) -> str:
         """What the controller believes about episode ``e`` now (for ``rfdan show``)."""
         return ""
@@ -65,10 +73,19 @@ class PersistentController(Controller):
     def reset(self, spec: Spec, n: int, rng: np.random.Generator) -> None:
         super().reset(spec, n, rng)
         self.persistent = PersistentState(n, spec.bands)
+        self.last_scores = np.zeros((n, spec.bands, spec.n_classes), np.float32)
 
     def observe(self, t: int, actions: np.ndarray, sampled: np.ndarray,
                 observed: np.ndarray) -> np.ndarray:
         return self.persistent.update(sampled, observed)
+
+    def observe_reports(self, t: int, sampled: np.ndarray, scores: np.ndarray) -> None:
+        self.last_scores[sampled] = scores[sampled]  # the persistent state of the class too
+
+    def class_probabilities(self) -> np.ndarray | None:
+        total = self.last_scores.sum(axis=2, keepdims=True)
+        uniform = np.float32(1.0 / max(1, self.last_scores.shape[2]))
+        return np.where(total > 0, self.last_scores / np.maximum(total, 1e-12), uniform)
 
 
 class RandomController(PersistentController):

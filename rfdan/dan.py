@@ -25,7 +25,7 @@ import torch
 from torch import nn
 
 from rfdan.convlstm import ConvLSTM
-from rfdan.encoding import CHANNELS
+from rfdan.encoding import CHANNELS, channels
 
 KINDS = ("convlstm", "dense-shared", "dense-separate")
 
@@ -41,6 +41,7 @@ class NetConfig:
     layers: int = 2         # ConvLSTM layers (dense nets: dense layers before the LSTM)
     kernel_size: int = 3
     predictive: bool = False
+    classes: int = 0        # multi-class world: input and M output gain a channel per class
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -50,6 +51,7 @@ class StepOut(NamedTuple):
     m: torch.Tensor           # (B, F) logits of P(band on now)
     q: torch.Tensor           # (B, A) values of the next action
     p: torch.Tensor | None    # (B, F) logits of P(band on next step), Predictive-DAN
+    c: torch.Tensor | None = None  # (B, F, C) class logits, multi-class world
 
 
 def dueling(value: torch.Tensor, advantage: torch.Tensor) -> torch.Tensor:
@@ -86,13 +88,13 @@ class ConvLSTMDAN(nn.Module):
 
     def __init__(self, config: NetConfig):
         super().__init__()
-        c, k = config.channels, config.kernel_size
+        c, k, x = config.channels, config.kernel_size, channels(config.classes)
         self.config = config
-        self.encoder = nn.Conv1d(CHANNELS, c, k, padding=k // 2)
+        self.encoder = nn.Conv1d(x, c, k, padding=k // 2)
         self.trunk = ConvLSTM(c, c, config.layers, k)
-        self.m_head = nn.Conv1d(c + CHANNELS, 1, 1)
-        self.p_head = nn.Conv1d(c + CHANNELS, 1, 1) if config.predictive else None
-        self.q_head = DuelingConvHead(c + CHANNELS, config.receiver_bands)
+        self.m_head = nn.Conv1d(c + x, 1 + config.classes, 1)  # objectness (+ class logits)
+        self.p_head = nn.Conv1d(c + x, 1, 1) if config.predictive else None
+        self.q_head = DuelingConvHead(c + x, config.receiver_bands)
 
     def initial_state(self, batch: int) -> Any:
         return self.trunk.initial_state(batch, self.config.bands)
@@ -101,7 +103,9 @@ class ConvLSTMDAN(nn.Module):
         h, state = self.trunk.step(torch.relu(self.encoder(x)), state)  # (B, H, F)
         h = torch.cat([h, x], dim=1)                                     # (B, H + 4, F)
         p = self.p_head(h).squeeze(1) if self.p_head is not None else None
-        return StepOut(self.m_head(h).squeeze(1), self.q_head(h), p), state
+        m = self.m_head(h)                                               # (B, 1 + C, F)
+        c = m[:, 1:].transpose(1, 2) if self.config.classes else None    # (B, F, C)
+        return StepOut(m[:, 0], self.q_head(h), p, c), state
 
 
 class DenseLSTM(nn.Module):
@@ -183,6 +187,8 @@ def build_network(config: NetConfig) -> nn.Module:
                "dense-separate": SeparateDenseDAN}
     if config.kind not in classes:
         raise ValueError(f"network kind must be one of {', '.join(KINDS)}, got {config.kind!r}")
+    if config.classes and config.kind != "convlstm":
+        raise ValueError("the multi-class world needs the convlstm network")
     return classes[config.kind](config)
 
 
@@ -198,4 +204,6 @@ def unroll(net: nn.Module, inputs: torch.Tensor, state: Any = None) -> tuple[Ste
         out, state = net.step(inputs[:, t], state)
         outs.append(out)
     p = torch.stack([o.p for o in outs], 1) if outs and outs[0].p is not None else None
-    return StepOut(torch.stack([o.m for o in outs], 1), torch.stack([o.q for o in outs], 1), p), state
+    c = torch.stack([o.c for o in outs], 1) if outs and outs[0].c is not None else None
+    return StepOut(torch.stack([o.m for o in outs], 1), torch.stack([o.q for o in outs], 1),
+                   p, c), state

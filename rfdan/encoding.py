@@ -9,6 +9,10 @@ Each step gives every band four channels, ``(B, 4, F)``:
 3. ``age``: steps since the band was last looked at, ``min(age, AGE_CAP) / AGE_CAP``
    (1 if never).
 
+In the multi-class world (``rfdan/multiclass.py``) ``C`` more channels follow, ``4..4+C-1``:
+the last class score vector the classifier reported at the band (0 if none yet), the
+class counterpart of ``last``; the input is then ``(B, 4 + C, F)``.
+
 Channels 0 and 1 are the paper's action and observation. Channels 2 and 3 are functions of
 the history that a recurrent network could learn to keep itself; handing them over lets M
 start from the persistent-state predictor instead of from nothing, which is where most of
@@ -34,9 +38,17 @@ def window_mask(actions: torch.Tensor, bands: int, k: int) -> torch.Tensor:
     return ((band >= actions[..., None]) & (band < actions[..., None] + k)).float()
 
 
-def episode_inputs(detections: torch.Tensor, actions: torch.Tensor, k: int) -> torch.Tensor:
+def channels(classes: int = 0) -> int:
+    """Input channels per band: 4, plus one per class in the multi-class world."""
+    return CHANNELS + classes
+
+
+def episode_inputs(detections: torch.Tensor, actions: torch.Tensor, k: int,
+                   scores: torch.Tensor | None = None) -> torch.Tensor:
     """Inputs of whole episodes: detections (B, T, F) uint8 and actions (B, T)
-    -> (B, T+1, 4, F); position 0 is the blank step, position t+1 is step t."""
+    -> (B, T+1, 4, F); position 0 is the blank step, position t+1 is step t.
+    ``scores`` (B, T, F, C), the score vector of every position's report (multi-class
+    world), adds the C last-score channels: (B, T+1, 4 + C, F)."""
     batch, steps, bands = detections.shape
     sampled = window_mask(actions, bands, k)                                # (B, T, F)
     observed = sampled * detections.float()
@@ -46,7 +58,11 @@ def episode_inputs(detections: torch.Tensor, actions: torch.Tensor, k: int) -> t
     last = torch.where(seen, observed.gather(1, last_step.clamp_min(0)), torch.zeros(()))
     age = torch.where(seen, (t - last_step).clamp_max(AGE_CAP) / AGE_CAP, torch.ones(()))
     x = torch.stack([sampled, observed, last, age.float()], dim=2)          # (B, T, 4, F)
-    blank = torch.zeros(batch, 1, CHANNELS, bands)
+    if scores is not None:
+        index = last_step.clamp_min(0)[..., None].expand(-1, -1, -1, scores.shape[3])
+        last_scores = torch.where(seen[..., None], scores.gather(1, index), torch.zeros(()))
+        x = torch.cat([x, last_scores.permute(0, 1, 3, 2)], dim=2)        # (B, T, 4 + C, F)
+    blank = torch.zeros(batch, 1, x.shape[2], bands)
     blank[:, :, 3] = 1.0
     return torch.cat([blank, x], dim=1)
 
@@ -54,22 +70,29 @@ def episode_inputs(detections: torch.Tensor, actions: torch.Tensor, k: int) -> t
 class StepEncoder:
     """The same encoding, built one step at a time for ``n`` episodes."""
 
-    def __init__(self, n: int, bands: int):
+    def __init__(self, n: int, bands: int, classes: int = 0):
         self.t = 0
         self.last = np.zeros((n, bands), np.float32)
         self.last_step = np.full((n, bands), -1, np.int64)
+        self.last_scores = np.zeros((n, bands, classes), np.float32)
 
     def blank(self) -> torch.Tensor:
-        x = np.zeros((self.last.shape[0], CHANNELS, self.last.shape[1]), np.float32)
+        n, bands = self.last.shape
+        x = np.zeros((n, channels(self.last_scores.shape[2]), bands), np.float32)
         x[:, 3] = 1.0
         return torch.from_numpy(x)
 
-    def step(self, sampled: np.ndarray, observed: np.ndarray) -> torch.Tensor:
-        """(n, F) bool and (n, F) detections of step ``t`` -> (n, 4, F)."""
+    def step(self, sampled: np.ndarray, observed: np.ndarray,
+             scores: np.ndarray | None = None) -> torch.Tensor:
+        """(n, F) bool and (n, F) detections of step ``t`` (and, multi-class, the score
+        vectors (n, F, C)) -> (n, 4 [+ C], F)."""
         self.last[sampled] = observed[sampled]
         self.last_step[sampled] = self.t
         seen = self.last_step >= 0
         age = np.where(seen, np.minimum(self.t - self.last_step, AGE_CAP) / AGE_CAP, 1.0)
         self.t += 1
         x = np.stack([sampled, observed * sampled, self.last, age], axis=1)
+        if self.last_scores.shape[2]:
+            self.last_scores[sampled] = scores[sampled]
+            x = np.concatenate([x, self.last_scores.transpose(0, 2, 1)], axis=1)
         return torch.from_numpy(x.astype(np.float32))

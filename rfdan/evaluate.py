@@ -59,6 +59,7 @@ class Rollout:
     actions: np.ndarray      # (n, steps) int64
     predictions: np.ndarray  # (n, steps, bands) float32, P(band on at step t)
     values: np.ndarray | None = None  # (n, steps, actions): Q of each action, trained agents
+    class_predictions: np.ndarray | None = None  # (n, steps, bands, C): multi-class world
 
 
 def rollout(controller: Controller, batch: EpisodeBatch, rng: np.random.Generator) -> Rollout:
@@ -68,6 +69,11 @@ def rollout(controller: Controller, batch: EpisodeBatch, rng: np.random.Generato
     actions = np.empty((n, steps), dtype=np.int64)
     predictions = np.empty((n, steps, bands), dtype=np.float32)
     values = None
+    classes = batch.spec.n_classes if batch.classes is not None else 0
+    if classes:
+        from rfdan.multiclass import score_table
+        table = score_table(batch.spec)
+        class_predictions = np.empty((n, steps, bands, classes), np.float32)
     for t in range(steps):
         actions[:, t] = controller.act(t)                                   # 1. act
         q = controller.action_values()
@@ -75,8 +81,14 @@ def rollout(controller: Controller, batch: EpisodeBatch, rng: np.random.Generato
             values = np.empty((n, steps, q.shape[1]), np.float32) if values is None else values
             values[:, t] = q
         sampled, observed = batch.observe(t, actions[:, t])                 # 2. observe
+        if classes:
+            controller.observe_reports(t, sampled, table[batch.observe_reports(t, sampled)])
         predictions[:, t] = controller.observe(t, actions[:, t], sampled, observed)  # 3. predict
-    return Rollout(actions, predictions, values)                            # 4. scored by caller
+        if classes:
+            p = controller.class_probabilities()
+            class_predictions[:, t] = 1.0 / classes if p is None else p
+    return Rollout(actions, predictions, values,                            # 4. scored by caller
+                   class_predictions if classes else None)
 
 
 @dataclass
@@ -134,12 +146,25 @@ class EvalResult:
         lines.append(f"cumulative IoU over the episode: {self.cumulative_iou:.3f} "
                      f"+- {self.cumulative_iou_sem:.3f} (mean +- s.e. over {self.episodes} episodes)")
         lines.append(f"block IoU over steps {self.late_from}..{steps - 1}: {self.block_iou_late:.3f}")
+        if "class_cumulative_iou" in self.extra:
+            lines.insert(1, "(multi-class: a predicted signal counts only with its class right)")
+            per = ", ".join(f"{k} {v:.3f}" for k, v in self.extra["class_cumulative_iou"].items())
+            lines.append(f"objectness IoU {self.extra['objectness_cumulative_iou']:.3f}; "
+                         f"IoU per class: {per}")
         return "\n".join(lines)
 
 
 def score(batch: EpisodeBatch, result: Rollout, block: int) -> dict[str, np.ndarray]:
     """Per-episode IoU curves of a rollout: each ``(n, steps)``."""
     truth, pred = batch.state, result.predictions
+    if batch.classes is not None:  # a hit needs the right class (rfdan/multiclass.py)
+        from rfdan.multiclass import class_intersection_union, per_class_cumulative_iou
+        curves = metrics.iou_curves(*class_intersection_union(
+            batch.classes, pred, result.class_predictions), block)
+        curves["objectness"] = metrics.cumulative_iou(truth, pred)[:, -1]
+        curves["per_class"] = per_class_cumulative_iou(batch.classes, pred,
+                                                       result.class_predictions)
+        return curves
     return {"instant": metrics.instantaneous_iou(truth, pred),
             "block": metrics.block_iou(truth, pred, block),
             "cumulative": metrics.cumulative_iou(truth, pred)}
@@ -166,16 +191,24 @@ def evaluate(controller: Controller, source: Source, episodes: int = 100, seed: 
         raise RfdanError(f"--late-from: must lie in 0..{spec.steps - 1}, got {late_from}")
     env_rng, ctrl_rng = generators(seed, 2)
     sums = {k: np.zeros(spec.steps) for k in ("instant", "block", "cumulative")}
-    finals = []
+    finals, objectness, per_class = [], [], []
     for lo in range(0, episodes, CHUNK):
         batch = sample_source(source, min(CHUNK, episodes - lo), env_rng, backend=backend)
         curves = score(batch, rollout(controller, batch, ctrl_rng), block)
         for key in sums:
             sums[key] += curves[key].sum(axis=0)
         finals.append(curves["cumulative"][:, -1])
+        if "objectness" in curves:
+            objectness.append(curves["objectness"])
+            per_class.append(curves["per_class"])
         if progress is not None:
             progress(batch.n)
-    extra = {}
+    extra: dict[str, Any] = {}
+    if objectness:
+        from rfdan.spec import CLASS_NAMES
+        extra["objectness_cumulative_iou"] = float(np.concatenate(objectness).mean())
+        extra["class_cumulative_iou"] = dict(zip(
+            CLASS_NAMES, (float(x) for x in np.concatenate(per_class).mean(axis=0))))
     if isinstance(controller, EliminationController):
         extra["assume_spec"] = (controller.assume_spec or spec).name
     return EvalResult(

@@ -57,7 +57,8 @@ class Workspace:
     def _step(self, what: str) -> float:
         self.done += 1
         elapsed = time.perf_counter() - self.started
-        self.log(f"[{self.done}/{self.total}] {what} ({elapsed:.0f} s into this invocation)")
+        count = f"[{self.done}/{self.total}] " if self.total else ""
+        self.log(f"{count}{what} ({elapsed:.0f} s into this invocation)")
         return time.perf_counter()
 
     def _finished(self, what: str, start: float, detail: str = "") -> None:

@@ -91,3 +91,11 @@ def differential_block_iou(truth: np.ndarray, pred: np.ndarray, block: int,
     before_u = _window_sum(union, block)[..., :-1]
     before = np.concatenate([np.zeros_like(with_t[..., :1]), _ratio(before_i, before_u)], axis=-1)
     return with_t - before
+
+
+def iou_curves(inter: np.ndarray, union: np.ndarray, block: int) -> dict[str, np.ndarray]:
+    """Instantaneous, block and cumulative IoU from per-step ``(n, steps)`` intersections
+    and unions (for intersections other than the plain one, e.g. the multi-class world's)."""
+    return {"instant": _ratio(inter, union),
+            "block": _ratio(_window_sum(inter, block), _window_sum(union, block)),
+            "cumulative": _ratio(np.cumsum(inter, axis=-1), np.cumsum(union, axis=-1))}

@@ -22,12 +22,14 @@ def wbce(logits: torch.Tensor, truth: torch.Tensor, empty_weight: float = 0.1) -
     return F_.binary_cross_entropy_with_logits(logits, truth, weight=weight)
 
 
-def intersection_union(truth: torch.Tensor, prob: torch.Tensor, soft: bool = False):
+def intersection_union(truth: torch.Tensor, prob: torch.Tensor, soft: bool = False,
+                       correct: torch.Tensor | None = None):
     """Intersection and union over the band axis; ``truth`` broadcasts against ``prob``
-    (e.g. (B, 1, F) against every action's (B, A, F))."""
+    (e.g. (B, 1, F) against every action's (B, A, F)). ``correct`` (multi-class world,
+    from :func:`class_correct`) weighs each hit by whether its class is right."""
     y = truth.float()
     p = prob if soft else (prob >= THRESHOLD).float()
-    inter = (y * p).sum(-1)
+    inter = (y * p * (1.0 if correct is None else correct)).sum(-1)
     return inter, y.sum(-1) + p.sum(-1) - inter                     # (B, T) each
 
 
@@ -43,15 +45,34 @@ def _window_sum(x: torch.Tensor, block: int) -> torch.Tensor:
     return out
 
 
-def instantaneous_iou(truth: torch.Tensor, prob: torch.Tensor, soft: bool = False) -> torch.Tensor:
+def class_correct(class_logits: torch.Tensor, classes: torch.Tensor, soft: bool) -> torch.Tensor:
+    """How right each position's class is: P(true class) (soft) or argmax == true (binary).
+    ``class_logits`` (..., F, C) and ``classes`` (..., F) codes 1..C (0: no signal)."""
+    index = (classes.long() - 1).clamp_min(0)[..., None]
+    if soft:
+        return torch.softmax(class_logits, -1).gather(-1, index.expand(
+            *class_logits.shape[:-1], 1))[..., 0]
+    return (class_logits.argmax(-1) == index[..., 0]).float()
+
+
+def class_loss(class_logits: torch.Tensor, classes: torch.Tensor) -> torch.Tensor:
+    """Cross-entropy of the class where a signal is present (multi-class world)."""
+    present = classes > 0
+    if not present.any():
+        return class_logits.sum() * 0.0
+    return F_.cross_entropy(class_logits[present], classes[present].long() - 1)
+
+
+def instantaneous_iou(truth: torch.Tensor, prob: torch.Tensor, soft: bool = False,
+                      correct: torch.Tensor | None = None) -> torch.Tensor:
     """The ``in_iou`` reward: IoU of each step, (B, T, F) -> (B, T)."""
-    return iou_ratio(*intersection_union(truth, prob, soft))
+    return iou_ratio(*intersection_union(truth, prob, soft, correct))
 
 
 def differential_block_iou(truth: torch.Tensor, prob: torch.Tensor, block: int,
-                           soft: bool = False) -> torch.Tensor:
+                           soft: bool = False, correct: torch.Tensor | None = None) -> torch.Tensor:
     """The ``db_iou`` reward: ``BIoU(t-block..t) - BIoU(t-block..t-1)``, (B, T, F) -> (B, T)."""
-    inter, union = intersection_union(truth, prob, soft)
+    inter, union = intersection_union(truth, prob, soft, correct)
     with_t = iou_ratio(_window_sum(inter, block + 1), _window_sum(union, block + 1))
     before = iou_ratio(_window_sum(inter, block), _window_sum(union, block))[..., :-1]
     return with_t - torch.cat([torch.zeros_like(with_t[..., :1]), before], dim=-1)
@@ -64,10 +85,10 @@ def information_gain(p_before: torch.Tensor, m_after: torch.Tensor) -> torch.Ten
 
 
 def step_reward(kind: str, truth: torch.Tensor, prob: torch.Tensor, block: int,
-                soft: bool = False) -> torch.Tensor:
+                soft: bool = False, correct: torch.Tensor | None = None) -> torch.Tensor:
     """The IoU reward of each step, ``in_iou`` or ``db_iou``: (B, T)."""
     if kind == "in_iou":
-        return instantaneous_iou(truth, prob, soft)
+        return instantaneous_iou(truth, prob, soft, correct)
     if kind == "db_iou":
-        return differential_block_iou(truth, prob, block, soft)
+        return differential_block_iou(truth, prob, block, soft, correct)
     raise ValueError(f"reward must be in_iou or db_iou, got {kind!r}")

@@ -74,6 +74,9 @@ class EpisodeBatch:
     detections: np.ndarray  # (n, steps, bands) uint8: the detector's report where it looks
     params: PairParams
     origin: np.ndarray | None = None  # (n,) which spec of a pool each episode came from
+    classes: np.ndarray | None = None  # (n, steps, bands) uint8 class codes, multi-class world
+    reports: np.ndarray | None = None  # (n, steps, bands) uint8 the classifier's reports
+    emitters: "object | None" = None   # bursts and hoppers (rfdan/multiclass.py)
 
     @property
     def n(self) -> int:
@@ -98,6 +101,10 @@ class EpisodeBatch:
         observed[rows, window] = self.detections[rows, t, window]
         return sampled, observed
 
+    def observe_reports(self, t: int, sampled: np.ndarray) -> np.ndarray:
+        """Multi-class world: the classifier's reports (n, bands) uint8 where sampled, else 0."""
+        return np.where(sampled, self.reports[:, t], 0).astype(np.uint8)
+
 
 def generators(seed: int, count: int) -> list[np.random.Generator]:
     """``count`` independent generators derived from one run seed."""
@@ -109,8 +116,12 @@ def _draw(rng: np.random.Generator, lo: int, hi: int, size: tuple[int, ...]) -> 
 
 
 def sample_params(spec: Spec, n: int, rng: np.random.Generator,
-                  backend: str = "numba") -> PairParams:
-    """Draw the parameters of ``n`` episodes' pairs (all draws from ``rng``)."""
+                  backend: str = "numba", extra_spans: np.ndarray | None = None):
+    """Draw the parameters of ``n`` episodes' pairs (all draws from ``rng``).
+
+    ``extra_spans`` (n, X), widths of other emitters (-1: none) to place together with the
+    pairs (the multi-class world); their lowest bands are returned as a second value.
+    """
     pairs = spec.number.hi
     size = (n, pairs)
     count = _draw(rng, spec.number.lo, spec.number.hi, (n,))
@@ -123,21 +134,40 @@ def sample_params(spec: Spec, n: int, rng: np.random.Generator,
         phase = rng.integers(0, period, dtype=np.int64)
     else:
         phase = _draw(rng, spec.phase.lo, spec.phase.hi, size)
-    if spec.freq is None:
-        # Uniform placement of disjoint spans: a random order of the pairs, then a
-        # uniform choice of `count` gap positions among `free + count` slots (stars and
-        # bars). Each configuration arises from exactly one (order, slots) draw.
-        free = spec.bands - np.where(active, width, 0).sum(axis=1)  # (n,)
-        index = np.arange(pairs)
-        order_draws = rng.integers(0, index + 1, size=size, dtype=np.int64)
-        slots_left = np.maximum(free[:, None] + count[:, None] - index, 1)
-        slot_draws = index + rng.integers(0, slots_left, dtype=np.int64)
-        place = _place_pairs_numba if backend == "numba" else _place_pairs_python
-        freq = place(count, width, order_draws, slot_draws, free)
+    extra_lo = None
+    if extra_spans is not None:
+        # Place pairs and other emitters together: active spans first in each row.
+        spans = np.concatenate([np.where(active, width, -1), extra_spans], axis=1)
+        order = np.argsort(spans < 0, axis=1, kind="stable")
+        sorted_spans = np.take_along_axis(spans, order, axis=1)
+        lowest = np.empty_like(spans)
+        np.put_along_axis(lowest, order, place_spans((spans >= 0).sum(axis=1),
+                                                     sorted_spans, spec.bands, rng, backend), 1)
+        freq, extra_lo = lowest[:, :pairs], np.where(extra_spans >= 0, lowest[:, pairs:], -1)
+    elif spec.freq is None:
+        freq = place_spans(count, width, spec.bands, rng, backend)
     else:
         freq = _draw(rng, spec.freq.lo, spec.freq.hi, size)
     arrays = [np.where(active, a, -1) for a in (freq, width, period, duty, phase, start)]
-    return PairParams(count, *arrays)
+    params = PairParams(count, *arrays)
+    return params if extra_spans is None else (params, extra_lo)
+
+
+def place_spans(count: np.ndarray, width: np.ndarray, bands: int, rng: np.random.Generator,
+                backend: str = "numba") -> np.ndarray:
+    """Lowest band of each of the first ``count[e]`` spans of row ``e``, uniform over the
+    placements in which no two spans share a band: a random order of the spans, then a
+    uniform choice of ``count`` gap positions among ``free + count`` slots (stars and bars).
+    Each configuration arises from exactly one (order, slots) draw."""
+    n, pairs = width.shape
+    active = np.arange(pairs) < count[:, None]
+    free = bands - np.where(active, width, 0).sum(axis=1)  # (n,)
+    index = np.arange(pairs)
+    order_draws = rng.integers(0, index + 1, size=(n, pairs), dtype=np.int64)
+    slots_left = np.maximum(free[:, None] + count[:, None] - index, 1)
+    slot_draws = index + rng.integers(0, slots_left, dtype=np.int64)
+    place = _place_pairs_numba if backend == "numba" else _place_pairs_python
+    return place(count, width, order_draws, slot_draws, free)
 
 
 @njit(cache=True)
@@ -236,9 +266,20 @@ def _render_state_numpy(count, freq, width, period, duty, phase, start, bands, s
 
 def sample_episodes(spec: Spec, n: int, rng: np.random.Generator,
                     backend: str = "numba") -> EpisodeBatch:
-    """Draw and render ``n`` episodes of ``spec``; every draw comes from ``rng``."""
+    """Draw and render ``n`` episodes of ``spec``; every draw comes from ``rng``.
+
+    A spec with ``changes`` renders through ``rfdan/changes.py``; one with ``classes``
+    adds bursts, hoppers and the classifier's reports (``rfdan/multiclass.py``).
+    """
+    if spec.classes is not None:
+        return _sample_multiclass(spec, n, rng, backend)
     params = sample_params(spec, n, rng, backend=backend)
-    state = render_state(params, spec.bands, spec.steps, backend=backend)
+    if spec.changes is not None:
+        from rfdan.changes import render_changing, sample_changes
+        draws = sample_changes(spec, spec.number.hi, n, rng)
+        state = render_changing(spec, params, draws, backend=backend)
+    else:
+        state = render_state(params, spec.bands, spec.steps, backend=backend)
     if spec.noisy:
         u = rng.random(state.shape, dtype=np.float32)
         flip = np.where(state == 1, u < spec.p_miss, u < spec.p_false_alarm)
@@ -248,3 +289,22 @@ def sample_episodes(spec: Spec, n: int, rng: np.random.Generator,
     state.setflags(write=False)
     detections.setflags(write=False)
     return EpisodeBatch(spec, state, detections, params)
+
+
+def _sample_multiclass(spec: Spec, n: int, rng: np.random.Generator, backend: str) -> EpisodeBatch:
+    from rfdan.multiclass import EmitterParams, render_classes, sample_emitters
+    bursts, hoppers, span, dwell = sample_emitters(spec, n, rng)
+    B, H = spec.classes.burst_number.hi, spec.classes.hopper_number.hi
+    extra = np.concatenate([np.where(np.arange(B) < bursts[:, None], 1, -1),
+                            np.where(np.arange(H) < hoppers[:, None], span, -1)], axis=1)
+    params, lowest = sample_params(spec, n, rng, backend=backend, extra_spans=extra)
+    emitters = EmitterParams(bursts, lowest[:, :B], hoppers, lowest[:, B:],
+                             np.where(lowest[:, B:] >= 0, span, -1),
+                             np.where(lowest[:, B:] >= 0, dwell, -1))
+    pairs = render_state(params, spec.bands, spec.steps, backend=backend)
+    classes, reports = render_classes(pairs, spec, emitters, rng, backend=backend)
+    state = (classes > 0).astype(np.uint8)
+    for a in (state, classes, reports):
+        a.setflags(write=False)
+    return EpisodeBatch(spec, state, state, params, classes=classes, reports=reports,
+                        emitters=emitters)

@@ -21,6 +21,18 @@ its own values from these (see ``rfdan/sim.py``). The keys:
 ``receiver_bands`` (extension) adjacent bands the receiver sees per step, default 1
 ``p_miss``         (extension) probability the detector misses an active band
 ``p_false_alarm``  (extension) probability it reports an idle band as active
+``changes``        (section 4.2, non-stationary) a mapping: ``every`` (steps
+                   between a pair's changes, drawn per change) and ``redraw`` (a
+                   list of ``period``, ``duty_cycle``, ``freq``): at each change the
+                   pair redraws these from their ranges (and its phase), see
+                   ``rfdan/changes.py``
+``classes``        (section 4.2, multi-class) other signal classes besides the
+                   pairs: ``burst`` (``number``, ``p_on``, ``p_off``) and
+                   ``hopper`` (``number``, ``span``, ``dwell``); see
+                   ``rfdan/multiclass.py``
+``classifier``     with ``classes``: ``confusion`` (3x3 rows: true class pair,
+                   burst, hopper; columns: the class reported) and ``confidence``
+                   (the reported class's share of the score vector)
 =================  ===========================================================
 
 A scalar means fixed and ``[a, b]`` means uniform on the integers a..b inclusive, as
@@ -41,8 +53,11 @@ SHIPPED_DIR = Path(__file__).parent / "specs"
 PAIR_KEYS = ("number", "width", "period", "duty_cycle", "freq", "start")
 OPTIONAL_KEYS = {
     "name": None, "description": "", "bands": 20, "steps": 100, "phase": "rand",
-    "receiver_bands": 1, "p_miss": 0.0, "p_false_alarm": 0.0,
+    "receiver_bands": 1, "p_miss": 0.0, "p_false_alarm": 0.0, "changes": None,
+    "classes": None, "classifier": None,
 }
+REDRAWABLE = ("period", "duty_cycle", "freq")
+CLASS_NAMES = ("pair", "burst", "hopper")  # class codes 1, 2, 3; 0 is "no signal"
 
 
 class RfdanError(Exception):
@@ -75,6 +90,44 @@ class IntRange:
 
 
 @dataclass(frozen=True)
+class Changes:
+    """Non-stationarity: a pair changes every ``every`` steps, redrawing ``redraw``."""
+
+    every: IntRange
+    redraw: tuple[str, ...]
+
+    def to_yaml(self) -> dict[str, Any]:
+        return {"every": self.every.to_yaml(), "redraw": list(self.redraw)}
+
+
+@dataclass(frozen=True)
+class Classes:
+    """The multi-class world's other emitters and its simulated classifier."""
+
+    burst_number: IntRange
+    burst_p_on: float          # P(off -> on) per step
+    burst_p_off: float         # P(on -> off) per step
+    hopper_number: IntRange
+    hopper_span: IntRange      # contiguous bands a hopper hops over
+    hopper_dwell: IntRange     # steps on one band before a hop
+    confusion: tuple[tuple[float, ...], ...]  # (3, 3): P(reported class | true class)
+    confidence: float          # the reported class's share of the score vector
+
+    @property
+    def count(self) -> int:
+        return len(CLASS_NAMES)
+
+    def to_yaml(self) -> tuple[dict[str, Any], dict[str, Any]]:
+        classes = {"burst": {"number": self.burst_number.to_yaml(), "p_on": self.burst_p_on,
+                             "p_off": self.burst_p_off},
+                   "hopper": {"number": self.hopper_number.to_yaml(),
+                              "span": self.hopper_span.to_yaml(),
+                              "dwell": self.hopper_dwell.to_yaml()}}
+        return classes, {"confusion": [list(r) for r in self.confusion],
+                         "confidence": self.confidence}
+
+
+@dataclass(frozen=True)
 class Spec:
     """A validated environment spec. ``freq`` and ``phase`` are ``None`` for ``rand``."""
 
@@ -92,7 +145,14 @@ class Spec:
     p_miss: float = 0.0
     p_false_alarm: float = 0.0
     description: str = ""
+    changes: Changes | None = None
+    classes: Classes | None = None
     source: str = dataclasses.field(default="<dict>", compare=False)
+
+    @property
+    def n_classes(self) -> int:
+        """Signal classes to tell apart: 0 for the single-class (binary) world."""
+        return 0 if self.classes is None else self.classes.count
 
     @property
     def max_pairs(self) -> int:
@@ -118,6 +178,10 @@ class Spec:
             out[key] = "rand" if value is None else value.to_yaml()
         out.update(receiver_bands=self.receiver_bands, p_miss=self.p_miss,
                    p_false_alarm=self.p_false_alarm)
+        if self.changes is not None:
+            out["changes"] = self.changes.to_yaml()
+        if self.classes is not None:
+            out["classes"], out["classifier"] = self.classes.to_yaml()
         return out
 
     def to_yaml(self) -> str:
@@ -136,6 +200,15 @@ class Spec:
             + ("ideal" if not self.noisy else
                f"p_miss {self.p_miss:g}, p_false_alarm {self.p_false_alarm:g}"),
         ]
+        if self.changes is not None:
+            lines.append(f"  non-stationary: each pair changes every {self.changes.every} "
+                         f"steps, redrawing {', '.join(self.changes.redraw)}")
+        if self.classes is not None:
+            c = self.classes
+            lines.append(f"  bursts: {c.burst_number} (p_on {c.burst_p_on:g}, p_off "
+                         f"{c.burst_p_off:g}); hoppers: {c.hopper_number} (span "
+                         f"{c.hopper_span}, dwell {c.hopper_dwell}); classifier confidence "
+                         f"{c.confidence:g}")
         if self.description:
             lines.insert(1, f"  {self.description}")
         return "\n".join(lines)
@@ -204,7 +277,9 @@ def spec_from_dict(data: Any, source: str = "<dict>", default_name: str = "spec"
         return value
 
     def int_range(key: str, minimum: int, allow_rand: bool = False) -> IntRange | None:
-        value = values[key]
+        return int_range_of(key, values[key], minimum, allow_rand)
+
+    def int_range_of(key: str, value: Any, minimum: int, allow_rand: bool = False) -> IntRange | None:
         if allow_rand and value == "rand":
             return None
         if isinstance(value, list):
@@ -267,8 +342,95 @@ def spec_from_dict(data: Any, source: str = "<dict>", default_name: str = "spec"
         raise fail("phase", f"{phase.hi} is not below period {period.lo}")
     if receiver > bands:
         raise fail("receiver_bands", f"{receiver} is more than the {bands} bands")
+    changes = _changes(values["changes"], fail, int_range_of, freq)
+    classes = _classes(values["classes"], values["classifier"], fail, int_range_of)
+    p_miss, p_false_alarm = probability("p_miss"), probability("p_false_alarm")
+    if classes is not None:
+        if changes is not None:
+            raise fail("changes", "a multi-class spec (classes) cannot also change; "
+                                  "use one or the other")
+        if p_miss or p_false_alarm:
+            raise fail("classes", "the multi-class world assumes an ideal detector "
+                                  "(set p_miss and p_false_alarm to 0)")
+        room = (number.hi * width.hi + classes.burst_number.hi
+                + classes.hopper_number.hi * classes.hopper_span.hi)
+        if room > bands:
+            raise fail("classes", f"at most {number.hi} pairs, {classes.burst_number.hi} "
+                                  f"bursts and {classes.hopper_number.hi} hoppers need "
+                                  f"{room} bands, more than the {bands} there are")
+        if freq is not None:
+            raise fail("freq", "a multi-class spec needs freq: rand")
+    elif values["classifier"] is not None:
+        raise fail("classifier", "only a spec with classes has a classifier")
     return Spec(name=name, number=number, width=width, period=period, duty_cycle=duty,
                 freq=freq, start=start, phase=phase, bands=bands, steps=steps,
-                receiver_bands=receiver, p_miss=probability("p_miss"),
-                p_false_alarm=probability("p_false_alarm"), description=description,
-                source=source)
+                receiver_bands=receiver, p_miss=p_miss, p_false_alarm=p_false_alarm,
+                description=description, changes=changes, classes=classes, source=source)
+
+
+def _mapping(value: Any, key: str, allowed: tuple[str, ...], required: tuple[str, ...], fail):
+    if not isinstance(value, dict):
+        raise fail(key, f"must be a mapping with keys {', '.join(allowed)}, got {value!r}")
+    for k in value:
+        if k not in allowed:
+            raise fail(f"{key}.{k}", f"unknown key (allowed: {', '.join(allowed)})")
+    for k in required:
+        if k not in value:
+            raise fail(f"{key}.{k}", "missing")
+    return value
+
+
+def _changes(value: Any, fail, int_range_of, freq) -> Changes | None:
+    if value is None:
+        return None
+    value = _mapping(value, "changes", ("every", "redraw"), ("every", "redraw"), fail)
+    every = int_range_of("changes.every", value["every"], 1)
+    redraw = value["redraw"]
+    if not isinstance(redraw, list) or not redraw or any(r not in REDRAWABLE for r in redraw):
+        raise fail("changes.redraw", f"must be a non-empty list of {', '.join(REDRAWABLE)}, "
+                                     f"got {redraw!r}")
+    if len(set(redraw)) != len(redraw):
+        raise fail("changes.redraw", f"lists a key twice: {redraw!r}")
+    if "freq" in redraw and freq is not None:
+        raise fail("changes.redraw", "redrawing freq needs freq: rand")
+    return Changes(every, tuple(r for r in REDRAWABLE if r in redraw))
+
+
+def _classes(value: Any, classifier: Any, fail, int_range_of) -> Classes | None:
+    if value is None:
+        return None
+    value = _mapping(value, "classes", ("burst", "hopper"), ("burst", "hopper"), fail)
+    burst = _mapping(value["burst"], "classes.burst", ("number", "p_on", "p_off"),
+                     ("number", "p_on", "p_off"), fail)
+    hopper = _mapping(value["hopper"], "classes.hopper", ("number", "span", "dwell"),
+                      ("number", "span", "dwell"), fail)
+
+    def unit(key: str, v: Any, open_low: bool) -> float:
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
+                (0 < v if open_low else 0 <= v) and v <= 1):
+            raise fail(key, f"must be a number in {'(0' if open_low else '[0'}, 1], got {v!r}")
+        return float(v)
+
+    classifier = {} if classifier is None else _mapping(
+        classifier, "classifier", ("confusion", "confidence"), (), fail)
+    n = len(CLASS_NAMES)
+    confusion = classifier.get("confusion", [[float(i == j) for j in range(n)] for i in range(n)])
+    if (not isinstance(confusion, list) or len(confusion) != n
+            or any(not isinstance(r, list) or len(r) != n for r in confusion)):
+        raise fail("classifier.confusion", f"must be {n} rows of {n} numbers (true class "
+                                           f"{', '.join(CLASS_NAMES)} by reported class)")
+    rows = []
+    for i, row in enumerate(confusion):
+        values = [unit(f"classifier.confusion[{i}]", v, False) for v in row]
+        if abs(sum(values) - 1) > 1e-6:
+            raise fail(f"classifier.confusion[{i}]", f"a row must sum to 1, got {sum(values):g}")
+        rows.append(tuple(values))
+    span = int_range_of("classes.hopper.span", hopper["span"], 2)
+    return Classes(
+        burst_number=int_range_of("classes.burst.number", burst["number"], 0),
+        burst_p_on=unit("classes.burst.p_on", burst["p_on"], True),
+        burst_p_off=unit("classes.burst.p_off", burst["p_off"], True),
+        hopper_number=int_range_of("classes.hopper.number", hopper["number"], 0),
+        hopper_span=span, hopper_dwell=int_range_of("classes.hopper.dwell", hopper["dwell"], 1),
+        confusion=tuple(rows),
+        confidence=unit("classifier.confidence", classifier.get("confidence", 1.0), True))

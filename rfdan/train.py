@@ -46,7 +46,7 @@ from rfdan.pool import Source, geometry_of, sample_source, source_from_dict
 from rfdan.spec import RfdanError, Spec
 
 TRAIN_TAG, VALIDATION_TAG = 0x74726169, 0x76616C69  # keep training and eval streams apart
-METRIC_FIELDS = ["iteration", "episodes", "epsilon", "loss_m", "loss_q", "loss_p",
+METRIC_FIELDS = ["iteration", "episodes", "epsilon", "loss_m", "loss_q", "loss_p", "loss_c",
                  "train_iou", "eval_cumulative_iou", "eval_block_iou_late"]
 TIMING_FIELDS = ["iteration", "episodes", "wall_s", "env_steps_per_s",
                  "eval_cumulative_iou", "eval_block_iou_late"]
@@ -57,16 +57,24 @@ def net_config_for(config: TrainConfig, spec: Spec) -> NetConfig:
     return NetConfig(kind=kind, bands=spec.bands, receiver_bands=spec.receiver_bands,
                      channels=config.channels, layers=config.layers,
                      kernel_size=config.kernel_size,
-                     predictive=config.agent in ("predictive", "infomax"))
+                     predictive=config.agent in ("predictive", "infomax"),
+                     classes=spec.n_classes)
 
 
-def dqn_losses(online, target, inputs, truth, actions, config: TrainConfig) -> dict[str, torch.Tensor]:
-    """M's WBCE, Q's one-step TD loss (and P's WBCE for Predictive-DAN) on whole episodes."""
+def dqn_losses(online, target, inputs, truth, actions, config: TrainConfig,
+               classes: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+    """M's WBCE, Q's one-step TD loss (and P's WBCE for Predictive-DAN; the class loss in
+    the multi-class world) on whole episodes."""
     out, _ = unroll(online, inputs)                     # m, q, p: (B, T+1, ...)
     m_logits = out.m[:, 1:]                             # (B, T, F): M after observing step t
     losses = {"loss_m": rewards.wbce(m_logits, truth, config.empty_weight)}
+    correct = None
+    if out.c is not None:
+        losses["loss_c"] = rewards.class_loss(out.c[:, 1:], classes)
+        correct = rewards.class_correct(out.c[:, 1:].detach(), classes, config.soft_reward)
     prob = torch.sigmoid(m_logits).detach()
-    reward = rewards.step_reward(config.reward, truth, prob, config.block, config.soft_reward)
+    reward = rewards.step_reward(config.reward, truth, prob, config.block, config.soft_reward,
+                                 correct)
     if out.p is not None:
         p_logits = out.p[:, :-1]                        # (B, T, F): P of step t, before seeing it
         losses["loss_p"] = rewards.wbce(p_logits, truth, config.empty_weight)
@@ -88,30 +96,40 @@ class Replay:
     state: np.ndarray       # (capacity, T, F) uint8
     detections: np.ndarray  # (capacity, T, F) uint8
     actions: np.ndarray     # (capacity, T) int64
+    classes: np.ndarray     # (capacity, T, F) uint8 class codes (multi-class; else (0, T, F))
+    reports: np.ndarray     # (capacity, T, F) uint8 classifier reports (likewise)
     size: int = 0
     cursor: int = 0
 
     @classmethod
-    def empty(cls, capacity: int, steps: int, bands: int) -> "Replay":
+    def empty(cls, capacity: int, steps: int, bands: int, multiclass: bool = False) -> "Replay":
+        shape = (capacity if multiclass else 0, steps, bands)
         return cls(np.zeros((capacity, steps, bands), np.uint8),
                    np.zeros((capacity, steps, bands), np.uint8),
-                   np.zeros((capacity, steps), np.int64))
+                   np.zeros((capacity, steps), np.int64),
+                   np.zeros(shape, np.uint8), np.zeros(shape, np.uint8))
 
-    def add(self, state: np.ndarray, detections: np.ndarray, actions: np.ndarray) -> None:
+    def add(self, batch, actions: np.ndarray) -> None:
         capacity = len(self.actions)
         index = (self.cursor + np.arange(len(actions))) % capacity
-        self.state[index], self.detections[index], self.actions[index] = state, detections, actions
+        self.state[index], self.detections[index] = batch.state, batch.detections
+        self.actions[index] = actions
+        if len(self.classes):
+            self.classes[index], self.reports[index] = batch.classes, batch.reports
         self.cursor = int((self.cursor + len(actions)) % capacity)
         self.size = min(capacity, self.size + len(actions))
 
+    KEYS = ("state", "detections", "actions", "classes", "reports")
+
     def to_dict(self) -> dict[str, Any]:
-        return {"state": torch.from_numpy(self.state), "detections": torch.from_numpy(self.detections),
-                "actions": torch.from_numpy(self.actions), "size": self.size, "cursor": self.cursor}
+        return {**{k: torch.from_numpy(getattr(self, k)) for k in self.KEYS},
+                "size": self.size, "cursor": self.cursor}
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> "Replay":
-        return cls(d["state"].numpy().copy(), d["detections"].numpy().copy(),
-                   d["actions"].numpy().copy(), d["size"], d["cursor"])
+        steps, bands = d["state"].shape[1:]
+        empty = torch.zeros((0, steps, bands), dtype=torch.uint8)  # checkpoints before classes
+        return cls(*(d.get(k, empty).numpy().copy() for k in cls.KEYS), d["size"], d["cursor"])
 
 
 def _write_csv(path: Path, fieldnames: list[str], rows: list[dict[str, Any]]) -> None:
@@ -149,7 +167,12 @@ class Trainer:
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)
         self.env_rng, self.act_rng, self.replay_rng = (
             np.random.default_rng(s) for s in np.random.SeedSequence([TRAIN_TAG, config.seed]).spawn(3))
-        self.replay = Replay.empty(config.replay_episodes, spec.steps, spec.bands)
+        self.replay = Replay.empty(config.replay_episodes, spec.steps, spec.bands,
+                                   multiclass=spec.n_classes > 0)
+        self.score_table = None
+        if spec.n_classes:
+            from rfdan.multiclass import score_table
+            self.score_table = torch.from_numpy(score_table(spec))  # (C + 1, C)
         self.iteration = self.episodes = self.updates = 0
         self.wall_s = 0.0
         self.best = -1.0  # best evaluation cumulative IoU so far (best.pt)
@@ -167,14 +190,19 @@ class Trainer:
         truth = torch.from_numpy(self.replay.state[index])
         detections = torch.from_numpy(self.replay.detections[index])
         actions = torch.from_numpy(self.replay.actions[index])
-        inputs = episode_inputs(detections, actions, self.spec.receiver_bands)
+        classes = scores = None
+        if self.score_table is not None:
+            classes = torch.from_numpy(self.replay.classes[index])
+            scores = self.score_table[torch.from_numpy(self.replay.reports[index]).long()]
+        inputs = episode_inputs(detections, actions, self.spec.receiver_bands, scores)
         self.net.train()
         if c.agent == "infomax" or c.q_targets == "all":
             offset = int(self.replay_rng.integers(0, c.counterfactual_stride))
             losses = counterfactual_losses(self.net, self.target, inputs, truth, detections,
-                                           actions, c, self.spec.receiver_bands, offset)
+                                           actions, c, self.spec.receiver_bands, offset,
+                                           classes, scores, self.replay_rng)
         else:
-            losses = dqn_losses(self.net, self.target, inputs, truth, actions, c)
+            losses = dqn_losses(self.net, self.target, inputs, truth, actions, c, classes)
         self.optimizer.zero_grad()
         sum(losses.values()).backward()
         torch.nn.utils.clip_grad_norm_(self.net.parameters(), c.grad_clip)
@@ -191,7 +219,7 @@ class Trainer:
         batch = sample_source(self.source, c.batch_episodes, self.env_rng)
         self.net.eval()
         result = rollout(EpsilonGreedy(DANController(self.net), epsilon), batch, self.act_rng)
-        self.replay.add(batch.state, batch.detections, result.actions)
+        self.replay.add(batch, result.actions)
         train_iou = float(metrics.instantaneous_iou(batch.state, result.predictions).mean())
         losses: dict[str, list[float]] = {}
         for _ in range(c.updates_per_iteration):

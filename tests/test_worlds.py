@@ -1,0 +1,202 @@
+"""Harder worlds: non-stationary changes, the multi-class world, their agents, Table 2."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from rfdan import metrics
+from rfdan.changes import sample_changes
+from rfdan.config import TrainConfig
+from rfdan.counterfactual import action_inputs
+from rfdan.encoding import StepEncoder, episode_inputs
+from rfdan.evaluate import evaluate, make_controller
+from rfdan.multiclass import (class_intersection_union, per_class_cumulative_iou,
+                              score_table)
+from rfdan.sim import sample_episodes
+from rfdan.spec import SpecError, load_spec, spec_from_dict
+
+BASE = {"number": [1, 2], "width": [2, 3], "period": [4, 7], "duty_cycle": [1, 3],
+        "freq": "rand", "start": [0, 3], "bands": 12, "steps": 40}
+CHANGING = {**BASE, "changes": {"every": [3, 9], "redraw": ["period", "duty_cycle", "freq"]}}
+MULTI = {**BASE, "bands": 30, "number": [1, 2], "start": 0, "receiver_bands": 2,
+         "classes": {"burst": {"number": [1, 3], "p_on": 0.2, "p_off": 0.4},
+                     "hopper": {"number": [0, 2], "span": [3, 5], "dwell": [2, 4]}},
+         "classifier": {"confusion": [[0.8, 0.1, 0.1], [0.2, 0.7, 0.1], [0.0, 0.0, 1.0]],
+                        "confidence": 0.6}}
+
+
+@pytest.mark.parametrize("name", ["stationary", "nonstationary", "multiclass"])
+def test_shipped_worlds_validate_and_round_trip(name):
+    spec = load_spec(name)
+    assert spec_from_dict(spec.to_dict()) == spec
+    batch = sample_episodes(spec, 8, np.random.default_rng(0))
+    assert batch.state.shape == (8, spec.steps, spec.bands)
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"changes": {"every": 5}}, "changes.redraw: missing"),
+    ({"changes": {"every": 0, "redraw": ["freq"]}}, "changes.every: must be at least 1"),
+    ({"changes": {"every": 5, "redraw": ["width"]}}, "changes.redraw: must be a non-empty list"),
+    ({"changes": {"every": 5, "redraw": ["freq"], "often": 1}}, "changes.often: unknown key"),
+    ({"changes": {"every": 5, "redraw": ["freq"]}, "freq": 0, "number": 1}, "needs freq: rand"),
+    ({"classifier": {"confidence": 0.5}}, "only a spec with classes"),
+])
+def test_bad_changes_are_refused(change, message):
+    with pytest.raises(SpecError, match=message):
+        spec_from_dict({**BASE, **change}, source="w.yaml")
+
+
+@pytest.mark.parametrize("change, message", [
+    ({"classifier": {"confusion": [[1, 0, 0], [0, 1, 0]]}}, "classifier.confusion: must be 3 rows"),
+    ({"classifier": {"confusion": [[0.5, 0, 0], [0, 1, 0], [0, 0, 1]]}}, r"confusion\[0\]: a row must sum to 1"),
+    ({"classes": {"burst": {"number": 1, "p_on": 0, "p_off": 0.5},
+                  "hopper": {"number": 0, "span": 2, "dwell": 1}}}, "p_on: must be a number in"),
+    ({"classes": {"burst": {"number": 40, "p_on": 0.5, "p_off": 0.5},
+                  "hopper": {"number": 0, "span": 2, "dwell": 1}}}, "need .* bands, more than"),
+    ({"p_miss": 0.1}, "ideal detector"),
+    ({"changes": {"every": 5, "redraw": ["freq"]}}, "cannot also change"),
+])
+def test_bad_classes_are_refused(change, message):
+    with pytest.raises(SpecError, match=message) as info:
+        spec_from_dict({**MULTI, **change}, source="m.yaml")
+    assert str(info.value).startswith("m.yaml: ")
+
+
+def test_changing_kernel_equals_its_twin():
+    spec = spec_from_dict(CHANGING)
+    a = sample_episodes(spec, 300, np.random.default_rng(7), backend="numba")
+    b = sample_episodes(spec, 300, np.random.default_rng(7), backend="numpy")
+    assert a.state.tobytes() == b.state.tobytes()
+
+
+def test_changing_pairs_keep_their_rules_and_do_change():
+    spec = spec_from_dict({**CHANGING, "number": 2, "width": 2, "start": 0, "bands": 10})
+    batch = sample_episodes(spec, 400, np.random.default_rng(1))
+    # Two pairs, one member each on at every step, never on the same band.
+    assert (batch.state.sum(axis=2) == 2).all()
+    # Locations change: the set of lit bands in an episode exceeds two pairs' spans.
+    spans = [len(set(np.nonzero(batch.state[e])[1])) for e in range(batch.n)]
+    assert max(spans) > 4
+    static = spec_from_dict({k: v for k, v in CHANGING.items() if k != "changes"})
+    assert max(len(set(np.nonzero(s)[1])) for s in sample_episodes(
+        static, 200, np.random.default_rng(1)).state) <= 6
+
+
+def test_changes_draw_enough_for_every_change():
+    spec = spec_from_dict(CHANGING)
+    draws = sample_changes(spec, 2, 5, np.random.default_rng(0))
+    # Every change is at least every.lo steps apart: steps // lo + 1 slots are enough.
+    assert draws.every.shape == (5, 2, spec.steps // 3 + 1) and draws.every.min() >= 3
+
+
+def test_multiclass_kernels_equal_their_twins():
+    spec = spec_from_dict(MULTI)
+    a = sample_episodes(spec, 300, np.random.default_rng(3), backend="numba")
+    b = sample_episodes(spec, 300, np.random.default_rng(3), backend="numpy")
+    for key in ("state", "classes", "reports"):
+        assert getattr(a, key).tobytes() == getattr(b, key).tobytes(), key
+
+
+def test_multiclass_world_follows_its_spec():
+    spec = spec_from_dict(MULTI)
+    batch = sample_episodes(spec, 3000, np.random.default_rng(0))
+    e = batch.emitters
+    rows = np.arange(batch.n)
+    # Bursts: on a fraction p_on / (p_on + p_off) of the time, at their own band.
+    live = 0 < e.burst_count
+    on = batch.classes[rows[live], :, e.burst_band[live, 0]] == 2
+    assert abs(on.mean() - 0.2 / 0.6) < 0.02
+    # Hoppers: exactly one band of the span on at each step, class 3.
+    live = 0 < e.hopper_count
+    for r in rows[live][:50]:
+        lo, span = e.hopper_lo[r, 0], e.hopper_span[r, 0]
+        assert ((batch.classes[r, :, lo:lo + span] == 3).sum(axis=1) == 1).all()
+    # Reports follow the confusion matrix.
+    for true, row in enumerate(spec.classes.confusion, start=1):
+        reported = batch.reports[batch.classes == true]
+        for j, p in enumerate(row, start=1):
+            assert abs((reported == j).mean() - p) < 0.02
+    assert ((batch.reports > 0) == (batch.classes > 0)).all()
+    assert (batch.state == (batch.classes > 0)).all()
+
+
+def test_class_iou_reduces_to_iou_and_counts_wrong_classes_as_misses():
+    spec = spec_from_dict(MULTI)
+    batch = sample_episodes(spec, 20, np.random.default_rng(2))
+    p_on = batch.state.astype(np.float32)
+    right = np.eye(3, dtype=np.float32)[np.clip(batch.classes.astype(int) - 1, 0, None)]
+    inter, union = class_intersection_union(batch.classes, p_on, right)
+    plain = metrics.intersection_union(batch.state, p_on)
+    assert np.allclose(inter, plain[0]) and np.allclose(union, plain[1])
+    wrong = np.roll(right, 1, axis=-1)
+    inter, union = class_intersection_union(batch.classes, p_on, wrong)
+    assert inter.sum() == 0 and np.allclose(union, 2 * batch.state.sum(axis=2))
+    assert np.allclose(per_class_cumulative_iou(batch.classes, p_on, right), 1.0)
+
+
+def test_multiclass_encoding_step_equals_sequence_and_counterfactual_row():
+    spec = spec_from_dict(MULTI)
+    batch = sample_episodes(spec, 4, np.random.default_rng(5))
+    table = torch.from_numpy(score_table(spec))
+    actions = torch.from_numpy(np.random.default_rng(0).integers(0, spec.n_actions, (4, spec.steps)))
+    scores = table[torch.from_numpy(batch.reports.copy()).long()]           # (B, T, F, C)
+    seq = episode_inputs(torch.from_numpy(batch.detections), actions, spec.receiver_bands, scores)
+    enc = StepEncoder(4, spec.bands, 3)
+    assert torch.equal(enc.blank(), seq[:, 0])
+    for t in range(spec.steps):
+        sampled, observed = batch.observe(t, actions[:, t].numpy())
+        step_scores = table[torch.from_numpy(batch.observe_reports(t, sampled)).long()].numpy()
+        x = enc.step(sampled, observed, step_scores)
+        assert torch.allclose(x, seq[:, t + 1]), t
+        every = action_inputs(torch.from_numpy(batch.detections[:, t]), seq[:, t],
+                              spec.receiver_bands, scores[:, t])
+        rows = torch.arange(4) * spec.n_actions + actions[:, t]
+        assert torch.allclose(every[rows], seq[:, t + 1]), t
+
+
+def test_baselines_run_in_every_world():
+    for name in ("stationary", "nonstationary", "multiclass"):
+        for controller in ("scan", "expert"):
+            r = evaluate(make_controller(controller), load_spec(name), episodes=10, seed=0)
+            assert 0 <= r.cumulative_iou <= 1
+            if name == "multiclass":
+                assert set(r.extra["class_cumulative_iou"]) == {"pair", "burst", "hopper"}
+                assert r.cumulative_iou <= r.extra["objectness_cumulative_iou"] + 1e-9
+
+
+QUICK = dict(episodes=32, batch_episodes=16, learn_batch=8, replay_episodes=64, channels=8,
+             layers=1, eval_every=2, eval_episodes=8, threads=1)
+
+
+@pytest.mark.parametrize("agent, extra", [("convlstm", {"counterfactual_actions": 5}),
+                                          ("convlstm", {"q_targets": "taken", "reward": "db_iou"}),
+                                          ("predictive", {}), ("infomax", {"counterfactual_actions": 4})])
+def test_agents_train_on_the_multiclass_world_and_resume(tmp_path, agent, extra):
+    from rfdan.agent import load_agent
+    from rfdan.train import Trainer, train
+    spec = spec_from_dict(MULTI)
+    config = TrainConfig().replace(agent=agent, **{**QUICK, "episodes": 64}, **extra)
+    train(spec, config, tmp_path / "full")
+    train(spec, config.replace(episodes=32), tmp_path / "half")  # stopped at an evaluation
+    trainer = Trainer.resume(tmp_path / "half")
+    trainer.config = trainer.config.replace(episodes=64)
+    trainer.run()
+    full = (tmp_path / "full" / "metrics.csv").read_text()
+    assert full == (tmp_path / "half" / "metrics.csv").read_text()
+    header, first = full.splitlines()[:2]
+    assert first.split(",")[header.split(",").index("loss_c")] != ""  # the class loss ran
+    r = evaluate(load_agent(tmp_path / "full" / "model.pt"), spec, episodes=8, seed=0)
+    assert 0 <= r.cumulative_iou <= 1 and "class_cumulative_iou" in r.extra
+
+
+def test_table2_quick_runs_and_resumes(tmp_path):
+    from rfdan.table2 import run_table2
+    lines: list[str] = []
+    path = run_table2("quick", tmp_path / "t2", log=lines.append)
+    table = path.read_text()
+    for row in ("ConvLSTM-DAN w/ db_iou", "InfoMax-DAN", "scan", "expert"):
+        assert row in table
+    lines.clear()
+    run_table2("quick", tmp_path / "t2", log=lines.append)
+    assert not any(line.lstrip().startswith("train ") for line in lines)
