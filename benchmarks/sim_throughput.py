@@ -1,4 +1,7 @@
-"""Simulator throughput: episodes per second for spec A, numba kernels vs numpy twins.
+"""Simulator throughput: episodes per second, numba kernels vs numpy twins.
+
+Spec A (20 bands), the non-stationary spec (its changes kernel) and the 100-band
+multi-class spec (target: at least 20,000 episodes/s on one core).
 
 Run: .venv/bin/python benchmarks/sim_throughput.py
 Both paths run side by side in one process, after a warm-up call (numba compiles on
@@ -37,6 +40,15 @@ def main() -> None:
     for backend, rate in rates.items():
         print(f"  {backend:>5}: {rate:>12,.0f} episodes/s  ({rate * band_steps / 1e6:,.0f} M band-steps/s)")
     print(f"  ratio numba / numpy: {rates['numba'] / rates['numpy']:.1f}x")
+    for name, batch, twin_batch in (("nonstationary", 10_000, 200), ("multiclass", 10_000, 2_000)):
+        other = load_spec(name)
+        print(f"spec {name}: {other.bands} bands x {other.steps} steps, batches of {batch:,} "
+              f"episodes (twin: {twin_batch:,}), one core")
+        rates = {"numba": episodes_per_second(other, "numba", batch),
+                 "numpy": episodes_per_second(other, "numpy", twin_batch)}
+        for backend, rate in rates.items():
+            print(f"  {backend:>5}: {rate:>12,.0f} episodes/s")
+        print(f"  ratio numba / numpy: {rates['numba'] / rates['numpy']:.1f}x")
     for name in ("random", "scan"):
         evaluate(make_controller(name), spec, episodes=100, seed=0)  # warm-up
         start = time.perf_counter()

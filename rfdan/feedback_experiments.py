@@ -46,13 +46,17 @@ class FeedbackBudget:
     config: tuple[tuple[str, Any], ...] = ()  # overrides of the agent's preset
 
 
+SHORT_BUDGET = (("batch_episodes", 16), ("learn_batch", 16), ("eval_every", 25),
+                ("epsilon_decay_episodes", 1000))
 BUDGETS = {
     # A smoke test (CI): tiny networks, a few episodes, one seed.
     "quick": FeedbackBudget(64, 32, 8, 16, (0,), (("batch_episodes", 16), ("learn_batch", 8),
                             ("replay_episodes", 64), ("channels", 8), ("layers", 1),
                             ("eval_every", 2), ("eval_episodes", 8), ("threads", 1))),
-    # All three experiments in about 70 minutes on 2 cores (docs/results.md).
-    "default": FeedbackBudget(12_000, 4_000, 50, 100, (0, 1, 2)),
+    # All three experiments in about an hour on one core (measured: docs/results.md).
+    # At budgets this short, 16-episode batches learn more per CPU second than the
+    # trainer's default 64 (docs/results.md, "short budgets").
+    "default": FeedbackBudget(2_000, 800, 50, 100, (0, 1, 2), SHORT_BUDGET),
     "long": FeedbackBudget(40_000, 10_000, 50, 100, (0, 1, 2)),
 }
 EXPERIMENTS = ("estimate", "retrain", "bootstrap")
@@ -248,9 +252,15 @@ def bootstrap_experiment(ctx: Context) -> Path:
                   "averaged over the four test specs.")
 
 
+def budget_settings(budget: Any) -> dict[str, Any]:
+    """A budget's numbers, so a workspace made under other numbers is never reused."""
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in budget.__dict__.items()}
+
+
 def claim_workspace(root: Path, settings: dict[str, Any]) -> None:
     """Refuse to mix budgets or agents in one workspace: cached steps would be reused."""
     import json
+    settings = json.loads(json.dumps(settings))  # tuples to lists, as read back
     path = root / "settings.json"
     if path.is_file():
         saved = json.loads(path.read_text())
@@ -272,7 +282,7 @@ def run_bootstrap(lab_ref: str, field_refs: list[str], out: str | Path, budget: 
     b = BUDGETS[budget]
     tests = [lab, *fields]
     ws = Workspace(out, 1 + 2 * len(fields) + len(tests), log)
-    claim_workspace(ws.root, {"budget": budget, "agent": agent, "lab": lab.name,
+    claim_workspace(ws.root, {"budget": budget, "agent": agent, **budget_settings(b), "lab": lab.name,
                               "fields": [f.name for f in fields], "from": start})
     ctx = Context(ws, FeedbackBudget(b.train_episodes, b.retrain_episodes, b.deploy_episodes,
                                      b.test_episodes, (seed,), b.config), agent)
@@ -306,7 +316,7 @@ def run_feedback_experiments(names: list[str], budget: str = "default", out: str
     b = BUDGETS[budget]
     total = sum(STEPS_PER_SEED[n] for n in names) * len(b.seeds)
     ctx = Context(Workspace(out, total, log, threads), b, agent)
-    claim_workspace(ctx.ws.root, {"budget": budget, "agent": agent})
+    claim_workspace(ctx.ws.root, {"budget": budget, "agent": agent, **budget_settings(b)})
     functions = {"estimate": estimate_experiment, "retrain": retrain_experiment,
                  "bootstrap": bootstrap_experiment}
     written = []

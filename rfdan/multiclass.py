@@ -83,7 +83,7 @@ def render_classes(pair_state: np.ndarray, spec: Spec, emitters: EmitterParams,
     burst_u = rng.random((n, c.burst_number.hi, steps + 1))
     hopper_u = rng.random((n, c.hopper_number.hi, steps + 1))
     kernel = _render_emitters_numba if backend == "numba" else _render_emitters_python
-    classes = pair_state.copy()  # pairs are class 1
+    classes = pair_state  # pairs are class 1 (a fresh array: written in place)
     kernel(classes, emitters.burst_count, emitters.burst_band, burst_u, c.burst_p_on,
            c.burst_p_off, emitters.hopper_count, emitters.hopper_lo, emitters.hopper_span,
            emitters.hopper_dwell, hopper_u)
@@ -100,6 +100,7 @@ def render_classes(pair_state: np.ndarray, spec: Spec, emitters: EmitterParams,
 def _classify_numba(classes, u, cum):
     n, steps, bands = classes.shape
     reports = np.zeros_like(classes)
+    last = cum.shape[1] - 1
     i = 0
     for e in range(n):
         for t in range(steps):
@@ -107,7 +108,7 @@ def _classify_numba(classes, u, cum):
                 c = classes[e, t, b]
                 if c > 0:
                     j = 0
-                    while j < cum.shape[1] - 1 and u[i] >= cum[c - 1, j]:
+                    while j < last and u[i] >= cum[c - 1, j]:
                         j += 1
                     reports[e, t, b] = j + 1
                     i += 1

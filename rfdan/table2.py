@@ -40,8 +40,13 @@ AGENTS = {  # row label -> (agent, reward)
 PAPER = {"ConvLSTM-DAN w/ db_iou": (0.62, 0.37, 0.50), "ConvLSTM-DAN w/ in_iou": (0.63, 0.38, 0.48),
          "Predictive-DAN": (0.68, 0.45, 0.44), "InfoMax-DAN": (0.75, 0.39, 0.52)}
 BASELINES = ("scan", "expert")
-# The 100-band world: counterfactual targets for 16 random actions of 96 per target step.
-MULTICLASS_CONFIG = (("counterfactual_actions", 16),)
+# The 100-band world: counterfactual targets for 16 random actions of 96 per target step,
+# and smaller batches (configs/multiclass.yaml).
+MULTICLASS_CONFIG = (("counterfactual_actions", 16), ("batch_episodes", 8), ("learn_batch", 8),
+                     ("eval_episodes", 50), ("epsilon_decay_episodes", 600))
+# At budgets this short, 16-episode batches learn more per CPU second than 64.
+SHORT_BUDGET = (("batch_episodes", 16), ("learn_batch", 16), ("eval_every", 25),
+                ("epsilon_decay_episodes", 1000))
 
 
 @dataclass(frozen=True)
@@ -57,7 +62,7 @@ BUDGETS = {
     "quick": TableBudget(32, 16, 16, (0,), (("batch_episodes", 16), ("learn_batch", 8),
                          ("replay_episodes", 64), ("channels", 8), ("layers", 1),
                          ("eval_every", 1), ("eval_episodes", 8), ("threads", 1))),
-    "default": TableBudget(8_000, 2_000, 100, (0, 1, 2)),
+    "default": TableBudget(2_000, 1_200, 100, (0, 1, 2), SHORT_BUDGET),
     "long": TableBudget(40_000, 10_000, 100, (0, 1, 2)),
 }
 
@@ -65,9 +70,9 @@ BUDGETS = {
 def cell_config(budget: TableBudget, row: str, env: str, seed: int, threads: int | None) -> TrainConfig:
     agent, reward = AGENTS[row]
     episodes = budget.multiclass_episodes if env == "multiclass" else budget.episodes
-    extra = dict(MULTICLASS_CONFIG) if env == "multiclass" else {}
+    changes = {**dict(budget.config), **(dict(MULTICLASS_CONFIG) if env == "multiclass" else {})}
     config = load_config(None, agent).replace(agent=agent, reward=reward, episodes=episodes,
-                                              seed=seed, **extra, **dict(budget.config))
+                                              seed=seed, **changes)
     return config.replace(threads=threads) if threads else config
 
 
@@ -97,8 +102,8 @@ def run_table2(budget: str = "default", out: str | Path | None = None, jobs: int
         raise RfdanError(f"--jobs: must be at least 1, got {jobs}")
     b = BUDGETS[budget]
     root = Path(out or f"results/table2-{budget}")
-    from rfdan.feedback_experiments import claim_workspace
-    claim_workspace(root, {"budget": budget, "table": 2})
+    from rfdan.feedback_experiments import budget_settings, claim_workspace
+    claim_workspace(root, {"budget": budget, "table": 2, **budget_settings(b)})
     cells = [(row, env, seed) for env in ENVIRONMENTS.values() for row in AGENTS for seed in b.seeds]
     threads = threads or (1 if jobs > 1 else None)
     start = time.perf_counter()

@@ -129,7 +129,7 @@ def test_counterfactual_step_matches_taken_action():
         actions[:, 4] = a
         x = episode_inputs(det, actions, 1)                            # (2, 6, 4, 6)
         out, state = unroll(net, x[:, :5])                             # up to step 3
-        m_after, q_after, _, _ = every_action(net, state, det[:, 4], x[:, 4], k=1)
+        m_after, q_after, _, _, _ = every_action(net, state, det[:, 4], x[:, 4], k=1)
         real, _ = net.step(x[:, 5], state)
         torch.testing.assert_close(action_inputs(det[:, 4], x[:, 4], 1).reshape(2, 6, 4, 6)[:, a], x[:, 5])
         torch.testing.assert_close(m_after[:, a], torch.sigmoid(real.m))

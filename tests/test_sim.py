@@ -80,7 +80,9 @@ def check_semantics(batch):
 
 def test_semantics_on_every_shipped_spec():
     for name in shipped_specs():
-        check_semantics(sample_episodes(load_spec(name), 300, np.random.default_rng(1)))
+        spec = load_spec(name)
+        if spec.changes is None and spec.classes is None:  # those: tests/test_worlds.py
+            check_semantics(sample_episodes(spec, 300, np.random.default_rng(1)))
 
 
 def test_spec_a_density_is_exactly_two_in_twenty():
