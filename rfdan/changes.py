@@ -68,6 +68,15 @@ def render_changing(spec: Spec, params, draws: ChangeDraws, backend: str = "numb
 
 
 @njit(cache=True)
+def _clear(g, w, p, k, f, width):
+    """Whether span g..g+w-1 for pair p meets no other pair's current span."""
+    for q in range(k):
+        if q != p and g < f[q] + width[q] and f[q] < g + w:
+            return False
+    return True
+
+
+@njit(cache=True)
 def _render_changing_numba(count, freq, width, period, duty, phase, start, every, new_period,
                            new_duty, phase_u, freq_u, redraw_period, redraw_duty, redraw_freq,
                            bands, steps):
@@ -101,21 +110,10 @@ def _render_changing_numba(count, freq, width, period, duty, phase, start, every
                     w = width[e, p]
                     free = 0
                     for g in range(bands - w + 1):  # count placements clear of the others
-                        clear = True
-                        for q in range(k):
-                            if q != p and g < f[q] + width[e, q] and f[q] < g + w:
-                                clear = False
-                                break
-                        if clear:
-                            free += 1
+                        free += _clear(g, w, p, k, f, width[e])
                     pick = int(freq_u[e, p, j] * free)
-                    for g in range(bands - w + 1):
-                        clear = True
-                        for q in range(k):
-                            if q != p and g < f[q] + width[e, q] and f[q] < g + w:
-                                clear = False
-                                break
-                        if clear:
+                    for g in range(bands - w + 1):  # and take the pick-th of them
+                        if _clear(g, w, p, k, f, width[e]):
                             if pick == 0:
                                 f[p] = g
                                 break

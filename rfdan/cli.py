@@ -243,7 +243,7 @@ def feedback_experiment_command(names: tuple[str, ...], budget: str, agent: str,
 
 
 @cli.command("table")
-@click.argument("number", type=click.Choice(["2"]))
+@click.argument("number", type=click.Choice(["2"]), metavar="NUMBER")
 @click.option("--budget", default="default", show_default=True,
               help="quick (a smoke test), default (about an hour and a half here) or long")
 @click.option("--jobs", default=1, show_default=True, type=int,

@@ -186,3 +186,22 @@ def test_quick_experiments_run_resume_and_repeat(tmp_path):
     assert again[0].read_text() == table and not any("train" in line for line in lines)
     with pytest.raises(Exception, match="holds an experiment run"):
         run_feedback_experiments(["estimate"], "default", tmp_path / "w", log=lines.append)
+
+
+def test_bootstrap_cli_quick(run_cli, tmp_path):
+    r = run_cli("feedback", "bootstrap", "--lab", "A", "--field", "F1", "F2", "--budget", "quick",
+                "--out", tmp_path / "boot")
+    assert r.code == 0, r.err
+    assert "| bootstrapped |" in r.out and "F2" in r.out
+    assert (tmp_path / "boot" / "estimates" / "boot-estimated-2-F2-seed0.yaml").is_file()
+    r = run_cli("feedback", "bootstrap", "--field", "F1", "--budget", "huge", "--out", tmp_path / "b2")
+    assert r.code == 2 and "unknown budget 'huge'" in r.err
+
+
+def test_train_and_eval_take_a_pool_file(run_cli, tmp_path):
+    (tmp_path / "pool.yaml").write_text("pool:\n  - {spec: A, weight: 1}\n  - {spec: F1, weight: 1}\n")
+    r = run_cli("eval", "--controller", "scan", "--spec", tmp_path / "pool.yaml", "--episodes", "20")
+    assert r.code == 0 and "on spec pool" in r.out
+    (tmp_path / "bad.yaml").write_text("pool:\n  - {spec: A, weight: 1}\n  - {spec: multiclass, weight: 1}\n")
+    r = run_cli("eval", "--spec", tmp_path / "bad.yaml")
+    assert r.code == 2 and "every spec of a pool needs the same bands" in r.err

@@ -200,3 +200,8 @@ def test_table2_quick_runs_and_resumes(tmp_path):
     lines.clear()
     run_table2("quick", tmp_path / "t2", log=lines.append)
     assert not any(line.lstrip().startswith("train ") for line in lines)
+
+
+def test_table_cli_refuses_unknown_tables(run_cli):
+    r = run_cli("table", "3")
+    assert r.code == 2 and "Invalid value for 'NUMBER': '3' is not '2'" in r.err
