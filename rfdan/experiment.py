@@ -26,7 +26,7 @@ import numpy as np
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.controllers import Controller
-from rfdan.pool import Source, load_source
+from rfdan.pool import Source
 
 Log = Callable[[str], None]
 
@@ -130,9 +130,6 @@ class Workspace:
         atomic_write_text(path, estimate.spec.to_yaml())
         self._finished(name, start)
         return path
-
-    def load(self, path: Path) -> Source:
-        return load_source(path)
 
 
 def summarise(values: list[float]) -> dict[str, float]:

@@ -157,13 +157,27 @@ def write_table(root: Path, b: TableBudget, budget: str, results: dict, seconds:
         rows.append(cells)
     header = ["agent", *ENVIRONMENTS]
     seeds = ", ".join(map(str, b.seeds))
+    progress_rows = []
+    for row in AGENTS:
+        cells = [row]
+        for env in envs:
+            curves = list(data[row][env]["learning_curves"].values())
+            marks = []
+            for q in (0.25, 0.5, 0.75, 1.0):  # validation IoU a quarter, half ... into training
+                points = [c[max(0, round(q * len(c)) - 1)]["eval_cumulative_iou"] for c in curves if c]
+                marks.append(f"{sum(points) / len(points):.2f}" if points else "-")
+            cells.append(" → ".join(marks))
+        progress_rows.append(cells)
     text = (f"# Table 2: cumulative IoU per environment\n\n"
             f"Budget {budget}: {b.episodes} training episodes per cell ({b.multiclass_episodes} "
             f"in the 100-band multi-class world); mean ± standard deviation over seeds "
             f"{seeds}, {b.test_episodes} test episodes per seed; the paper's single numbers "
             f"in brackets. Multi: a detection counts only with the right class. "
             f"This invocation took {seconds:.0f} s (cells already finished are not rerun).\n\n"
-            + markdown_table(header, rows))
+            + markdown_table(header, rows)
+            + "\nHow far from convergence: validation cumulative IoU (mean over seeds, "
+              "episodes of the training spec apart from the test seed) at a quarter, half, "
+              "three quarters and all of the budget:\n\n" + markdown_table(header, progress_rows))
     atomic_write_text(root / "table.md", text)
     atomic_write_json(root / "results.json", {"budget": budget, "seeds": list(b.seeds),
                                               "episodes": b.episodes,

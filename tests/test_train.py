@@ -1,15 +1,14 @@
 """The trainer: checkpoints, resume, determinism, the CLI, and a real learning test."""
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import torch
 
 from rfdan.agent import load_agent, read_checkpoint
 from rfdan.config import ConfigError, TrainConfig, config_from_dict, load_config
 from rfdan.evaluate import evaluate, make_controller
-from rfdan.spec import RfdanError, load_spec, spec_from_dict
-from rfdan.train import Trainer, train
+from rfdan.spec import RfdanError, spec_from_dict
+from rfdan.train import train
 
 TINY = {"number": 1, "width": 2, "period": 4, "duty_cycle": 2, "freq": "rand", "start": 0,
         "phase": 0, "bands": 8, "steps": 24}
