@@ -126,12 +126,14 @@ def ml_range(value_sets: list[np.ndarray], lo: int, hi: int) -> tuple[int, int]:
     """Maximum-likelihood uniform range ``[a, b]`` (within ``lo..hi``) for censored values.
 
     Each set holds the values one observed pair may have; its likelihood under ``[a, b]``
-    is the share of ``a..b`` it covers, ``|S & [a, b]| / (b - a + 1)``. Ties go to the
-    narrowest range, then the lowest. With exact values this is ``[min, max]``.
+    is the share of ``a..b`` it covers, ``|S & [a, b]| / (b - a + 1)``. With exact values
+    this is ``[min, max]``. Ties go to the *widest* range: when every pair is ambiguous
+    between 2 and 3, ``[2, 2]``, ``[3, 3]`` and ``[2, 3]`` explain the data equally well,
+    and only ``[2, 3]`` does not claim more than the data shows.
     """
     best, best_ll = (lo, lo), -np.inf
     for a in range(lo, hi + 1):
-        for b in range(a, hi + 1):
+        for b in range(hi, a - 1, -1):  # widest first, so it wins ties
             ll = 0.0
             for s in value_sets:
                 hits = int(np.count_nonzero((s >= a) & (s <= b)))

@@ -77,8 +77,13 @@ def test_pool_arguments_are_checked():
 def test_ml_range():
     exact = [np.array([v]) for v in (4, 6, 5)]
     assert ml_range(exact, 0, 10) == (4, 6)
-    # Censored: every set holds 0, so the single value 0 explains them all best.
-    assert ml_range([np.arange(0, 4), np.arange(0, 8)], 0, 10) == (0, 0)
+    # Censored: [0, 3] (the values every set holds) explains them as well as any single
+    # one of them, and claims no more: ties go to the widest.
+    assert ml_range([np.arange(0, 4), np.arange(0, 8)], 0, 10) == (0, 3)
+    # Every pair ambiguous between widths 2 and 3: [2, 3], not the arbitrary [2, 2].
+    assert ml_range([np.array([2, 3])] * 5, 2, 3) == (2, 3)
+    # A value outside a set that others hold still costs likelihood.
+    assert ml_range([np.array([3])] * 5 + [np.array([2, 3])], 2, 3) == (3, 3)
     # Two disjoint sets: [2, 8] holds both whole, (2/7)^2 > [3, 7]'s (1/5)^2.
     assert ml_range([np.array([2, 3]), np.array([7, 8])], 0, 10) == (2, 8)
     assert range_overlap(IntRange(5, 10), IntRange(6, 8)) == pytest.approx(0.5)
