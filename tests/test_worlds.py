@@ -141,7 +141,7 @@ def test_multiclass_encoding_step_equals_sequence_and_counterfactual_row():
     table = torch.from_numpy(score_table(spec))
     actions = torch.from_numpy(np.random.default_rng(0).integers(0, spec.n_actions, (4, spec.steps)))
     scores = table[torch.from_numpy(batch.reports.copy()).long()]           # (B, T, F, C)
-    seq = episode_inputs(torch.from_numpy(batch.detections), actions, spec.receiver_bands, scores)
+    seq = episode_inputs(torch.from_numpy(batch.detections.copy()), actions, spec.receiver_bands, scores)
     enc = StepEncoder(4, spec.bands, 3)
     assert torch.equal(enc.blank(), seq[:, 0])
     for t in range(spec.steps):
@@ -149,7 +149,7 @@ def test_multiclass_encoding_step_equals_sequence_and_counterfactual_row():
         step_scores = table[torch.from_numpy(batch.observe_reports(t, sampled)).long()].numpy()
         x = enc.step(sampled, observed, step_scores)
         assert torch.allclose(x, seq[:, t + 1]), t
-        every = action_inputs(torch.from_numpy(batch.detections[:, t]), seq[:, t],
+        every = action_inputs(torch.from_numpy(batch.detections[:, t].copy()), seq[:, t],
                               spec.receiver_bands, scores[:, t])
         rows = torch.arange(4) * spec.n_actions + actions[:, t]
         assert torch.allclose(every[rows], seq[:, t + 1]), t
