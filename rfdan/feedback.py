@@ -133,7 +133,7 @@ def ml_range(value_sets: list[np.ndarray], lo: int, hi: int) -> tuple[int, int]:
     """
     best, best_ll = (lo, lo), -np.inf
     for a in range(lo, hi + 1):
-        for b in range(hi, a - 1, -1):  # widest first, so it wins ties
+        for b in range(a, hi + 1):
             ll = 0.0
             for s in value_sets:
                 hits = int(np.count_nonzero((s >= a) & (s <= b)))
@@ -141,8 +141,9 @@ def ml_range(value_sets: list[np.ndarray], lo: int, hi: int) -> tuple[int, int]:
                     ll = -np.inf
                     break
                 ll += np.log(hits / (b - a + 1))
-            if ll > best_ll + 1e-12:
-                best, best_ll = (a, b), ll
+            tie = abs(ll - best_ll) <= 1e-9
+            if ll > best_ll + 1e-9 or (tie and b - a > best[1] - best[0]):
+                best, best_ll = (a, b), ll  # a tie goes to the wider range, then the lower
     return best
 
 

@@ -82,6 +82,9 @@ def test_ml_range():
     assert ml_range([np.arange(0, 4), np.arange(0, 8)], 0, 10) == (0, 3)
     # Every pair ambiguous between widths 2 and 3: [2, 3], not the arbitrary [2, 2].
     assert ml_range([np.array([2, 3])] * 5, 2, 3) == (2, 3)
+    # Every pair ambiguous between period 5 and periods 8, 9 (an alias): [5, 5] and
+    # [8, 9] explain the data equally well; the wider one wins, whatever comes first.
+    assert ml_range([np.array([5, 8, 9])] * 4, 4, 12) == (8, 9)
     # A value outside a set that others hold still costs likelihood.
     assert ml_range([np.array([3])] * 5 + [np.array([2, 3])], 2, 3) == (3, 3)
     # Two disjoint sets: [2, 8] holds both whole, (2/7)^2 > [3, 7]'s (1/5)^2.
