@@ -281,7 +281,7 @@ def run_bootstrap(lab_ref: str, field_refs: list[str], out: str | Path, budget: 
     lab, fields = load_spec(lab_ref), [load_spec(f) for f in field_refs]
     b = BUDGETS[budget]
     tests = [lab, *fields]
-    ws = Workspace(out, 1 + 2 * len(fields) + len(tests), log)
+    ws = Workspace(out, (0 if start else 1) + 2 * len(fields) + 2 * len(tests), log)
     claim_workspace(ws.root, {"budget": budget, "agent": agent, **budget_settings(b), "lab": lab.name,
                               "fields": [f.name for f in fields], "from": start})
     ctx = Context(ws, FeedbackBudget(b.train_episodes, b.retrain_episodes, b.deploy_episodes,
