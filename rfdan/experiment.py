@@ -17,6 +17,7 @@ Every step logs one line when it starts and one when it ends, with the time it t
 """
 from __future__ import annotations
 
+import csv
 import json
 import time
 from pathlib import Path
@@ -27,13 +28,13 @@ import numpy as np
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.controllers import Controller
 from rfdan.pool import Source
+from rfdan.spec import RfdanError
 
 Log = Callable[[str], None]
 
 
 def read_curve(run: Path) -> list[dict[str, float]]:
     """A run's learning curve: evaluation IoU against episodes and wall-clock seconds."""
-    import csv
     rows = {}
     for name in ("metrics.csv", "timing.csv"):
         with (run / name).open() as f:
@@ -113,23 +114,47 @@ class Workspace:
     def estimate(self, name: str, make: Callable[[], Controller], field: Source,
                  episodes: int, seed: int) -> Path:
         """Deploy ``make()`` on ``field``, estimate a spec from the records alone."""
-        from rfdan.feedback import compare_specs, deploy, estimate_spec
+        from rfdan.feedback import field_estimate
         path = self.root / "estimates" / f"{name}.yaml"
         if path.is_file():
             self.done += 1
             return path
         start = self._step(f"deploy and estimate {name}: {episodes} field episodes")
-        records = deploy(make(), field, episodes, seed)
-        records.save(self.root / "estimates" / f"{name}.records.npz")
-        estimate = estimate_spec(records, name=name)  # the records alone: no field spec
+        estimate, records, accuracy = field_estimate(
+            make(), field, episodes, seed, name, self.root / "estimates" / f"{name}.records.npz")
         report: dict[str, Any] = {"pairs_found": estimate.tracks, "counts": estimate.counts,
                                   "notes": estimate.notes, "controller": records.controller}
-        if not hasattr(field, "specs"):  # the truth, for the report only
-            report["accuracy"] = compare_specs(estimate.spec, field)
+        if accuracy is not None:  # the truth, for the report only
+            report["accuracy"] = accuracy
         atomic_write_json(self.root / "estimates" / f"{name}.json", report)
         atomic_write_text(path, estimate.spec.to_yaml())
         self._finished(name, start)
         return path
+
+
+def pick_budget(budgets: dict[str, Any], name: str) -> Any:
+    """A named budget of an experiment command; an unknown name is a one-line error."""
+    if name not in budgets:
+        raise RfdanError(f"--budget: unknown budget {name!r} (choose from {', '.join(budgets)})")
+    return budgets[name]
+
+
+def budget_settings(budget: Any) -> dict[str, Any]:
+    """A budget's numbers, so a workspace made under other numbers is never reused."""
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in budget.__dict__.items()}
+
+
+def claim_workspace(root: Path, settings: dict[str, Any]) -> None:
+    """Refuse to mix budgets or agents in one workspace: cached steps would be reused."""
+    settings = json.loads(json.dumps(settings))  # tuples to lists, as read back
+    path = root / "settings.json"
+    if path.is_file():
+        saved = json.loads(path.read_text())
+        if saved != settings:
+            raise RfdanError(f"--out: {root} holds an experiment run with {saved}; this one "
+                             f"asks for {settings} (choose another --out)")
+    else:
+        atomic_write_json(path, settings)
 
 
 def summarise(values: list[float]) -> dict[str, float]:

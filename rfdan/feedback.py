@@ -202,6 +202,19 @@ def estimate_spec(records: DeploymentRecords, space: SearchSpace = SearchSpace()
                     counts, notes)
 
 
+def field_estimate(controller: Controller, field: Source, episodes: int, seed: int, name: str,
+                   records_path: str | Path | None = None
+                   ) -> tuple[Estimate, DeploymentRecords, dict[str, Any] | None]:
+    """Deploy, keep the records (optionally on disk), estimate from them alone; then,
+    for the report only, compare with the field spec (``None`` for a pool)."""
+    records = deploy(controller, field, episodes, seed)
+    if records_path is not None:
+        records.save(records_path)
+    estimate = estimate_spec(records, name=name)  # the records alone: no field spec
+    accuracy = compare_specs(estimate.spec, field) if isinstance(field, Spec) else None
+    return estimate, records, accuracy
+
+
 def deploy_and_estimate(controller: str, field_ref: str, assume_ref: str | None,
                         episodes: int, seed: int, out: str | Path,
                         records_path: str | Path | None = None) -> str:
@@ -214,15 +227,13 @@ def deploy_and_estimate(controller: str, field_ref: str, assume_ref: str | None,
     geometry = geometry_of(field)
     assume = (load_spec(assume_ref) if assume_ref else
               SearchSpace().as_spec(geometry.bands, geometry.steps, geometry.receiver_bands))
-    records = deploy(make_controller(controller, assume), field, episodes, seed)
-    if records_path is not None:
-        records.save(records_path)
-    estimate = estimate_spec(records, name=Path(out).stem)
+    estimate, _, accuracy = field_estimate(make_controller(controller, assume), field, episodes,
+                                           seed, Path(out).stem, records_path)
     atomic_write_text(out, estimate.spec.to_yaml())
     lines = [estimate.report()]
-    if isinstance(field, Spec):
+    if accuracy is not None:
         lines.append(f"against the hidden field spec {field.name} (used for this report only):")
-        for key, row in compare_specs(estimate.spec, field).items():
+        for key, row in accuracy.items():
             lines.append(f"  {key:<10} estimated {str(row['estimated']):<8} truth "
                          f"{str(row['truth']):<8} overlap {row['overlap']:.2f}")
     lines.append(f"wrote {out}")

@@ -26,8 +26,9 @@ from typing import Any, Callable
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.config import TrainConfig, load_config
-from rfdan.experiment import (Workspace, fmt, markdown_table, mean_curve, plot_curves,
-                              read_curve, summarise)
+from rfdan.experiment import (Workspace, budget_settings, claim_workspace, fmt,
+                              markdown_table, mean_curve, pick_budget, plot_curves, read_curve,
+                              summarise)
 from rfdan.feedback import SearchSpace
 from rfdan.pool import Source, cover_spec, load_source, make_pool
 from rfdan.spec import RfdanError, Spec, load_spec
@@ -252,34 +253,13 @@ def bootstrap_experiment(ctx: Context) -> Path:
                   "averaged over the four test specs.")
 
 
-def budget_settings(budget: Any) -> dict[str, Any]:
-    """A budget's numbers, so a workspace made under other numbers is never reused."""
-    return {k: list(v) if isinstance(v, tuple) else v for k, v in budget.__dict__.items()}
-
-
-def claim_workspace(root: Path, settings: dict[str, Any]) -> None:
-    """Refuse to mix budgets or agents in one workspace: cached steps would be reused."""
-    import json
-    settings = json.loads(json.dumps(settings))  # tuples to lists, as read back
-    path = root / "settings.json"
-    if path.is_file():
-        saved = json.loads(path.read_text())
-        if saved != settings:
-            raise RfdanError(f"--out: {root} holds an experiment run with {saved}; this one "
-                             f"asks for {settings} (choose another --out)")
-    else:
-        atomic_write_json(path, settings)
-
-
 def run_bootstrap(lab_ref: str, field_refs: list[str], out: str | Path, budget: str = "default",
                   agent: str = "convlstm", start: str | None = None, seed: int = 0,
                   log: Callable[[str], None] = print) -> Path:
     """The bootstrap loop for any lab and fields (``rfdan feedback bootstrap``): train on
     the lab (or start from ``start``), then per field deploy, estimate, pool, retrain."""
-    if budget not in BUDGETS:
-        raise RfdanError(f"--budget: unknown budget {budget!r} (choose from {', '.join(BUDGETS)})")
+    b = pick_budget(BUDGETS, budget)
     lab, fields = load_spec(lab_ref), [load_spec(f) for f in field_refs]
-    b = BUDGETS[budget]
     tests = [lab, *fields]
     ws = Workspace(out, (0 if start else 1) + 2 * len(fields) + 2 * len(tests), log)
     claim_workspace(ws.root, {"budget": budget, "agent": agent, **budget_settings(b), "lab": lab.name,
@@ -306,14 +286,12 @@ def run_feedback_experiments(names: list[str], budget: str = "default", out: str
                              threads: int | None = None, log: Callable[[str], None] = print
                              ) -> list[Path]:
     """Run the named experiments (or ``all``) in one shared, resumable workspace."""
-    if budget not in BUDGETS:
-        raise RfdanError(f"--budget: unknown budget {budget!r} (choose from {', '.join(BUDGETS)})")
+    b = pick_budget(BUDGETS, budget)
     names = list(EXPERIMENTS) if names == ["all"] else names
     for name in names:
         if name not in EXPERIMENTS:
             raise RfdanError(f"experiment: unknown experiment {name!r} "
                              f"(choose from {', '.join(EXPERIMENTS)}, all)")
-    b = BUDGETS[budget]
     total = sum(STEPS_PER_SEED[n] for n in names) * len(b.seeds)
     ctx = Context(Workspace(out, total, log, threads), b, agent)
     claim_workspace(ctx.ws.root, {"budget": budget, "agent": agent, **budget_settings(b)})

@@ -22,6 +22,7 @@ so runs on one spec are unchanged by the existence of pools.
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Union
@@ -44,7 +45,7 @@ class SpecPool:
     weights: tuple[float, ...]
     source: str = dataclasses.field(default="<pool>", compare=False)
 
-    @property
+    @functools.cached_property
     def geometry(self) -> Spec:
         """The pool's shape as a spec: the smallest spec covering every member (see
         :func:`cover_spec`); what controllers and networks are built for."""

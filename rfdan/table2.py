@@ -26,7 +26,8 @@ from typing import Any, Callable
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.config import TrainConfig, load_config
-from rfdan.experiment import Workspace, fmt, markdown_table, read_curve, summarise
+from rfdan.experiment import (Workspace, budget_settings, claim_workspace, fmt,
+                              markdown_table, pick_budget, read_curve, summarise)
 from rfdan.spec import RfdanError, load_spec
 
 ENVIRONMENTS = {"Stationary": "stationary", "Non-stationary": "nonstationary",
@@ -96,13 +97,10 @@ def _run_cell(root: str, row: str, env: str, seed: int, budget: TableBudget,
 def run_table2(budget: str = "default", out: str | Path | None = None, jobs: int = 1,
                threads: int | None = None, log: Callable[[str], None] = print) -> Path:
     """Train, test and tabulate every cell; returns the path of ``table.md``."""
-    if budget not in BUDGETS:
-        raise RfdanError(f"--budget: unknown budget {budget!r} (choose from {', '.join(BUDGETS)})")
+    b = pick_budget(BUDGETS, budget)
     if jobs < 1:
         raise RfdanError(f"--jobs: must be at least 1, got {jobs}")
-    b = BUDGETS[budget]
     root = Path(out or f"results/table2-{budget}")
-    from rfdan.feedback_experiments import budget_settings, claim_workspace
     claim_workspace(root, {"budget": budget, "table": 2, **budget_settings(b)})
     cells = [(row, env, seed) for env in ENVIRONMENTS.values() for row in AGENTS for seed in b.seeds]
     threads = threads or (1 if jobs > 1 else None)
