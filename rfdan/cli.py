@@ -85,7 +85,8 @@ def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, ep
               help="run directory [default: runs/SPEC-AGENT-seedN]")
 @click.option("--threads", type=int, default=None, help="torch threads [default: the config's, 2]")
 @click.option("--resume", is_flag=True,
-              help="continue the run in --out from its checkpoint, with its saved config")
+              help="continue the run in --out from its checkpoint, with its saved config "
+                   "(with --episodes N: extend it to N episodes)")
 def train_command(spec_ref: str, agent: str | None, config_ref: str | None, reward: str | None,
                   budget: str, episodes: int | None, seed: int | None, threads: int | None,
                   out: Path | None, resume: bool) -> None:
@@ -103,7 +104,8 @@ def train_command(spec_ref: str, agent: str | None, config_ref: str | None, rewa
                            f"{row['eval_cumulative_iou']}, block IoU late "
                            f"{row['eval_block_iou_late']} ({row['wall_s']:.0f} s, "
                            f"{row['env_steps_per_s']} env-steps/s)", err=True)
-        summary = train(spec, config, out, resume=resume, progress=show)
+        summary = train(spec, config, out, resume=resume, progress=show,
+                        extend_to=episodes if resume else None)
     click.echo(f"trained {summary['episodes']} episodes in {summary['wall_s']:.0f} s; "
                f"eval cumulative IoU {summary['eval_cumulative_iou']}, block IoU late "
                f"{summary['eval_block_iou_late']}; model: {out / 'model.pt'}")

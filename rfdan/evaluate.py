@@ -146,6 +146,9 @@ class EvalResult:
         lines.append(f"cumulative IoU over the episode: {self.cumulative_iou:.3f} "
                      f"+- {self.cumulative_iou_sem:.3f} (mean +- s.e. over {self.episodes} episodes)")
         lines.append(f"block IoU over steps {self.late_from}..{steps - 1}: {self.block_iou_late:.3f}")
+        if "band_coverage" in self.extra:
+            lines.append(f"bands looked at, at least once per episode: "
+                         f"{self.extra['band_coverage']:.0%}")
         if "class_cumulative_iou" in self.extra:
             lines.insert(1, "(multi-class: a predicted signal counts only with its class right)")
             per = ", ".join(f"{k} {v:.3f}" for k, v in self.extra["class_cumulative_iou"].items())
@@ -157,6 +160,7 @@ class EvalResult:
 def score(batch: EpisodeBatch, result: Rollout, block: int) -> dict[str, np.ndarray]:
     """Per-episode IoU curves of a rollout: each ``(n, steps)``."""
     truth, pred = batch.state, result.predictions
+    coverage = metrics.band_coverage(result.actions, batch.spec.bands, batch.spec.receiver_bands)
     if batch.classes is not None:  # a hit needs the right class (rfdan/multiclass.py)
         from rfdan.multiclass import class_intersection_union, per_class_cumulative_iou
         curves = metrics.iou_curves(*class_intersection_union(
@@ -164,10 +168,11 @@ def score(batch: EpisodeBatch, result: Rollout, block: int) -> dict[str, np.ndar
         curves["objectness"] = metrics.cumulative_iou(truth, pred)[:, -1]
         curves["per_class"] = per_class_cumulative_iou(batch.classes, pred,
                                                        result.class_predictions)
+        curves["coverage"] = coverage
         return curves
     return {"instant": metrics.instantaneous_iou(truth, pred),
             "block": metrics.block_iou(truth, pred, block),
-            "cumulative": metrics.cumulative_iou(truth, pred)}
+            "cumulative": metrics.cumulative_iou(truth, pred), "coverage": coverage}
 
 
 def evaluate(controller: Controller, source: Source, episodes: int = 100, seed: int = 0,
@@ -191,19 +196,20 @@ def evaluate(controller: Controller, source: Source, episodes: int = 100, seed: 
         raise RfdanError(f"--late-from: must lie in 0..{spec.steps - 1}, got {late_from}")
     env_rng, ctrl_rng = generators(seed, 2)
     sums = {k: np.zeros(spec.steps) for k in ("instant", "block", "cumulative")}
-    finals, objectness, per_class = [], [], []
+    finals, objectness, per_class, coverage = [], [], [], []
     for lo in range(0, episodes, CHUNK):
         batch = sample_source(source, min(CHUNK, episodes - lo), env_rng, backend=backend)
         curves = score(batch, rollout(controller, batch, ctrl_rng), block)
         for key in sums:
             sums[key] += curves[key].sum(axis=0)
         finals.append(curves["cumulative"][:, -1])
+        coverage.append(curves["coverage"])
         if "objectness" in curves:
             objectness.append(curves["objectness"])
             per_class.append(curves["per_class"])
         if progress is not None:
             progress(batch.n)
-    extra: dict[str, Any] = {}
+    extra: dict[str, Any] = {"band_coverage": float(np.concatenate(coverage).mean())}
     if objectness:
         from rfdan.spec import CLASS_NAMES
         extra["objectness_cumulative_iou"] = float(np.concatenate(objectness).mean())

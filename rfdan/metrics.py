@@ -99,3 +99,16 @@ def iou_curves(inter: np.ndarray, union: np.ndarray, block: int) -> dict[str, np
     return {"instant": _ratio(inter, union),
             "block": _ratio(_window_sum(inter, block), _window_sum(union, block)),
             "cumulative": _ratio(np.cumsum(inter, axis=-1), np.cumsum(union, axis=-1))}
+
+
+def band_coverage(actions: np.ndarray, bands: int, receiver_bands: int) -> np.ndarray:
+    """Fraction of the bands each episode looked at at least once: actions (n, steps) -> (n,).
+
+    Not a paper metric; a diagnostic of the policy. A controller can only report a band
+    it has seen, so low coverage caps its IoU however well it predicts what it saw.
+    """
+    n = len(actions)
+    seen = np.zeros((n, bands), dtype=bool)
+    for offset in range(receiver_bands):
+        seen[np.arange(n)[:, None], actions + offset] = True
+    return seen.mean(axis=1)

@@ -312,19 +312,27 @@ class Trainer:
 
 
 def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = False,
-          progress: Callable[[int, dict[str, Any]], None] | None = None) -> dict[str, Any]:
+          progress: Callable[[int, dict[str, Any]], None] | None = None,
+          extend_to: int | None = None) -> dict[str, Any]:
     """Train a DAN agent into run directory ``out``.
 
     ``spec`` may be a spec or a pool (``rfdan/pool.py``); with ``config.parent`` set, the
     run starts from that model's weights (fine-tuning) and its config.yaml names it.
     With ``resume``, continue the run there from its checkpoint, with the config and spec
-    it saved (``spec`` and ``config`` are then not used).
+    it saved (``spec`` and ``config`` are then not used); ``extend_to`` then raises its
+    episode budget, so a finished run trains on as if it had been given the larger
+    budget from the start (the epsilon schedule is the saved one).
     """
     out = Path(out)
     if resume:
         if not (out / "checkpoint.pt").is_file():
             raise RfdanError(f"--resume: {out} holds no checkpoint.pt to resume from")
         trainer = Trainer.resume(out)
+        if extend_to is not None:
+            if extend_to < trainer.episodes:
+                raise RfdanError(f"--episodes: {out} has already trained {trainer.episodes} "
+                                 f"episodes; cannot extend it to {extend_to}")
+            trainer.config = trainer.config.replace(episodes=extend_to)
     else:
         if (out / "checkpoint.pt").exists() or (out / "model.pt").exists():
             raise RfdanError(f"--out: {out} already holds a run; pass --resume to continue it "

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rfdan.metrics import (block_iou, cumulative_iou, differential_block_iou,
+from rfdan.metrics import (band_coverage, block_iou, cumulative_iou, differential_block_iou,
                            instantaneous_iou, intersection_union)
 
 # One episode, 4 steps, 3 bands.
@@ -61,3 +61,10 @@ def test_batched_over_episodes_and_shapes_checked():
         instantaneous_iou(TRUTH, PRED[:, :3])
     with pytest.raises(ValueError):
         block_iou(TRUTH, PRED, 0)
+
+
+def test_band_coverage_counts_each_band_once():
+    actions = np.array([[0, 0, 0, 0],      # the same window: 2 of 8 bands
+                        [0, 2, 4, 6],      # a sweep: all 8
+                        [0, 1, 2, 1]])     # overlapping windows: bands 0..3
+    assert band_coverage(actions, bands=8, receiver_bands=2).tolist() == [0.25, 1.0, 0.5]

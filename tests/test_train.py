@@ -66,6 +66,21 @@ def test_resume_gives_the_uninterrupted_result(tmp_path):
     assert all(torch.equal(whole[k], cut[k]) for k in whole)
 
 
+def test_a_finished_run_extends_to_the_longer_runs_result(tmp_path):
+    spec = spec_from_dict(TINY)
+    train(spec, quick(), tmp_path / "whole")                   # 64 episodes at once
+    train(spec, quick(episodes=32), tmp_path / "extended")
+    with pytest.raises(RfdanError, match="already trained 32 episodes"):
+        train(spec, quick(), tmp_path / "extended", resume=True, extend_to=16)
+    summary = train(spec, quick(), tmp_path / "extended", resume=True, extend_to=64)
+    assert summary["episodes"] == 64
+    for name in ("metrics.csv", "config.yaml"):
+        assert (tmp_path / "whole" / name).read_bytes() == (tmp_path / "extended" / name).read_bytes()
+    whole = torch.load(tmp_path / "whole" / "model.pt", weights_only=True)["state_dict"]
+    extended = torch.load(tmp_path / "extended" / "model.pt", weights_only=True)["state_dict"]
+    assert all(torch.equal(whole[k], extended[k]) for k in whole)
+
+
 def test_run_directory_is_not_overwritten(tmp_path):
     spec = spec_from_dict(TINY)
     train(spec, quick(episodes=16), tmp_path / "run")
