@@ -56,14 +56,19 @@ def cli() -> None:
               help="first step of the late block-IoU average [default: 40% of the episode]")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
               help="also write the results as JSON here")
+@click.option("--looks", "looks_name", default=None,
+              help="diagnostic: look where this controller looks, predict with --controller")
 def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, episodes: int,
-                 seed: int, block: int, late_from: int | None, json_path: Path | None) -> None:
+                 seed: int, block: int, late_from: int | None, json_path: Path | None,
+                 looks_name: str | None) -> None:
     """Evaluate a controller on fresh episodes of a spec and print the IoU table."""
     spec = load_source(spec_ref)
-    controller = make_controller(controller_name, load_spec(assume_ref) if assume_ref else None)
+    controller = make_controller(controller_name, load_spec(assume_ref) if assume_ref else None,
+                                 looks=looks_name)
+    label = controller_name if looks_name is None else controller.name
     with progress_bar(episodes, "evaluating") as update:
         result = evaluate(controller, spec, episodes=episodes, seed=seed, block=block,
-                          late_from=late_from, label=controller_name, progress=update)
+                          late_from=late_from, label=label, progress=update)
     click.echo(result.table())
     if json_path is not None:
         atomic_write_json(json_path, result.to_json())

@@ -111,3 +111,39 @@ class ScanController(PersistentController):
     def act(self, t: int) -> np.ndarray:
         windows = scan_windows(self.spec.bands, self.spec.receiver_bands)
         return np.full(self.n, windows[t % len(windows)], dtype=np.int64)
+
+
+class BorrowedLooks(Controller):
+    """Looks where ``looker`` looks and predicts what ``predictor`` predicts from those looks.
+
+    A diagnostic that splits a DAN's score into its two halves: ``--looks scan`` with a
+    trained model keeps its M (the prediction) and replaces its Q (the choice of looks) by
+    scan's. If the model scores better with its own looks, its Q adds to what M can do.
+    Both controllers see every observation; only ``looker`` is asked to act.
+    """
+
+    def __init__(self, looker: Controller, predictor: Controller):
+        self.looker, self.predictor = looker, predictor
+        self.name = f"{predictor.name} with the looks of {looker.name}"
+
+    def reset(self, spec: Spec, n: int, rng: np.random.Generator) -> None:
+        super().reset(spec, n, rng)
+        # The looker draws from the run's stream, as it would alone; the predictor gets
+        # its own child stream.
+        self.looker.reset(spec, n, rng)
+        self.predictor.reset(spec, n, rng.spawn(1)[0])
+
+    def act(self, t: int) -> np.ndarray:
+        return self.looker.act(t)
+
+    def observe(self, t: int, actions: np.ndarray, sampled: np.ndarray,
+                observed: np.ndarray) -> np.ndarray:
+        self.looker.observe(t, actions, sampled, observed)
+        return self.predictor.observe(t, actions, sampled, observed)
+
+    def observe_reports(self, t: int, sampled: np.ndarray, scores: np.ndarray) -> None:
+        self.looker.observe_reports(t, sampled, scores)
+        self.predictor.observe_reports(t, sampled, scores)
+
+    def class_probabilities(self) -> np.ndarray | None:
+        return self.predictor.class_probabilities()

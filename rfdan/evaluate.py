@@ -18,7 +18,7 @@ from typing import Any, Callable
 import numpy as np
 
 from rfdan import metrics
-from rfdan.controllers import Controller, RandomController, ScanController
+from rfdan.controllers import BorrowedLooks, Controller, RandomController, ScanController
 from rfdan.expert import EliminationController, ExpertController, ScanAndDwellController
 from rfdan.pool import Source, geometry_of, sample_source
 from rfdan.sim import EpisodeBatch, generators
@@ -34,13 +34,18 @@ def controller_names() -> list[str]:
     return [*HAND_CODED, *ESTIMATING]
 
 
-def make_controller(name: str, assume_spec: Spec | None = None) -> Controller:
+def make_controller(name: str, assume_spec: Spec | None = None, looks: str | None = None,
+                    option: str = "--controller") -> Controller:
     """A controller by name; unknown names raise :class:`RfdanError`.
 
     ``assume_spec`` is the spec the estimating controllers (Scan-and-Dwell, Expert) assume;
     by default they assume the spec they are evaluated on. A path to a ``model.pt`` loads a
-    trained DAN agent.
+    trained DAN agent. ``looks`` names a second controller whose looks replace the first
+    one's (:class:`~rfdan.controllers.BorrowedLooks`, a diagnostic).
     """
+    if looks is not None:
+        return BorrowedLooks(make_controller(looks, assume_spec, option="--looks"),
+                             make_controller(name, assume_spec, option=option))
     if name in HAND_CODED:
         return HAND_CODED[name]()
     if name in ESTIMATING:
@@ -48,7 +53,7 @@ def make_controller(name: str, assume_spec: Spec | None = None) -> Controller:
     if name.endswith(".pt") or Path(name).is_file():
         from rfdan.agent import load_agent  # torch loads only when a trained agent is asked for
         return load_agent(name)
-    raise RfdanError(f"--controller: unknown controller {name!r} "
+    raise RfdanError(f"{option}: unknown controller {name!r} "
                      f"(choose from {', '.join(controller_names())}, or a trained model.pt)")
 
 

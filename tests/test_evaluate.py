@@ -172,3 +172,22 @@ def test_show_png(run_cli, tmp_path):
     png = tmp_path / "episode.png"
     res = run_cli("show", "--controller", "random", "--spec", "B1", "--png", png)
     assert res.code == 0 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+@pytest.mark.parametrize("spec_name", ["A", "multiclass"])
+def test_borrowed_looks_act_like_the_looker_and_predict_like_the_predictor(spec_name):
+    spec = load_spec(spec_name)
+    batch = sample_episodes(spec, 8, np.random.default_rng(3))
+    scan_looks = make_controller("random", looks="scan")
+    r = rollout(scan_looks, batch, np.random.default_rng(0))
+    windows = scan_windows(spec.bands, spec.receiver_bands)
+    assert (r.actions == windows[np.arange(spec.steps) % len(windows)]).all()
+    # Random and scan predict alike (the persistent state), so with scan's looks random
+    # scores exactly what scan does, and differs from random with its own looks.
+    scan = evaluate(make_controller("scan"), spec, episodes=20, seed=1)
+    borrowed = evaluate(scan_looks, spec, episodes=20, seed=1)
+    alone = evaluate(make_controller("random"), spec, episodes=20, seed=1)
+    assert borrowed.cumulative_iou == scan.cumulative_iou != alone.cumulative_iou
+    assert "looks of scan" in scan_looks.name
+    with pytest.raises(RfdanError, match="--looks: unknown controller"):
+        make_controller("scan", looks="nope")
