@@ -59,11 +59,16 @@ def test_resume_gives_the_uninterrupted_result(tmp_path):
         train(spec, quick(), tmp_path / "cut", progress=interrupt)
     assert read_checkpoint(tmp_path / "cut" / "checkpoint.pt")["counters"][0] == 2
     train(spec, quick(), tmp_path / "cut", resume=True)
+    assert_same_run(tmp_path / "whole", tmp_path / "cut")
+
+
+def assert_same_run(a, b):
+    """Two run directories hold the same logs, config and weights."""
     for name in ("metrics.csv", "config.yaml"):
-        assert (tmp_path / "whole" / name).read_bytes() == (tmp_path / "cut" / name).read_bytes()
-    whole = torch.load(tmp_path / "whole" / "model.pt", weights_only=True)["state_dict"]
-    cut = torch.load(tmp_path / "cut" / "model.pt", weights_only=True)["state_dict"]
-    assert all(torch.equal(whole[k], cut[k]) for k in whole)
+        assert (a / name).read_bytes() == (b / name).read_bytes()
+    weights_a = torch.load(a / "model.pt", weights_only=True)["state_dict"]
+    weights_b = torch.load(b / "model.pt", weights_only=True)["state_dict"]
+    assert all(torch.equal(weights_a[k], weights_b[k]) for k in weights_a)
 
 
 def test_a_finished_run_extends_to_the_longer_runs_result(tmp_path):
@@ -74,11 +79,7 @@ def test_a_finished_run_extends_to_the_longer_runs_result(tmp_path):
         train(spec, quick(), tmp_path / "extended", resume=True, extend_to=16)
     summary = train(spec, quick(), tmp_path / "extended", resume=True, extend_to=64)
     assert summary["episodes"] == 64
-    for name in ("metrics.csv", "config.yaml"):
-        assert (tmp_path / "whole" / name).read_bytes() == (tmp_path / "extended" / name).read_bytes()
-    whole = torch.load(tmp_path / "whole" / "model.pt", weights_only=True)["state_dict"]
-    extended = torch.load(tmp_path / "extended" / "model.pt", weights_only=True)["state_dict"]
-    assert all(torch.equal(whole[k], extended[k]) for k in whole)
+    assert_same_run(tmp_path / "whole", tmp_path / "extended")
 
 
 def test_run_directory_is_not_overwritten(tmp_path):
