@@ -163,9 +163,8 @@ class EvalResult:
 
 
 def score(batch: EpisodeBatch, result: Rollout, block: int) -> dict[str, np.ndarray]:
-    """Per-episode IoU curves of a rollout: each ``(n, steps)``."""
+    """Per-episode IoU curves of a rollout: each ``(n, steps)`` (coverage: ``(n,)``)."""
     truth, pred = batch.state, result.predictions
-    coverage = metrics.band_coverage(result.actions, batch.spec.bands, batch.spec.receiver_bands)
     if batch.classes is not None:  # a hit needs the right class (rfdan/multiclass.py)
         from rfdan.multiclass import class_intersection_union, per_class_cumulative_iou
         curves = metrics.iou_curves(*class_intersection_union(
@@ -173,11 +172,13 @@ def score(batch: EpisodeBatch, result: Rollout, block: int) -> dict[str, np.ndar
         curves["objectness"] = metrics.cumulative_iou(truth, pred)[:, -1]
         curves["per_class"] = per_class_cumulative_iou(batch.classes, pred,
                                                        result.class_predictions)
-        curves["coverage"] = coverage
-        return curves
-    return {"instant": metrics.instantaneous_iou(truth, pred),
-            "block": metrics.block_iou(truth, pred, block),
-            "cumulative": metrics.cumulative_iou(truth, pred), "coverage": coverage}
+    else:
+        curves = {"instant": metrics.instantaneous_iou(truth, pred),
+                  "block": metrics.block_iou(truth, pred, block),
+                  "cumulative": metrics.cumulative_iou(truth, pred)}
+    curves["coverage"] = metrics.band_coverage(result.actions, batch.spec.bands,
+                                               batch.spec.receiver_bands)
+    return curves
 
 
 def evaluate(controller: Controller, source: Source, episodes: int = 100, seed: int = 0,
