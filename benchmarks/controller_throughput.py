@@ -14,7 +14,8 @@ import time
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
-from rfdan.evaluate import ESTIMATING, evaluate, make_controller  # noqa: E402
+from rfdan.evaluate import evaluate  # noqa: E402
+from rfdan.registry import ESTIMATING, make_controller  # noqa: E402
 from rfdan.spec import load_spec  # noqa: E402
 
 

@@ -17,7 +17,8 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from rfdan.evaluate import evaluate, make_controller  # noqa: E402
+from rfdan.evaluate import evaluate  # noqa: E402
+from rfdan.registry import make_controller  # noqa: E402
 from rfdan.sim import sample_episodes  # noqa: E402
 from rfdan.spec import load_spec  # noqa: E402
 

@@ -19,7 +19,8 @@ from rfdan.atomic import atomic_write_bytes
 from rfdan.controllers import Controller
 from rfdan.dan import NetConfig, build_network
 from rfdan.encoding import StepEncoder
-from rfdan.spec import RfdanError, Spec
+from rfdan.errors import RfdanError
+from rfdan.spec import Geometry, Spec
 
 FORMAT = "rfdan-dan-1"
 
@@ -31,17 +32,18 @@ class DANController(Controller):
         self.net = net
         self.name = name
 
-    def reset(self, spec: Spec, n: int, rng: np.random.Generator) -> None:
-        super().reset(spec, n, rng)
+    def reset(self, geometry: Geometry, n: int, rng: np.random.Generator) -> None:
+        super().reset(geometry, n, rng)
         config = self.net.config
-        if ((spec.bands, spec.receiver_bands, spec.n_classes)
+        g = geometry
+        if ((g.bands, g.receiver_bands, g.n_classes)
                 != (config.bands, config.receiver_bands, config.classes)):
-            raise RfdanError(f"--spec: {spec.name} has {spec.bands} bands, receiver_bands "
-                             f"{spec.receiver_bands} and {spec.n_classes} classes; the model "
+            raise RfdanError(f"--spec: the spectrum has {g.bands} bands, receiver_bands "
+                             f"{g.receiver_bands} and {g.n_classes} classes; the model "
                              f"was built for {config.bands}, {config.receiver_bands} and "
                              f"{config.classes}")
         self.net.eval()
-        self.encoder = StepEncoder(n, spec.bands, config.classes)
+        self.encoder = StepEncoder(n, g.bands, config.classes)
         self.scores = None
         self.class_logits = None
         with torch.no_grad():
@@ -84,14 +86,14 @@ class EpsilonGreedy(Controller):
     def __init__(self, inner: Controller, epsilon: float):
         self.inner, self.epsilon, self.name = inner, epsilon, inner.name
 
-    def reset(self, spec: Spec, n: int, rng: np.random.Generator) -> None:
-        super().reset(spec, n, rng)
-        self.inner.reset(spec, n, rng)
+    def reset(self, geometry: Geometry, n: int, rng: np.random.Generator) -> None:
+        super().reset(geometry, n, rng)
+        self.inner.reset(geometry, n, rng)
 
     def act(self, t: int) -> np.ndarray:
         actions = self.inner.act(t)
         explore = self.rng.random(self.n) < self.epsilon
-        random_actions = self.rng.integers(0, self.spec.n_actions, size=self.n)
+        random_actions = self.rng.integers(0, self.geometry.n_actions, size=self.n)
         return np.where(explore, random_actions, actions).astype(np.int64)
 
     def observe(self, t, actions, sampled, observed):

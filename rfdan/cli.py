@@ -13,11 +13,13 @@ from pathlib import Path
 import click
 
 from rfdan.atomic import atomic_write_json
-from rfdan.evaluate import evaluate, make_controller
+from rfdan.evaluate import evaluate
+from rfdan.registry import make_controller
 from rfdan.show import show_episode
 from rfdan.config import AGENTS, REWARDS, resolve_train_config
-from rfdan.pool import load_source
-from rfdan.spec import RfdanError, load_spec
+from rfdan.pool import cover_of, load_source
+from rfdan.errors import RfdanError
+from rfdan.spec import load_spec
 
 @contextlib.contextmanager
 def progress_bar(length: int, label: str) -> Iterator[Callable[..., None]]:
@@ -63,8 +65,8 @@ def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, ep
                  looks_name: str | None) -> None:
     """Evaluate a controller on fresh episodes of a spec and print the IoU table."""
     spec = load_source(spec_ref)
-    controller = make_controller(controller_name, load_spec(assume_ref) if assume_ref else None,
-                                 looks=looks_name)
+    assumed = load_spec(assume_ref) if assume_ref else cover_of(spec)
+    controller = make_controller(controller_name, assumed, looks=looks_name)
     label = controller_name if looks_name is None else controller.name
     with progress_bar(episodes, "evaluating") as update:
         result = evaluate(controller, spec, episodes=episodes, seed=seed, block=block,
@@ -127,8 +129,9 @@ def train_command(spec_ref: str, agent: str | None, config_ref: str | None, rewa
 def show_command(controller_name: str, spec_ref: str, assume_ref: str | None, seed: int,
                  png: Path | None) -> None:
     """Draw one episode: signals, sampled bands, predictions and errors over time."""
-    controller = make_controller(controller_name, load_spec(assume_ref) if assume_ref else None)
-    click.echo(show_episode(controller, load_spec(spec_ref), seed, png))
+    spec = load_spec(spec_ref)
+    controller = make_controller(controller_name, load_spec(assume_ref) if assume_ref else spec)
+    click.echo(show_episode(controller, spec, seed, png))
     if png is not None:
         click.echo(f"wrote {png}")
 

@@ -15,15 +15,11 @@ from typing import Any
 
 import yaml
 
-from rfdan.spec import RfdanError
+from rfdan.errors import ConfigError
 
 CONFIG_DIR = Path(__file__).parent / "configs"
 AGENTS = ("convlstm", "predictive", "infomax", "dense-separate", "dense-shared")
 REWARDS = ("db_iou", "in_iou")
-
-
-class ConfigError(RfdanError, ValueError):
-    """A training config that cannot be used."""
 
 
 @dataclass(frozen=True)

@@ -12,13 +12,16 @@ in the order of section 3.1:
 4. the harness scores the prediction against the full state.
 
 Hand-coded controllers here and trained networks later share this interface, so one
-harness, one JSON format and one ``rfdan show`` serve them all.
+harness, one JSON format and one ``rfdan show`` serve them all. ``reset`` tells a
+controller the :class:`~rfdan.spec.Geometry` (bands, steps, window, classes) and nothing
+of the signals; the hierarchy is one level deep, and shared behaviour (the persistent
+state) is a part a controller holds, not a parent class.
 """
 from __future__ import annotations
 
 import numpy as np
 
-from rfdan.spec import Spec
+from rfdan.spec import Geometry
 
 
 class Controller:
@@ -26,12 +29,12 @@ class Controller:
 
     name = "controller"
 
-    def reset(self, spec: Spec, n: int, rng: np.random.Generator) -> None:
-        """Start ``n`` fresh episodes of ``spec``; ``rng`` is the controller's own stream."""
-        self.spec, self.n, self.rng = spec, n, rng
+    def reset(self, geometry: Geometry, n: int, rng: np.random.Generator) -> None:
+        """Start ``n`` fresh episodes; ``rng`` is the controller's own stream."""
+        self.geometry, self.n, self.rng = geometry, n, rng
 
     def act(self, t: int) -> np.ndarray:
-        """Actions for step ``t``: ``(n,)`` int64 in ``0..spec.n_actions-1``."""
+        """Actions for step ``t``: ``(n,)`` int64 in ``0..geometry.n_actions-1``."""
         raise NotImplementedError
 
     def observe(self, t: int, actions: np.ndarray, sampled: np.ndarray,
@@ -57,44 +60,47 @@ class Controller:
 
 
 class PersistentState:
-    """Section 4.1's predictor: each band keeps its last observed value; unseen bands are off."""
+    """Section 4.1's predictor: each band keeps its last observed value; unseen bands are
+    off. In the multi-class world it keeps each band's last score vector the same way."""
 
-    def __init__(self, n: int, bands: int):
-        self.memory = np.zeros((n, bands), dtype=np.float32)  # (n, bands)
+    def __init__(self, n: int, bands: int, classes: int = 0):
+        self.memory = np.zeros((n, bands), dtype=np.float32)           # (n, bands)
+        self.last_scores = np.zeros((n, bands, classes), np.float32)   # (n, bands, C)
 
     def update(self, sampled: np.ndarray, observed: np.ndarray) -> np.ndarray:
         self.memory[sampled] = observed[sampled]
         return self.memory.copy()
 
+    def update_scores(self, sampled: np.ndarray, scores: np.ndarray) -> None:
+        self.last_scores[sampled] = scores[sampled]
 
-class PersistentController(Controller):
-    """A controller whose prediction is the persistent state; subclasses choose actions."""
+    def class_probabilities(self) -> np.ndarray:
+        total = self.last_scores.sum(axis=2, keepdims=True)
+        uniform = np.float32(1.0 / max(1, self.last_scores.shape[2]))
+        return np.where(total > 0, self.last_scores / np.maximum(total, 1e-12), uniform)
 
-    def reset(self, spec: Spec, n: int, rng: np.random.Generator) -> None:
-        super().reset(spec, n, rng)
-        self.persistent = PersistentState(n, spec.bands)
-        self.last_scores = np.zeros((n, spec.bands, spec.n_classes), np.float32)
+
+class RandomController(Controller):
+    """Random: a uniformly random window every step, persistent-state prediction."""
+
+    name = "random"
+
+    def reset(self, geometry: Geometry, n: int, rng: np.random.Generator) -> None:
+        super().reset(geometry, n, rng)
+        self.persistent = PersistentState(n, geometry.bands, geometry.n_classes)
+
+    def act(self, t: int) -> np.ndarray:
+        return self.rng.integers(0, self.geometry.n_actions, size=self.n, dtype=np.int64)
 
     def observe(self, t: int, actions: np.ndarray, sampled: np.ndarray,
                 observed: np.ndarray) -> np.ndarray:
         return self.persistent.update(sampled, observed)
 
     def observe_reports(self, t: int, sampled: np.ndarray, scores: np.ndarray) -> None:
-        self.last_scores[sampled] = scores[sampled]  # the persistent state of the class too
+        self.persistent.update_scores(sampled, scores)
 
-    def class_probabilities(self) -> np.ndarray | None:
-        total = self.last_scores.sum(axis=2, keepdims=True)
-        uniform = np.float32(1.0 / max(1, self.last_scores.shape[2]))
-        return np.where(total > 0, self.last_scores / np.maximum(total, 1e-12), uniform)
-
-
-class RandomController(PersistentController):
-    """Random: a uniformly random window every step, persistent-state prediction."""
-
-    name = "random"
-
-    def act(self, t: int) -> np.ndarray:
-        return self.rng.integers(0, self.spec.n_actions, size=self.n, dtype=np.int64)
+    def class_probabilities(self) -> np.ndarray:
+        return self.persistent.class_probabilities()
 
 
 def scan_windows(bands: int, receiver_bands: int) -> np.ndarray:
@@ -103,14 +109,28 @@ def scan_windows(bands: int, receiver_bands: int) -> np.ndarray:
     return np.minimum(starts, bands - receiver_bands).astype(np.int64)
 
 
-class ScanController(PersistentController):
+class ScanController(Controller):
     """Scan: sweeps the spectrum in order from band 0, persistent-state prediction."""
 
     name = "scan"
 
+    def reset(self, geometry: Geometry, n: int, rng: np.random.Generator) -> None:
+        super().reset(geometry, n, rng)
+        self.persistent = PersistentState(n, geometry.bands, geometry.n_classes)
+        self.windows = scan_windows(geometry.bands, geometry.receiver_bands)
+
     def act(self, t: int) -> np.ndarray:
-        windows = scan_windows(self.spec.bands, self.spec.receiver_bands)
-        return np.full(self.n, windows[t % len(windows)], dtype=np.int64)
+        return np.full(self.n, self.windows[t % len(self.windows)], dtype=np.int64)
+
+    def observe(self, t: int, actions: np.ndarray, sampled: np.ndarray,
+                observed: np.ndarray) -> np.ndarray:
+        return self.persistent.update(sampled, observed)
+
+    def observe_reports(self, t: int, sampled: np.ndarray, scores: np.ndarray) -> None:
+        self.persistent.update_scores(sampled, scores)
+
+    def class_probabilities(self) -> np.ndarray:
+        return self.persistent.class_probabilities()
 
 
 class BorrowedLooks(Controller):
@@ -126,12 +146,12 @@ class BorrowedLooks(Controller):
         self.looker, self.predictor = looker, predictor
         self.name = f"{predictor.name} with the looks of {looker.name}"
 
-    def reset(self, spec: Spec, n: int, rng: np.random.Generator) -> None:
-        super().reset(spec, n, rng)
+    def reset(self, geometry: Geometry, n: int, rng: np.random.Generator) -> None:
+        super().reset(geometry, n, rng)
         # The looker draws from the run's stream, as it would alone; the predictor gets
         # its own child stream.
-        self.looker.reset(spec, n, rng)
-        self.predictor.reset(spec, n, rng.spawn(1)[0])
+        self.looker.reset(geometry, n, rng)
+        self.predictor.reset(geometry, n, rng.spawn(1)[0])
 
     def act(self, t: int) -> np.ndarray:
         return self.looker.act(t)

@@ -1,9 +1,8 @@
 """The evaluation harness: run any controller over episodes of a spec and score it.
 
 Paper section 3.1 (the per-step order: act, observe, predict, score) and section 3.2.2
-(the IoU metrics). The environment does not depend on the actions, so each chunk of
-episodes is rendered up front (``rfdan/sim.py``) and the controller then looks at it one
-step at a time through its chosen actions.
+(the IoU metrics). Episodes are drawn in chunks, each chunk is run through the
+act-observe-predict loop (``rfdan/rollout.py``) and scored here.
 
 Seeding: the run seed gives two independent generators, one for the environment and one
 for the controller, so every controller evaluated with the same seed sees the same
@@ -12,88 +11,18 @@ episodes.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
 
 from rfdan import metrics
-from rfdan.controllers import BorrowedLooks, Controller, RandomController, ScanController
-from rfdan.expert import EliminationController, ExpertController, ScanAndDwellController
-from rfdan.pool import Source, geometry_of, sample_source
+from rfdan.controllers import Controller
+from rfdan.errors import RfdanError
+from rfdan.pool import Source, cover_of, sample_source
+from rfdan.rollout import Rollout, rollout
 from rfdan.sim import EpisodeBatch, generators
-from rfdan.spec import RfdanError, Spec
 
 CHUNK = 1024  # episodes rendered and run together; bounds memory on long evaluations
-
-HAND_CODED = {"random": RandomController, "scan": ScanController}
-ESTIMATING = {"scan-and-dwell": ScanAndDwellController, "expert": ExpertController}
-
-
-def controller_names() -> list[str]:
-    return [*HAND_CODED, *ESTIMATING]
-
-
-def make_controller(name: str, assume_spec: Spec | None = None, looks: str | None = None,
-                    option: str = "--controller") -> Controller:
-    """A controller by name; unknown names raise :class:`RfdanError`.
-
-    ``assume_spec`` is the spec the estimating controllers (Scan-and-Dwell, Expert) assume;
-    by default they assume the spec they are evaluated on. A path to a ``model.pt`` loads a
-    trained DAN agent. ``looks`` names a second controller whose looks replace the first
-    one's (:class:`~rfdan.controllers.BorrowedLooks`, a diagnostic).
-    """
-    if looks is not None:
-        return BorrowedLooks(make_controller(looks, assume_spec, option="--looks"),
-                             make_controller(name, assume_spec, option=option))
-    if name in HAND_CODED:
-        return HAND_CODED[name]()
-    if name in ESTIMATING:
-        return ESTIMATING[name](assume_spec)
-    if name.endswith(".pt") or Path(name).is_file():
-        from rfdan.agent import load_agent  # torch loads only when a trained agent is asked for
-        return load_agent(name)
-    raise RfdanError(f"{option}: unknown controller {name!r} "
-                     f"(choose from {', '.join(controller_names())}, or a trained model.pt)")
-
-
-@dataclass
-class Rollout:
-    """What a controller did on a batch: its actions and its predictions."""
-
-    actions: np.ndarray      # (n, steps) int64
-    predictions: np.ndarray  # (n, steps, bands) float32, P(band on at step t)
-    values: np.ndarray | None = None  # (n, steps, actions): Q of each action, trained agents
-    class_predictions: np.ndarray | None = None  # (n, steps, bands, C): multi-class world
-
-
-def rollout(controller: Controller, batch: EpisodeBatch, rng: np.random.Generator) -> Rollout:
-    """Run ``controller`` over every episode of ``batch`` in the order of section 3.1."""
-    n, steps, bands = batch.state.shape
-    controller.reset(batch.spec, n, rng)
-    actions = np.empty((n, steps), dtype=np.int64)
-    predictions = np.empty((n, steps, bands), dtype=np.float32)
-    values = None
-    classes = batch.spec.n_classes if batch.classes is not None else 0
-    if classes:
-        from rfdan.multiclass import score_table
-        table = score_table(batch.spec)
-        class_predictions = np.empty((n, steps, bands, classes), np.float32)
-    for t in range(steps):
-        actions[:, t] = controller.act(t)                                   # 1. act
-        q = controller.action_values()
-        if q is not None:
-            values = np.empty((n, steps, q.shape[1]), np.float32) if values is None else values
-            values[:, t] = q
-        sampled, observed = batch.observe(t, actions[:, t])                 # 2. observe
-        if classes:
-            controller.observe_reports(t, sampled, table[batch.observe_reports(t, sampled)])
-        predictions[:, t] = controller.observe(t, actions[:, t], sampled, observed)  # 3. predict
-        if classes:
-            p = controller.class_probabilities()
-            class_predictions[:, t] = 1.0 / classes if p is None else p
-    return Rollout(actions, predictions, values,                            # 4. scored by caller
-                   class_predictions if classes else None)
 
 
 @dataclass
@@ -166,11 +95,10 @@ def score(batch: EpisodeBatch, result: Rollout, block: int) -> dict[str, np.ndar
     """Per-episode IoU curves of a rollout: each ``(n, steps)`` (coverage: ``(n,)``)."""
     truth, pred = batch.state, result.predictions
     if batch.classes is not None:  # a hit needs the right class (rfdan/multiclass.py)
-        from rfdan.multiclass import class_intersection_union, per_class_cumulative_iou
-        curves = metrics.iou_curves(*class_intersection_union(
+        curves = metrics.iou_curves(*metrics.class_intersection_union(
             batch.classes, pred, result.class_predictions), block)
         curves["objectness"] = metrics.cumulative_iou(truth, pred)[:, -1]
-        curves["per_class"] = per_class_cumulative_iou(batch.classes, pred,
+        curves["per_class"] = metrics.per_class_cumulative_iou(batch.classes, pred,
                                                        result.class_predictions)
     else:
         curves = {"instant": metrics.instantaneous_iou(truth, pred),
@@ -196,7 +124,7 @@ def evaluate(controller: Controller, source: Source, episodes: int = 100, seed: 
         raise RfdanError(f"--episodes: must be at least 1, got {episodes}")
     if block < 1:
         raise RfdanError(f"--block: must be at least 1, got {block}")
-    spec = geometry_of(source)
+    spec = cover_of(source)
     late_from = int(0.4 * spec.steps) if late_from is None else late_from
     if not 0 <= late_from < spec.steps:
         raise RfdanError(f"--late-from: must lie in 0..{spec.steps - 1}, got {late_from}")
@@ -221,8 +149,9 @@ def evaluate(controller: Controller, source: Source, episodes: int = 100, seed: 
         extra["objectness_cumulative_iou"] = float(np.concatenate(objectness).mean())
         extra["class_cumulative_iou"] = dict(zip(
             CLASS_NAMES, (float(x) for x in np.concatenate(per_class).mean(axis=0))))
-    if isinstance(controller, EliminationController):
-        extra["assume_spec"] = (controller.assume_spec or spec).name
+    assumed = getattr(controller, "assume_spec", None)  # the estimating controllers'
+    if assumed is not None:
+        extra["assume_spec"] = assumed.name
     return EvalResult(
         controller=label or controller.name, spec=spec.name, episodes=episodes, seed=seed,
         block=block, late_from=late_from, per_step_iou=sums["instant"] / episodes,

@@ -28,7 +28,7 @@ import numpy as np
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.controllers import Controller
 from rfdan.pool import Source
-from rfdan.spec import RfdanError
+from rfdan.errors import RfdanError
 
 Log = Callable[[str], None]
 

@@ -1,7 +1,9 @@
 """Scan-and-Dwell and Expert: hand-coded controllers that estimate the spec's parameters.
 
-Paper section 4.1 and Figure 4. Both are given an *assumed* spec (by default the one they
-are evaluated on) and keep the pair hypotheses still consistent with what they have seen
+Paper section 4.1 and Figure 6 (hand-coded controllers against ConvLSTM-DAN). Both are
+built with an *assumed* spec (the CLI's ``--assume-spec``, by default ``--spec``: the
+paper gives them "relatively small ranges ... around their ground-truth values"); they
+are never handed the spec they are evaluated on, and keep the pair hypotheses still consistent with what they have seen
 (``rfdan/elimination.py``). They predict each band from the surviving hypotheses and fall
 back to the persistent state where no open track covers a band, which is what happens
 when the truth lies outside the assumed spec (hypothesis sets empty, tracks close).
@@ -20,9 +22,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from rfdan.controllers import PersistentController, scan_windows
+from rfdan.controllers import Controller, PersistentState, scan_windows
 from rfdan.elimination import EliminationEstimator
-from rfdan.spec import RfdanError, Spec
+from rfdan.errors import RfdanError
+from rfdan.spec import Geometry, Spec
 
 CERTAIN = 1e-9  # entropies below this count as known
 
@@ -40,32 +43,36 @@ def window_sums(x: np.ndarray, k: int) -> np.ndarray:
     return c[:, k:] - c[:, :-k]
 
 
-class EliminationController(PersistentController):
-    """Shared part: the estimator, and predictions from its surviving hypotheses."""
+class EliminationBelief:
+    """What both controllers hold: the estimator under the assumed spec, the persistent
+    state it falls back to, and when each band was last seen."""
 
-    def __init__(self, assume_spec: Spec | None = None, backend: str = "numba"):
-        self.assume_spec = assume_spec
-        self.backend = backend
-
-    def reset(self, spec: Spec, n: int, rng: np.random.Generator) -> None:
-        super().reset(spec, n, rng)
-        assumed = self.assume_spec or spec
+    def __init__(self, assumed: Spec, geometry: Geometry, n: int, backend: str):
         for key in ("bands", "receiver_bands"):
-            if getattr(assumed, key) != getattr(spec, key):
+            if getattr(assumed, key) != getattr(geometry, key):
                 raise RfdanError(f"--assume-spec: {assumed.source}: {key} is "
-                                 f"{getattr(assumed, key)}, but spec {spec.name} has "
-                                 f"{getattr(spec, key)}")
-        self.estimator = EliminationEstimator(assumed, self.backend)
+                                 f"{getattr(assumed, key)}, but the evaluated spectrum has "
+                                 f"{getattr(geometry, key)}")
+        self.geometry = geometry
+        self.estimator = EliminationEstimator(assumed, backend)
         self.estimator.reset(n)
-        self.last_seen = np.full((n, spec.bands), -1, dtype=np.int64)
+        self.persistent = PersistentState(n, geometry.bands)
+        self.last_seen = np.full((n, geometry.bands), -1, dtype=np.int64)
 
     def observe(self, t: int, actions: np.ndarray, sampled: np.ndarray,
                 observed: np.ndarray) -> np.ndarray:
+        """Eliminate with the observation; predict from the tracks, else persistent state."""
         persistent = self.persistent.update(sampled, observed)
         self.estimator.update(t, actions, observed)
         self.last_seen[sampled] = t
         p_track, covered, _ = self.estimator.probabilities(t)
         return np.where(covered, p_track, persistent).astype(np.float32)
+
+    def best_window(self, t: int, score: np.ndarray) -> np.ndarray:
+        """Argmax window of a per-band score; ties go to the least recently seen."""
+        k = self.geometry.receiver_bands
+        stale = (t - self.last_seen).astype(np.float64) / (self.geometry.steps + 1)
+        return np.argmax(window_sums(score + 1e-6 * stale, k), axis=1).astype(np.int64)
 
     def describe(self, e: int) -> str:
         hyp = self.estimator.hyp
@@ -82,42 +89,54 @@ class EliminationController(PersistentController):
         lines.append(f"  undiscovered pairs: {background} of {len(hyp)} hypotheses left")
         return "\n".join(lines)
 
-    def _best_window(self, t: int, score: np.ndarray) -> np.ndarray:
-        """Argmax window of a per-band score; ties go to the least recently seen."""
-        k = self.spec.receiver_bands
-        stale = (t - self.last_seen).astype(np.float64) / (self.spec.steps + 1)
-        return np.argmax(window_sums(score + 1e-6 * stale, k), axis=1).astype(np.int64)
 
-
-class ExpertController(EliminationController):
+class ExpertController(Controller):
     """Expert: look where the predicted state is most uncertain."""
 
     name = "expert"
 
+    def __init__(self, assume_spec: Spec, backend: str = "numba"):
+        self.assume_spec, self.backend = assume_spec, backend
+
+    def reset(self, geometry: Geometry, n: int, rng: np.random.Generator) -> None:
+        super().reset(geometry, n, rng)
+        self.belief = EliminationBelief(self.assume_spec, geometry, n, self.backend)
+
     def act(self, t: int) -> np.ndarray:
-        p_track, _, p_find = self.estimator.probabilities(t)
+        p_track, _, p_find = self.belief.estimator.probabilities(t)
         p_on = 1 - (1 - p_track) * (1 - p_find)
-        return self._best_window(t, binary_entropy(p_on))
+        return self.belief.best_window(t, binary_entropy(p_on))
+
+    def observe(self, t: int, actions: np.ndarray, sampled: np.ndarray,
+                observed: np.ndarray) -> np.ndarray:
+        return self.belief.observe(t, actions, sampled, observed)
+
+    def describe(self, e: int) -> str:
+        return self.belief.describe(e)
 
 
-class ScanAndDwellController(EliminationController):
+class ScanAndDwellController(Controller):
     """Scan-and-Dwell: scan in order; dwell on a detected pair until it is pinned down."""
 
     name = "scan-and-dwell"
 
-    def reset(self, spec: Spec, n: int, rng: np.random.Generator) -> None:
-        super().reset(spec, n, rng)
-        self.windows = scan_windows(spec.bands, spec.receiver_bands)
+    def __init__(self, assume_spec: Spec, backend: str = "numba"):
+        self.assume_spec, self.backend = assume_spec, backend
+
+    def reset(self, geometry: Geometry, n: int, rng: np.random.Generator) -> None:
+        super().reset(geometry, n, rng)
+        self.belief = EliminationBelief(self.assume_spec, geometry, n, self.backend)
+        self.windows = scan_windows(geometry.bands, geometry.receiver_bands)
         self.pointer = np.zeros(n, dtype=np.int64)
 
     def act(self, t: int) -> np.ndarray:
-        p_track, covered, _ = self.estimator.probabilities(t)
+        p_track, covered, _ = self.belief.estimator.probabilities(t)
         uncertainty = np.where(covered, binary_entropy(p_track), 0.0)
         dwell = uncertainty.max(axis=1) > CERTAIN
-        actions = self._best_window(t, uncertainty)
+        actions = self.belief.best_window(t, uncertainty)
         # Scan: the next window in order that holds a band no track knows.
         known = covered & (uncertainty <= CERTAIN)
-        k = self.spec.receiver_bands
+        k = self.geometry.receiver_bands
         unknown_in_window = window_sums((~known).astype(np.int64), k)[:, self.windows] > 0
         scanning = np.nonzero(~dwell)[0]
         for _ in range(len(self.windows)):
@@ -130,3 +149,10 @@ class ScanAndDwellController(EliminationController):
         actions[scanning] = self.windows[index]
         self.pointer[scanning] += 1
         return actions
+
+    def observe(self, t: int, actions: np.ndarray, sampled: np.ndarray,
+                observed: np.ndarray) -> np.ndarray:
+        return self.belief.observe(t, actions, sampled, observed)
+
+    def describe(self, e: int) -> str:
+        return self.belief.describe(e)

@@ -33,10 +33,11 @@ import numpy as np
 from rfdan.atomic import atomic_write_bytes
 from rfdan.controllers import Controller
 from rfdan.elimination import EliminationEstimator
-from rfdan.evaluate import rollout
-from rfdan.pool import Source, geometry_of, sample_source
+from rfdan.rollout import rollout
+from rfdan.pool import Source, cover_of, sample_source
 from rfdan.sim import generators
-from rfdan.spec import IntRange, RfdanError, Spec, load_spec, spec_from_dict
+from rfdan.errors import RfdanError
+from rfdan.spec import IntRange, Spec, load_spec, spec_from_dict
 
 RECORD_KEYS = ("actions", "observed", "predictions")
 
@@ -93,7 +94,7 @@ def deploy(controller: Controller, field: Source, episodes: int, seed: int) -> D
     env_rng, ctrl_rng = generators(seed, 2)
     batch = sample_source(field, episodes, env_rng)
     result = rollout(controller, batch, ctrl_rng)
-    k = geometry_of(field).receiver_bands
+    k = cover_of(field).receiver_bands
     window = result.actions[:, :, None] + np.arange(k)                   # (n, T, k)
     observed = np.take_along_axis(batch.detections, window, axis=2)      # (n, T, k)
     return DeploymentRecords(result.actions, observed.astype(np.uint8), result.predictions,
@@ -221,10 +222,10 @@ def deploy_and_estimate(controller: str, field_ref: str, assume_ref: str | None,
     """``rfdan feedback estimate``: deploy, estimate from the records, write the spec file,
     and report the estimate beside the (hidden) truth."""
     from rfdan.atomic import atomic_write_text
-    from rfdan.evaluate import make_controller
+    from rfdan.registry import make_controller
     from rfdan.pool import load_source
     field = load_source(field_ref)
-    geometry = geometry_of(field)
+    geometry = cover_of(field)
     assume = (load_spec(assume_ref) if assume_ref else
               SearchSpace().as_spec(geometry.bands, geometry.steps, geometry.receiver_bands))
     estimate, _, accuracy = field_estimate(make_controller(controller, assume), field, episodes,

@@ -31,7 +31,8 @@ from rfdan.experiment import (Workspace, budget_settings, claim_workspace, fmt,
                               summarise)
 from rfdan.feedback import SearchSpace
 from rfdan.pool import Source, cover_spec, load_source, make_pool
-from rfdan.spec import RfdanError, Spec, load_spec
+from rfdan.errors import RfdanError
+from rfdan.spec import Spec, load_spec
 
 DEPLOY_TAG = 0x6465706C  # deployment episodes: a stream apart from training and testing
 LAB_WEIGHT = 0.3

@@ -20,6 +20,14 @@ Variants, all batched over episodes, for ``truth`` and ``pred`` of shape
 - :func:`differential_block_iou`: the change in a block's IoU that step ``t`` brings,
   ``BIoU(t-N..t) - BIoU(t-N..t-1)``.
 
+Multi-class world (section 4.2): :func:`class_intersection_union` is the IoU over
+(step, band, class) triples: the truth holds ``(t, b, true class)`` where a signal is, the
+prediction ``(t, b, predicted class)`` where it predicts one. A detection of the wrong
+class is then one miss *and* one false alarm: it adds 0 to the intersection and 2 to the
+union, exactly as if each class were its own map, and with one class it is the plain IoU.
+(Counting it once would score a wrong class as better than not looking.) The objectness
+IoU (class ignored) and the IoU of each class are reported beside it.
+
 Convention: where the union is empty (no signal and none predicted), the IoU is 1, a
 perfect report of an empty spectrum. A block of no steps (before step 0) scores 0, so
 the differential reward at ``t = 0`` is the instantaneous IoU.
@@ -112,3 +120,39 @@ def band_coverage(actions: np.ndarray, bands: int, receiver_bands: int) -> np.nd
     for offset in range(receiver_bands):
         seen[np.arange(n)[:, None], actions + offset] = True
     return seen.mean(axis=1)
+
+
+def class_intersection_union(classes: np.ndarray, p_on: np.ndarray, p_class: np.ndarray,
+                             soft: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Per-step intersection and union ``(n, steps)`` over (step, band, class) triples:
+    a hit needs the right class, and a wrong class adds 2 to the union (module docstring).
+
+    ``classes`` (n, T, F) codes 0..C, ``p_on`` (n, T, F) objectness, ``p_class``
+    (n, T, F, C) class probabilities. Binary: predicted on where ``p_on >= 0.5``, with the
+    class of highest probability. Soft: a true signal's hit is ``p_on * p_class[true]``.
+    """
+    truth = (classes > 0).astype(np.float64)
+    index = np.clip(classes.astype(np.int64) - 1, 0, None)[..., None]
+    if soft:
+        pred = p_on.astype(np.float64)
+        right = np.take_along_axis(p_class, index, axis=-1)[..., 0].astype(np.float64)
+        inter = (truth * pred * right).sum(-1)
+    else:
+        pred = (p_on >= THRESHOLD).astype(np.float64)
+        right = (np.argmax(p_class, axis=-1) == index[..., 0]).astype(np.float64)
+        inter = (truth * pred * right).sum(-1)
+    union = truth.sum(-1) + pred.sum(-1) - inter
+    return inter, union
+
+
+def per_class_cumulative_iou(classes: np.ndarray, p_on: np.ndarray,
+                             p_class: np.ndarray) -> np.ndarray:
+    """Each episode's IoU of each class over the whole episode (binary): ``(n, C)``."""
+    predicted = np.where(p_on >= THRESHOLD, np.argmax(p_class, axis=-1) + 1, 0)
+    out = []
+    for c in range(1, p_class.shape[-1] + 1):
+        t, p = classes == c, predicted == c
+        inter = (t & p).sum(axis=(1, 2))
+        union = (t | p).sum(axis=(1, 2))
+        out.append(np.where(union > 0, inter / np.maximum(union, 1), 1.0))
+    return np.stack(out, axis=1)

@@ -23,9 +23,10 @@ spec's ``confusion`` matrix, pre-drawn per position like every other draw. The n
 and controllers see it as a score vector (:func:`score_table`): ``confidence`` on the
 reported class and the rest shared by the others, like a softmax output.
 
-**Metrics.** :func:`class_intersection_union`: a predicted signal counts towards the
-intersection only where its class is right. With one class it is the plain IoU of
-``rfdan/metrics.py``; the objectness IoU and the IoU of each class are kept beside it.
+**Metrics** live with the other metrics (``rfdan/metrics.py``,
+:func:`~rfdan.metrics.class_intersection_union`): a predicted signal counts towards the
+intersection only where its class is right; the objectness IoU and the IoU of each class
+are kept beside it.
 """
 from __future__ import annotations
 
@@ -34,7 +35,6 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from rfdan.metrics import THRESHOLD
 from rfdan.spec import Spec
 
 
@@ -170,38 +170,3 @@ def _render_emitters_python(classes, burst_count, burst_band, burst_u, p_on, p_o
                 moved = (offset + 1 + (hopper_u[:, h, t] * (span - 1)).astype(np.int64)) % span
                 offset = np.where(hop, moved, offset)
             classes[rows[live], t, (hopper_lo[:, h] + offset)[live]] = 3
-
-
-def class_intersection_union(classes: np.ndarray, p_on: np.ndarray, p_class: np.ndarray,
-                             soft: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """Per-step intersection and union ``(n, steps)``, a hit needing the right class.
-
-    ``classes`` (n, T, F) codes 0..C, ``p_on`` (n, T, F) objectness, ``p_class``
-    (n, T, F, C) class probabilities. Binary: predicted on where ``p_on >= 0.5``, with the
-    class of highest probability. Soft: a true signal's hit is ``p_on * p_class[true]``.
-    """
-    truth = (classes > 0).astype(np.float64)
-    index = np.clip(classes.astype(np.int64) - 1, 0, None)[..., None]
-    if soft:
-        pred = p_on.astype(np.float64)
-        right = np.take_along_axis(p_class, index, axis=-1)[..., 0].astype(np.float64)
-        inter = (truth * pred * right).sum(-1)
-    else:
-        pred = (p_on >= THRESHOLD).astype(np.float64)
-        right = (np.argmax(p_class, axis=-1) == index[..., 0]).astype(np.float64)
-        inter = (truth * pred * right).sum(-1)
-    union = truth.sum(-1) + pred.sum(-1) - inter
-    return inter, union
-
-
-def per_class_cumulative_iou(classes: np.ndarray, p_on: np.ndarray,
-                             p_class: np.ndarray) -> np.ndarray:
-    """Each episode's IoU of each class over the whole episode (binary): ``(n, C)``."""
-    predicted = np.where(p_on >= THRESHOLD, np.argmax(p_class, axis=-1) + 1, 0)
-    out = []
-    for c in range(1, p_class.shape[-1] + 1):
-        t, p = classes == c, predicted == c
-        inter = (t & p).sum(axis=(1, 2))
-        union = (t | p).sum(axis=(1, 2))
-        out.append(np.where(union > 0, inter / np.maximum(union, 1), 1.0))
-    return np.stack(out, axis=1)

@@ -31,7 +31,8 @@ import numpy as np
 import yaml
 
 from rfdan.sim import EpisodeBatch, PairParams, sample_episodes
-from rfdan.spec import IntRange, Spec, SpecError, load_spec, resolve_spec_path, spec_from_dict
+from rfdan.errors import SpecError
+from rfdan.spec import IntRange, Spec, load_spec, resolve_spec_path, spec_from_dict
 
 GEOMETRY = ("bands", "steps", "receiver_bands")
 
@@ -46,7 +47,7 @@ class SpecPool:
     source: str = dataclasses.field(default="<pool>", compare=False)
 
     @functools.cached_property
-    def geometry(self) -> Spec:
+    def cover(self) -> Spec:
         """The pool's shape as a spec: the smallest spec covering every member (see
         :func:`cover_spec`); what controllers and networks are built for."""
         return cover_spec(self.specs, self.name)
@@ -73,7 +74,7 @@ class SpecPool:
                 params[k][rows, :spec.number.hi] = getattr(part.params, k)
         state.setflags(write=False)
         detections.setflags(write=False)
-        return EpisodeBatch(self.geometry, state, detections, PairParams(count, **params),
+        return EpisodeBatch(self.cover, state, detections, PairParams(count, **params),
                             origin=origin)
 
     def to_dict(self) -> dict[str, Any]:
@@ -94,9 +95,9 @@ class SpecPool:
 Source = Union[Spec, SpecPool]
 
 
-def geometry_of(source: Source) -> Spec:
+def cover_of(source: Source) -> Spec:
     """The spec that gives a source's shape (a spec is its own)."""
-    return source.geometry if isinstance(source, SpecPool) else source
+    return source.cover if isinstance(source, SpecPool) else source
 
 
 def sample_source(source: Source, n: int, rng: np.random.Generator,

@@ -23,9 +23,10 @@ import numpy as np
 
 from rfdan import metrics
 from rfdan.controllers import Controller
-from rfdan.evaluate import Rollout, rollout
+from rfdan.rollout import Rollout, rollout
 from rfdan.sim import EpisodeBatch, generators, sample_episodes
-from rfdan.spec import RfdanError, Spec
+from rfdan.errors import RfdanError
+from rfdan.spec import Spec
 
 
 def _looks_row(truth: np.ndarray, sampled: np.ndarray, detected: np.ndarray) -> str:

@@ -28,7 +28,8 @@ from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.config import TrainConfig, load_config
 from rfdan.experiment import (Workspace, budget_settings, claim_workspace, fmt,
                               markdown_table, pick_budget, read_curve, summarise)
-from rfdan.spec import RfdanError, load_spec
+from rfdan.errors import RfdanError
+from rfdan.spec import load_spec
 
 ENVIRONMENTS = {"Stationary": "stationary", "Non-stationary": "nonstationary",
                 "Multi": "multiclass"}
@@ -124,9 +125,9 @@ def run_table2(budget: str = "default", out: str | Path | None = None, jobs: int
     for name in BASELINES:
         for env in ENVIRONMENTS.values():
             for seed in b.seeds:
-                from rfdan.evaluate import make_controller
+                from rfdan.registry import make_controller
                 results[name, env, seed] = ws.evaluate(
-                    f"{name}-{env}-seed{seed}", lambda n=name: make_controller(n), load_spec(env),
+                    f"{name}-{env}-seed{seed}", lambda n=name, e=env: make_controller(n, load_spec(e)), load_spec(env),
                     b.test_episodes, seed, name)
     path = write_table(root, b, budget, results, time.perf_counter() - start)
     log(f"wrote {path}")

@@ -40,10 +40,12 @@ from rfdan.atomic import atomic_write_bytes, atomic_write_text
 from rfdan.config import TrainConfig
 from rfdan.dan import NetConfig, build_network, unroll
 from rfdan.encoding import episode_inputs
-from rfdan.evaluate import evaluate, rollout
+from rfdan.evaluate import evaluate
+from rfdan.rollout import rollout
 from rfdan.counterfactual import counterfactual_losses
-from rfdan.pool import Source, geometry_of, sample_source, source_from_dict
-from rfdan.spec import RfdanError, Spec
+from rfdan.pool import Source, cover_of, sample_source, source_from_dict
+from rfdan.errors import RfdanError
+from rfdan.spec import Spec
 
 TRAIN_TAG, VALIDATION_TAG = 0x74726169, 0x76616C69  # keep training and eval streams apart
 METRIC_FIELDS = ["iteration", "episodes", "epsilon", "loss_m", "loss_q", "loss_p", "loss_c",
@@ -152,7 +154,7 @@ class Trainer:
 
     def __init__(self, source: Source, config: TrainConfig, out: Path):
         self.source, self.config, self.out = source, config, Path(out)
-        self.spec = spec = geometry_of(source)  # the shape: bands, steps, receiver_bands
+        self.spec = spec = cover_of(source)  # the shape: bands, steps, receiver_bands
         torch.manual_seed(config.seed)
         self.net = build_network(net_config_for(config, spec))
         if config.parent:  # fine-tuning: start from the parent run's weights

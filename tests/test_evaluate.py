@@ -9,9 +9,12 @@ import numpy as np
 import pytest
 
 from rfdan.controllers import Controller, PersistentState, ScanController, scan_windows
-from rfdan.evaluate import evaluate, make_controller, rollout
+from rfdan.evaluate import evaluate
+from rfdan.registry import make_controller
+from rfdan.rollout import rollout
 from rfdan.sim import sample_episodes
-from rfdan.spec import RfdanError, load_spec, spec_from_dict
+from rfdan.errors import RfdanError
+from rfdan.spec import load_spec, spec_from_dict
 
 
 class Oracle(Controller):

@@ -5,10 +5,13 @@ import numpy as np
 import pytest
 
 from rfdan.elimination import EliminationEstimator, enumerate_hypotheses
-from rfdan.evaluate import evaluate, make_controller, rollout
+from rfdan.evaluate import evaluate
+from rfdan.registry import make_controller
+from rfdan.rollout import rollout
 from rfdan.expert import ExpertController, binary_entropy, window_sums
 from rfdan.sim import sample_episodes
-from rfdan.spec import RfdanError, load_spec, spec_from_dict
+from rfdan.errors import RfdanError
+from rfdan.spec import load_spec, spec_from_dict
 
 FIXED_PAIR = {"number": 1, "width": 2, "period": 6, "duty_cycle": 2, "freq": "rand",
               "start": 0, "phase": 0}
@@ -28,7 +31,7 @@ def test_hypotheses_of_spec_a():
 def drive(truth_spec, assumed, n=12, seed=0, controller="random"):
     """Two estimators, numba and numpy, fed the same looks; compared at every step."""
     batch = sample_episodes(truth_spec, n, np.random.default_rng(seed))
-    looks = rollout(make_controller(controller), batch, np.random.default_rng(seed)).actions
+    looks = rollout(make_controller(controller, assumed), batch, np.random.default_rng(seed)).actions
     a, b = EliminationEstimator(assumed, "numba"), EliminationEstimator(assumed, "numpy")
     a.reset(n)
     b.reset(n)
@@ -86,7 +89,7 @@ def test_fixed_pair_is_found_and_kept(name, bound):
     """
     spec = spec_from_dict({**FIXED_PAIR, "steps": 100})
     batch = sample_episodes(spec, 300, np.random.default_rng(4))
-    result = rollout(make_controller(name), batch, np.random.default_rng(0))
+    result = rollout(make_controller(name, spec), batch, np.random.default_rng(0))
     perfect = ((result.predictions >= 0.5) == (batch.state == 1)).all(axis=2)  # (n, steps)
     assert perfect[:, bound:].all()
     assert not perfect[:, :5].all()  # it does have to find the pair first
@@ -96,7 +99,7 @@ def test_expert_and_dwell_reach_the_issue_figures_on_a():
     spec = load_spec("A")
     scan = evaluate(make_controller("scan"), spec, episodes=100, seed=0)
     for name in ("scan-and-dwell", "expert"):
-        r = evaluate(make_controller(name), spec, episodes=100, seed=0)
+        r = evaluate(make_controller(name, spec), spec, episodes=100, seed=0)
         assert r.block_iou_late >= 0.9 and r.block_iou_late >= 2 * scan.block_iou_late, name
         assert r.extra["assume_spec"] == "A"
 

@@ -7,14 +7,15 @@ import numpy as np
 import pytest
 import yaml
 
-from rfdan.evaluate import make_controller
+from rfdan.registry import make_controller
 from rfdan.feedback import (DeploymentRecords, SearchSpace, compare_specs, deploy,
                             estimate_spec, ml_range, range_overlap)
 from rfdan.feedback_experiments import run_feedback_experiments
 from rfdan.pool import (SpecPool, load_source, make_pool, parse_pool_args, sample_source,
                         source_from_dict)
 from rfdan.sim import sample_episodes
-from rfdan.spec import IntRange, SpecError, load_spec, spec_from_dict
+from rfdan.errors import SpecError
+from rfdan.spec import IntRange, load_spec, spec_from_dict
 
 SPACE = SearchSpace().as_spec(20, 100, 1)
 
@@ -50,7 +51,7 @@ def test_pool_file_relative_paths_inline_specs_and_round_trip(tmp_path):
     assert [s.name for s in pool.specs] == ["F1", "A", "F2"]
     assert pool.weights == pytest.approx((0.5, 0.25, 0.25))
     assert source_from_dict(pool.to_dict()) == pool
-    assert pool.geometry.number == IntRange(1, 2) and pool.geometry.width == IntRange(2, 3)
+    assert pool.cover.number == IntRange(1, 2) and pool.cover.width == IntRange(2, 3)
 
 
 @pytest.mark.parametrize("data, message", [

@@ -4,7 +4,8 @@ from __future__ import annotations
 import pytest
 import yaml
 
-from rfdan.spec import IntRange, SpecError, load_spec, shipped_specs, spec_from_dict
+from rfdan.errors import SpecError
+from rfdan.spec import IntRange, load_spec, shipped_specs, spec_from_dict
 
 # The paper's Table 1, column by column: number, width, period, duty cycle, start.
 TABLE_1 = {

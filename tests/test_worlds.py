@@ -10,11 +10,13 @@ from rfdan.changes import sample_changes
 from rfdan.config import TrainConfig
 from rfdan.counterfactual import action_inputs
 from rfdan.encoding import StepEncoder, episode_inputs
-from rfdan.evaluate import evaluate, make_controller
-from rfdan.multiclass import (class_intersection_union, per_class_cumulative_iou,
-                              score_table)
+from rfdan.evaluate import evaluate
+from rfdan.registry import make_controller
+from rfdan.metrics import class_intersection_union, per_class_cumulative_iou
+from rfdan.multiclass import score_table
 from rfdan.sim import sample_episodes
-from rfdan.spec import SpecError, load_spec, spec_from_dict
+from rfdan.errors import SpecError
+from rfdan.spec import load_spec, spec_from_dict
 
 BASE = {"number": [1, 2], "width": [2, 3], "period": [4, 7], "duty_cycle": [1, 3],
         "freq": "rand", "start": [0, 3], "bands": 12, "steps": 40}
@@ -158,7 +160,8 @@ def test_multiclass_encoding_step_equals_sequence_and_counterfactual_row():
 def test_baselines_run_in_every_world():
     for name in ("stationary", "nonstationary", "multiclass"):
         for controller in ("scan", "expert"):
-            r = evaluate(make_controller(controller), load_spec(name), episodes=10, seed=0)
+            spec = load_spec(name)
+            r = evaluate(make_controller(controller, spec), spec, episodes=10, seed=0)
             assert 0 <= r.cumulative_iou <= 1
             if name == "multiclass":
                 assert set(r.extra["class_cumulative_iou"]) == {"pair", "burst", "hopper"}

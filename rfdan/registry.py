@@ -1,0 +1,50 @@
+"""Controllers by name: what ``--controller`` and ``--looks`` accept.
+
+Not a paper concept: the one place that maps a name (``random``, ``scan``,
+``scan-and-dwell``, ``expert``) or a trained ``model.pt`` to a controller, so the CLI, the
+experiment commands and the benchmarks build controllers the same way. The estimating
+controllers (section 4.1) are built with the spec they *assume*; no controller is ever
+handed the spec it is evaluated on (``rfdan/rollout.py``).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from rfdan.controllers import BorrowedLooks, Controller, RandomController, ScanController
+from rfdan.errors import RfdanError
+from rfdan.expert import ExpertController, ScanAndDwellController
+from rfdan.spec import Spec
+
+HAND_CODED = {"random": RandomController, "scan": ScanController}
+ESTIMATING = {"scan-and-dwell": ScanAndDwellController, "expert": ExpertController}
+
+
+def controller_names() -> list[str]:
+    return [*HAND_CODED, *ESTIMATING]
+
+
+def make_controller(name: str, assume_spec: Spec | None = None, looks: str | None = None,
+                    option: str = "--controller", backend: str = "numba") -> Controller:
+    """A controller by name; unknown names raise :class:`RfdanError`.
+
+    ``assume_spec`` is the spec the estimating controllers (Scan-and-Dwell, Expert) assume;
+    they need one (the CLI passes ``--assume-spec``, or ``--spec`` when it is not given). A
+    path to a ``model.pt`` loads a trained DAN agent. ``looks`` names a second controller
+    whose looks replace the first one's (:class:`~rfdan.controllers.BorrowedLooks`, a
+    diagnostic). ``backend`` picks the estimators' numba kernels or their numpy twins.
+    """
+    if looks is not None:
+        return BorrowedLooks(make_controller(looks, assume_spec, option="--looks", backend=backend),
+                             make_controller(name, assume_spec, option=option, backend=backend))
+    if name in HAND_CODED:
+        return HAND_CODED[name]()
+    if name in ESTIMATING:
+        if assume_spec is None:
+            raise RfdanError(f"{option}: {name} estimates the signals' parameters and needs "
+                             "the spec it assumes (--assume-spec)")
+        return ESTIMATING[name](assume_spec, backend)
+    if name.endswith(".pt") or Path(name).is_file():
+        from rfdan.agent import load_agent  # torch loads only when a trained agent is asked for
+        return load_agent(name)
+    raise RfdanError(f"{option}: unknown controller {name!r} "
+                     f"(choose from {', '.join(controller_names())}, or a trained model.pt)")
