@@ -10,21 +10,20 @@ env-steps/s batched, at least 10x the one-episode loop.
 """
 from __future__ import annotations
 
-import tempfile
 import time
 
 import torch
 
 from rfdan.config import load_config
 from rfdan.spec import load_spec
-from rfdan.train import Trainer
+from rfdan.learner import DANLearner
 
 
 def env_steps_per_second(batch_episodes: int, learn_batch: int, seconds: float) -> float:
     spec = load_spec("A")
     config = load_config(agent="convlstm").replace(batch_episodes=batch_episodes,
                                                     learn_batch=learn_batch)
-    trainer = Trainer(spec, config, tempfile.mkdtemp())
+    trainer = DANLearner(spec, config)
     trainer.iterate()  # warm-up
     done, start = 0, time.perf_counter()
     while time.perf_counter() - start < seconds:

@@ -1,29 +1,79 @@
 """Atomic file writes: nothing a user made is lost to a crash or an interrupt.
 
-Every result file and checkpoint is written to a temporary file in the same folder and
-then renamed over the target, so a reader sees either the old file or the new one,
-never half of one.
+Not a paper concept. Every result file and checkpoint is written to a temporary file in
+the same folder and then renamed over the target, so a reader sees either the old file
+or the new one, never half of one. The new file gets the mode a plain ``open`` would give
+it (0666 less the umask), or keeps the mode of the file it replaces.
+
+Write-then-rename is for regular files only. A path that names a device or a pipe
+(``--json /dev/stdout``) is written through, never replaced; a symbolic link is followed
+and its target written (atomically, if the target is a regular file); a folder is
+refused. :func:`check_writable` says before any work is done whether a path can be
+written, so a long evaluation does not end in a failed write.
 """
 from __future__ import annotations
 
 import json
 import os
+import stat
 import tempfile
 from pathlib import Path
 from typing import Any
+
+from rfdan.errors import RfdanError
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def check_writable(path: str | Path, option: str) -> Path:
+    """``path`` if a result can be written there; otherwise a one-line :class:`RfdanError`.
+
+    A missing folder is fine (it is made when the file is written) as long as the nearest
+    existing folder above it is writable."""
+    path = Path(path)
+    target = path.resolve() if path.is_symlink() else path
+    if target.exists():
+        if target.is_dir():
+            raise RfdanError(f"{option}: {path} is a folder, not a file")
+        if not os.access(target, os.W_OK):
+            raise RfdanError(f"{option}: {path}: permission denied")
+        if not stat.S_ISREG(target.stat().st_mode):
+            return path  # a device or a pipe: written through
+    folder = target.parent
+    while not folder.exists():
+        folder = folder.parent
+    if not folder.is_dir():
+        raise RfdanError(f"{option}: {path}: {folder} is not a folder")
+    if not os.access(folder, os.W_OK | os.X_OK):
+        raise RfdanError(f"{option}: {path}: cannot write in {folder} (permission denied)")
+    return path
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     """Write ``data`` to ``path`` atomically (temporary file + rename); returns the path."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    target = path.resolve() if path.is_symlink() else path
+    if target.exists() and not stat.S_ISREG(target.stat().st_mode):
+        if target.is_dir():
+            raise RfdanError(f"{path}: is a folder, not a file")
+        with open(target, "wb") as f:  # a device or a pipe: never replaced
+            f.write(data)
+        return path
+    target.parent.mkdir(parents=True, exist_ok=True)
+    mode = (stat.S_IMODE(target.stat().st_mode) if target.exists()
+            else 0o666 & ~_umask())
+    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
+            os.fchmod(f.fileno(), mode)
             os.fsync(f.fileno())
-        os.replace(tmp, path)
+        os.replace(tmp, target)
     except BaseException:
         os.unlink(tmp)
         raise

@@ -12,13 +12,13 @@ from pathlib import Path
 
 import click
 
-from rfdan.atomic import atomic_write_json
+from rfdan.atomic import atomic_write_json, check_writable
 from rfdan.evaluate import evaluate
 from rfdan.registry import make_controller
 from rfdan.show import show_episode
 from rfdan.config import AGENTS, REWARDS, resolve_train_config
 from rfdan.pool import cover_of, load_source
-from rfdan.errors import RfdanError
+from rfdan.errors import Interrupted, RfdanError
 from rfdan.spec import load_spec
 
 @contextlib.contextmanager
@@ -34,6 +34,8 @@ def progress_bar(length: int, label: str) -> Iterator[Callable[..., None]]:
                            item_show_func=lambda info: info) as bar:
         yield bar.update
 
+
+SEED = click.IntRange(min=0)  # seeds feed numpy's SeedSequence, which takes no negatives
 
 SPEC_HELP = ("spec file, pool file, or the name of a shipped spec "
              "(A, B1, B2, C1, C2, F1, F2, F3)")
@@ -52,7 +54,7 @@ def cli() -> None:
 @click.option("--assume-spec", "assume_ref", default=None,
               help="the spec scan-and-dwell and expert assume [default: --spec]")
 @click.option("--episodes", default=100, show_default=True, type=int)
-@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--seed", default=0, show_default=True, type=SEED)
 @click.option("--block", default=5, show_default=True, type=int, help="block IoU length, steps")
 @click.option("--late-from", default=None, type=int,
               help="first step of the late block-IoU average [default: 40% of the episode]")
@@ -64,6 +66,8 @@ def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, ep
                  seed: int, block: int, late_from: int | None, json_path: Path | None,
                  looks_name: str | None) -> None:
     """Evaluate a controller on fresh episodes of a spec and print the IoU table."""
+    if json_path is not None:
+        check_writable(json_path, "--json")  # before the evaluation, not after it
     spec = load_source(spec_ref)
     assumed = load_spec(assume_ref) if assume_ref else cover_of(spec)
     controller = make_controller(controller_name, assumed, looks=looks_name)
@@ -87,10 +91,11 @@ def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, ep
 @click.option("--budget", type=click.Choice(["default", "long"]), default="default",
               show_default=True, help="training episodes: the config's episodes or long_episodes")
 @click.option("--episodes", type=int, default=None, help="training episodes (overrides --budget)")
-@click.option("--seed", type=int, default=None, help="[default: the config's, 0]")
+@click.option("--seed", type=SEED, default=None, help="[default: the config's, 0]")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="run directory [default: runs/SPEC-AGENT-seedN]")
-@click.option("--threads", type=int, default=None, help="torch threads [default: the config's, 2]")
+@click.option("--threads", type=click.IntRange(min=1), default=None,
+              help="torch threads [default: the config's, 1]")
 @click.option("--resume", is_flag=True,
               help="continue the run in --out from its checkpoint, with its saved config "
                    "(with --episodes N: extend it to N episodes)")
@@ -102,17 +107,29 @@ def train_command(spec_ref: str, agent: str | None, config_ref: str | None, rewa
 
     config = resolve_train_config(config_ref, agent, reward, budget, episodes, seed, threads)
     spec = load_source(spec_ref)
+    if resume and out is None:
+        raise RfdanError("--resume: needs --out, the run directory to continue")
     out = out or Path("runs") / f"{spec.name}-{config.agent}-seed{config.seed}"
+    given = click.get_current_context().get_parameter_source
+    expect = {key: value for key, param, value in (("spec", "spec_ref", spec),
+                                                    ("agent", "agent", agent),
+                                                    ("reward", "reward", reward),
+                                                    ("seed", "seed", seed))
+              if given(param) == click.core.ParameterSource.COMMANDLINE}
     with progress_bar(config.episodes, "training") as update:
         def show(done: int, row: dict) -> None:
-            update(done, f"train IoU {row['train_iou']:.3f}, {row['env_steps_per_s']} env-steps/s")
+            rate = f"{row['env_steps_per_s']} env-steps/s"
+            if row["collapsed"]:  # say why a run slowed down, instead of only being slow
+                rate += (f" (under a third of this run's best, {row['peak_env_steps_per_s']}: "
+                         "is another job using the cores?)")
+            update(done, f"train IoU {row['train_iou']:.3f}, {rate}")
             if "eval_cumulative_iou" in row and not sys.stderr.isatty():
                 click.echo(f"episodes {row['episodes']}: eval cumulative IoU "
                            f"{row['eval_cumulative_iou']}, block IoU late "
-                           f"{row['eval_block_iou_late']} ({row['wall_s']:.0f} s, "
-                           f"{row['env_steps_per_s']} env-steps/s)", err=True)
+                           f"{row['eval_block_iou_late']} ({row['wall_s']:.0f} s, {rate})",
+                           err=True)
         summary = train(spec, config, out, resume=resume, progress=show,
-                        extend_to=episodes if resume else None)
+                        extend_to=episodes if resume else None, expect=expect)
     click.echo(f"trained {summary['episodes']} episodes in {summary['wall_s']:.0f} s; "
                f"eval cumulative IoU {summary['eval_cumulative_iou']}, block IoU late "
                f"{summary['eval_block_iou_late']}; model: {out / 'model.pt'}")
@@ -123,12 +140,16 @@ def train_command(spec_ref: str, agent: str | None, config_ref: str | None, rewa
 @click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
 @click.option("--assume-spec", "assume_ref", default=None,
               help="the spec scan-and-dwell and expert assume [default: --spec]")
-@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--seed", default=0, show_default=True, type=SEED)
 @click.option("--png", type=click.Path(dir_okay=False, path_type=Path),
               help="also draw the episode as an image (needs matplotlib)")
 def show_command(controller_name: str, spec_ref: str, assume_ref: str | None, seed: int,
                  png: Path | None) -> None:
     """Draw one episode: signals, sampled bands, predictions and errors over time."""
+    if png is not None:
+        if png.suffix.lower() != ".png":
+            raise RfdanError(f"--png: {png}: the file name must end in .png (the image is a PNG)")
+        check_writable(png, "--png")
     spec = load_spec(spec_ref)
     controller = make_controller(controller_name, load_spec(assume_ref) if assume_ref else spec)
     click.echo(show_episode(controller, spec, seed, png))
@@ -144,11 +165,11 @@ def spec_group() -> None:
 @spec_group.command("check")
 @click.argument("files", nargs=-1, required=True)
 def spec_check_command(files: tuple[str, ...]) -> None:
-    """Validate spec files and print what each describes."""
+    """Validate spec and pool files and print what each describes."""
     bad = []
     for ref in files:
         try:
-            click.echo(load_spec(ref).describe())
+            click.echo(load_source(ref).describe())
         except RfdanError as exc:
             bad.append(str(exc))
     if bad:
@@ -167,16 +188,25 @@ def feedback_group() -> None:
 @click.option("--assume-spec", "assume_ref", default=None,
               help="what scan-and-dwell and expert assume [default: the search space, since "
                    "the field spec is hidden]")
-@click.option("--episodes", default=50, show_default=True, type=int, help="field episodes")
-@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--episodes", default=50, show_default=True, type=click.IntRange(min=1),
+              help="field episodes")
+@click.option("--seed", default=0, show_default=True, type=SEED)
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="the estimated spec file to write")
 @click.option("--records", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="also keep the deployment records (.npz) here")
+@click.option("--force", is_flag=True, help="replace --out and --records if they exist")
 def feedback_estimate_command(controller_name: str, field_ref: str, assume_ref: str | None,
-                              episodes: int, seed: int, out: Path, records: Path | None) -> None:
+                              episodes: int, seed: int, out: Path, records: Path | None,
+                              force: bool) -> None:
     """Deploy a controller in the field and estimate the field spec from what it saw."""
     from rfdan.feedback import deploy_and_estimate
+    for option, path in (("--out", out), ("--records", records)):
+        if path is None:
+            continue
+        if path.exists() and not force:
+            raise RfdanError(f"{option}: {path} exists; pass --force to replace it")
+        check_writable(path, option)
     click.echo(deploy_and_estimate(controller_name, field_ref, assume_ref, episodes, seed,
                                    out, records))
 
@@ -188,7 +218,7 @@ def feedback_estimate_command(controller_name: str, field_ref: str, assume_ref: 
               help="SPEC:WEIGHT entries, for example --pool est.yaml:0.7 specs/A.yaml:0.3")
 @click.argument("more_pool_items", nargs=-1)
 @click.option("--episodes", default=4000, show_default=True, type=int)
-@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--seed", default=0, show_default=True, type=SEED)
 @click.option("--threads", type=int, default=None, help="torch threads [default: the parent's]")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="run directory [default: runs/PARENT-retrained-seedN]")
@@ -219,7 +249,7 @@ BUDGET_HELP = "quick (a smoke test), default (the documented figures) or long"
               "train one on the lab spec]")
 @click.option("--budget", default="default", show_default=True, help=BUDGET_HELP)
 @click.option("--agent", type=click.Choice(AGENTS), default="convlstm", show_default=True)
-@click.option("--seed", default=0, show_default=True, type=int)
+@click.option("--seed", default=0, show_default=True, type=SEED)
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path),
               default=Path("results/bootstrap-loop"), show_default=True)
 def feedback_bootstrap_command(lab_ref: str, field_refs: tuple[str, ...],
@@ -236,12 +266,13 @@ def feedback_bootstrap_command(lab_ref: str, field_refs: tuple[str, ...],
 @click.argument("names", nargs=-1, required=True)
 @click.option("--budget", default="default", show_default=True, help=BUDGET_HELP)
 @click.option("--agent", type=click.Choice(AGENTS), default="convlstm", show_default=True)
-@click.option("--threads", type=int, default=None, help="torch threads [default: the config's, 2]")
+@click.option("--threads", type=click.IntRange(min=1), default=None,
+              help="torch threads [default: the config's, 1]")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="workspace [default: results/feedback-BUDGET]")
 def feedback_experiment_command(names: tuple[str, ...], budget: str, agent: str,
                                 threads: int | None, out: Path | None) -> None:
-    """The paper's experiments: estimate (Fig. 5a), retrain (Fig. 5b), bootstrap (Fig. 6), all.
+    """The paper's experiments: estimate (Fig. 7a), retrain (Fig. 7b), bootstrap (Fig. 8), all.
 
     Resumable: run it again after an interruption and finished steps are kept.
     """
@@ -253,28 +284,53 @@ def feedback_experiment_command(names: tuple[str, ...], budget: str, agent: str,
 
 
 @cli.command("table")
-@click.argument("number", type=click.Choice(["2"]), metavar="NUMBER")
+@click.argument("number", type=click.Choice(["2", "3"]), metavar="NUMBER")
 @click.option("--budget", default="default", show_default=True,
-              help="quick (a smoke test), default (about an hour and a half here) or long")
+              help="quick (a smoke test), default (the documented figures) or long")
 @click.option("--jobs", default=1, show_default=True, type=int,
-              help="cells trained side by side (each with one torch thread when > 1)")
-@click.option("--threads", type=int, default=None, help="torch threads per cell")
+              help="cells trained side by side, in separate processes")
+@click.option("--threads", type=click.IntRange(min=1), default=None,
+              help="torch threads per cell [default: the config's, 1]")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="results folder [default: results/table2-BUDGET]")
+              help="results folder [default: results/tableNUMBER-BUDGET]")
 def table_command(number: str, budget: str, jobs: int, threads: int | None,
                   out: Path | None) -> None:
-    """Reproduce a table of the paper (2: agents x environments). Resumable."""
-    from rfdan.table2 import run_table2
-    path = run_table2(budget, out, jobs, threads, log=lambda line: click.echo(line, err=True))
+    """Reproduce a table of the paper (2: dense vs ConvLSTM DANs; 3: four DAN
+    configurations x three environments). Resumable."""
+    if number == "2":
+        from rfdan.table2 import run_table2 as run
+    else:
+        from rfdan.table3 import run_table3 as run
+    path = run(budget, out, jobs, threads, log=lambda line: click.echo(line, err=True))
     click.echo(path.read_text())
 
 
+def _interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` is, or wraps, a Ctrl-C (numba wraps one that lands mid-compile)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, (KeyboardInterrupt, click.exceptions.Abort)):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+def _command_name(argv: list[str] | None) -> str:
+    args = sys.argv[1:] if argv is None else argv
+    words = [a for a in args[:2] if not a.startswith("-")]
+    if words[:1] in (["spec"], ["feedback"], ["table"]):
+        return " ".join(["rfdan", *words])
+    return " ".join(["rfdan", *words[:1]])
+
+
 def main(argv: list[str] | None = None) -> None:
-    """Console-script entry: runs the CLI, turning user errors into one line and exit code 2."""
+    """Console-script entry: runs the CLI, turning user errors into one line and exit code 2,
+    and an interrupt into one line and exit code 130."""
     try:
         code = cli.main(args=argv, prog_name="rfdan", standalone_mode=False)
-    except click.exceptions.Abort:
-        click.echo("rfdan: interrupted", err=True)
+    except Interrupted as exc:
+        click.echo(f"{_command_name(argv)}: {exc}", err=True)
         sys.exit(130)
     except click.ClickException as exc:
         where = exc.ctx.command_path if getattr(exc, "ctx", None) else "rfdan"
@@ -282,11 +338,13 @@ def main(argv: list[str] | None = None) -> None:
         click.echo(f"{where}: error: {exc.format_message()}{hint}", err=True)
         sys.exit(2)
     except RfdanError as exc:
-        args = sys.argv[1:] if argv is None else argv
-        words = [a for a in args[:2] if not a.startswith("-")]
-        command = " ".join(["rfdan", *words[:1]] if words[:1] != ["spec"] else ["rfdan", *words])
-        click.echo(f"{command}: error: {exc}", err=True)
+        click.echo(f"{_command_name(argv)}: error: {exc}", err=True)
         sys.exit(2)
+    except BaseException as exc:
+        if not _interrupted(exc):
+            raise
+        click.echo(f"{_command_name(argv)}: interrupted", err=True)
+        sys.exit(130)
     sys.exit(code if isinstance(code, int) else 0)
 
 

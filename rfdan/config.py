@@ -51,8 +51,9 @@ class TrainConfig:
     kernel_size: int = 3
     eval_every: int = 10             # iterations between evaluations and checkpoints
     eval_episodes: int = 100
-    threads: int = 2                 # torch threads
+    threads: int = 1                 # torch threads: 1, so a busy machine does not collapse
     seed: int = 0
+    stream: int = 0                  # generator stream: 0 from scratch, parent's + 1 fine-tuning
     parent: str = ""                 # model.pt to start from (fine-tuning); "" = from scratch
 
     def to_dict(self) -> dict[str, Any]:
@@ -91,6 +92,8 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
         ("learn_batch", config.learn_batch <= config.replay_episodes,
          "must not exceed replay_episodes"),
         ("counterfactual_actions", config.counterfactual_actions >= 0, "must be at least 0"),
+        ("seed", config.seed >= 0, "must be at least 0"),
+        ("stream", config.stream >= 0, "must be at least 0"),
     ]
     for key in ("episodes", "long_episodes", "batch_episodes", "learn_batch",
                 "updates_per_iteration", "replay_episodes", "counterfactual_stride",
@@ -139,6 +142,8 @@ def resolve_train_config(ref: str | Path | None, agent: str | None, reward: str 
             raise ConfigError(f"--episodes: must be at least 1, got {episodes}")
         changes["episodes"] = episodes
     if seed is not None:
+        if seed < 0:
+            raise ConfigError(f"--seed: must be at least 0, got {seed}")
         changes["seed"] = seed
     if threads is not None:
         changes["threads"] = threads

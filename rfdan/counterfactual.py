@@ -34,6 +34,7 @@ import torch
 import torch.nn.functional as F_
 
 from rfdan import rewards
+from rfdan.dan import unroll
 from rfdan.encoding import AGE_CAP, CHANNELS, window_mask
 
 
@@ -92,6 +93,105 @@ def every_action(net, state, detections_t: torch.Tensor, previous: torch.Tensor,
             out.q.reshape(batch, actions, -1), p, c, states)
 
 
+def target_steps(steps: int, stride: int, offset: int) -> list[int]:
+    """The steps that get all-action targets: every ``stride``-th from ``offset``."""
+    return [t for t in range(steps) if (t - offset) % stride == 0]
+
+
+def _correct(config, class_logits, classes_t):
+    """How right M's classes are at one step (multi-class world), else None."""
+    if class_logits is None:
+        return None
+    truth = classes_t.unsqueeze(-2) if class_logits.dim() == 4 else classes_t
+    return rewards.class_correct(class_logits, truth, config.soft_reward)
+
+
+def action_rewards(config, truth_t: torch.Tensor, m_after: torch.Tensor, p_before,
+                   history: list[tuple[torch.Tensor, torch.Tensor]],
+                   correct: torch.Tensor | None = None) -> torch.Tensor:
+    """The reward of each action at one step: truth (B, F), M'_a (B, A', F) -> (B, A').
+
+    ``in_iou``: the IoU of M'_a. ``db_iou``: ``BIoU(t-N..t) - BIoU(t-N..t-1)`` with the
+    earlier steps' intersections and unions ``history`` of the taken trajectory. Predictive-
+    DAN adds ``infogain_weight * mean|P_t - M'_a|``; InfoMax-DAN's reward is the gain alone.
+    """
+    if config.agent == "infomax":
+        return rewards.information_gain(p_before[:, None], m_after)
+    inter, union = rewards.intersection_union(truth_t[:, None], m_after, config.soft_reward,
+                                              correct)                       # (B, A')
+    if config.reward == "db_iou":
+        batch = truth_t.shape[0]
+        past = history[-config.block:]
+        pi = sum((i for i, _ in past), torch.zeros(batch))[:, None]
+        pu = sum((u for _, u in past), torch.zeros(batch))[:, None]
+        before = rewards.iou_ratio(pi, pu) if past else torch.zeros_like(pi)
+        reward = rewards.iou_ratio(pi + inter, pu + union) - before
+    else:
+        reward = rewards.iou_ratio(inter, union)
+    if p_before is not None:
+        reward = reward + config.infogain_weight * rewards.information_gain(p_before[:, None],
+                                                                            m_after)
+    return reward
+
+
+@torch.no_grad()
+def counterfactual_targets(target, inputs: torch.Tensor, truth: torch.Tensor,
+                           detections: torch.Tensor, actions: torch.Tensor, config, k: int,
+                           steps: list[int], classes: torch.Tensor | None = None,
+                           scores: torch.Tensor | None = None, rng=None
+                           ) -> tuple[torch.Tensor, list[torch.Tensor | None]]:
+    """The target network walks the taken trajectory; at each of ``steps`` it also steps
+    every action (or a random subset of ``counterfactual_actions``), giving the targets
+    ``r(a) + gamma * max Q'_a`` (``gamma = 0`` for InfoMax-DAN, and at the last step).
+
+    Returns the targets (B, S, A') and each step's subset (None: every action)."""
+    batch, n_steps, bands = truth.shape
+    gamma = 0.0 if config.agent == "infomax" else config.gamma
+    n_actions = bands - k + 1
+    sampling = 0 < config.counterfactual_actions < n_actions
+    chosen = set(steps)
+    rows = torch.arange(batch)
+    out, state = target.step(inputs[:, 0], target.initial_state(batch))
+    p_now = torch.sigmoid(out.p) if out.p is not None else None  # (B, F): P of step 0
+    history: list[tuple[torch.Tensor, torch.Tensor]] = []  # the taken M's (I, U) per step
+    targets, subsets = [], []
+    for t in range(n_steps):
+        classes_t = classes[:, t] if classes is not None else None
+        if t not in chosen:  # a plain step of the taken action
+            out, state = target.step(inputs[:, t + 1], state)
+            m_taken, c_taken = torch.sigmoid(out.m), out.c
+        else:
+            subset = None
+            if sampling:
+                subset = torch.from_numpy(rng.choice(n_actions, config.counterfactual_actions,
+                                                     replace=False)).sort().values
+            scores_t = scores[:, t] if scores is not None else None
+            m_after, q_after, p_after, c_after, states = every_action(
+                target, state, detections[:, t], inputs[:, t], k, scores_t, subset)
+            reward = action_rewards(config, truth[:, t], m_after, p_now, history,
+                                    _correct(config, c_after, classes_t))
+            if t < n_steps - 1 and gamma > 0:
+                reward = reward + gamma * q_after.max(dim=2).values
+            targets.append(reward)
+            subsets.append(subset)
+            taken = actions[:, t]
+            if subset is None:  # the taken action's row is the real step: no extra step
+                state = _select(states, rows * n_actions + taken)
+                m_taken = m_after[rows, taken]
+                c_taken = c_after[rows, taken] if c_after is not None else None
+                p_now = p_after[rows, taken] if p_after is not None else None
+                history.append(rewards.intersection_union(truth[:, t], m_taken,
+                                                          config.soft_reward,
+                                                          _correct(config, c_taken, classes_t)))
+                continue
+            out, state = target.step(inputs[:, t + 1], state)  # the taken action, on its own
+            m_taken, c_taken = torch.sigmoid(out.m), out.c
+        p_now = torch.sigmoid(out.p) if out.p is not None else None
+        history.append(rewards.intersection_union(truth[:, t], m_taken, config.soft_reward,
+                                                  _correct(config, c_taken, classes_t)))
+    return torch.stack(targets, 1), subsets
+
+
 def counterfactual_losses(online, target, inputs: torch.Tensor, truth: torch.Tensor,
                           detections: torch.Tensor, actions: torch.Tensor, config,
                           k: int, offset: int = 0, classes: torch.Tensor | None = None,
@@ -99,96 +199,21 @@ def counterfactual_losses(online, target, inputs: torch.Tensor, truth: torch.Ten
                           rng=None) -> dict[str, torch.Tensor]:
     """M's (and P's) WBCE, and Q's regression on every action's counterfactual target.
 
-    ``inputs`` (B, T+1, 2, F) as built by ``rfdan.train.episode_inputs``: position ``t``'s Q
-    values the action of step ``t``; position ``t+1`` holds what step ``t`` observed. The
-    target network's own trajectory is the taken action's row of each counterfactual step,
-    so it costs no extra step. To save CPU, only every ``config.counterfactual_stride``-th
-    step (from ``offset``) gets all-action targets; the target network takes plain steps
-    in between.
-    """
-    batch, steps = truth.shape[:2]
+    ``inputs`` (B, T+1, C, F) as built by ``rfdan.encoding.episode_inputs``: position
+    ``t``'s Q values the action of step ``t``; position ``t+1`` holds what step ``t``
+    observed. To save CPU only every ``config.counterfactual_stride``-th step (from
+    ``offset``) gets targets (:func:`target_steps`)."""
+    out, _ = unroll(online, inputs)                              # (B, T+1, ...)
+    steps = target_steps(truth.shape[1], config.counterfactual_stride, offset)
+    targets, subsets = counterfactual_targets(target, inputs, truth, detections, actions,
+                                              config, k, steps, classes, scores, rng)
+    q = torch.stack([out.q[:, t] if subset is None else out.q[:, t, subset]
+                     for t, subset in zip(steps, subsets)], 1)   # (B, S, A')
+    losses = {"loss_m": rewards.wbce(out.m[:, 1:], truth, config.empty_weight)}
+    if out.c is not None:
+        losses["loss_c"] = rewards.class_loss(out.c[:, 1:], classes)
+    if out.p is not None:
+        losses["loss_p"] = rewards.wbce(out.p[:, :-1], truth, config.empty_weight)
     infomax = config.agent == "infomax"
-    gamma = 0.0 if infomax else config.gamma
-    rows = torch.arange(batch)
-    on_state = online.initial_state(batch)
-    with torch.no_grad():
-        tg_out, tg_state = target.step(inputs[:, 0], target.initial_state(batch))
-        tg_p = torch.sigmoid(tg_out.p) if tg_out.p is not None else None  # (B, F): P of step 0
-    m_logits, p_logits, c_logits, q_values, q_targets = [], [], [], [], []
-    n_actions = truth.shape[2] - k + 1
-    sampling = 0 < config.counterfactual_actions < n_actions
-
-    def correct(class_logits, t):  # how right M's classes are, multi-class world
-        if class_logits is None:
-            return None
-        return rewards.class_correct(class_logits, classes[:, t].unsqueeze(-2)
-                                     if class_logits.dim() == 4 else classes[:, t],
-                                     config.soft_reward)
-    history: list[tuple[torch.Tensor, torch.Tensor]] = []  # target M's (I, U) of past steps
-    for t in range(steps + 1):
-        out, on_state = online.step(inputs[:, t], on_state)
-        if t > 0:
-            m_logits.append(out.m)
-            if out.c is not None:
-                c_logits.append(out.c)
-        if t == steps:
-            break
-        if out.p is not None:
-            p_logits.append(out.p)
-        with torch.no_grad():
-            if (t - offset) % config.counterfactual_stride != 0:
-                tg_out, tg_state = target.step(inputs[:, t + 1], tg_state)  # the taken action
-                history.append(rewards.intersection_union(truth[:, t], torch.sigmoid(tg_out.m),
-                                                          config.soft_reward,
-                                                          correct(tg_out.c, t)))
-                tg_p = torch.sigmoid(tg_out.p) if tg_out.p is not None else None
-                continue
-        subset = None
-        if sampling:
-            subset = torch.from_numpy(rng.choice(n_actions, config.counterfactual_actions,
-                                                 replace=False)).sort().values
-        q_values.append(out.q if subset is None else out.q[:, subset])
-        with torch.no_grad():
-            scores_t = scores[:, t] if scores is not None else None
-            m_after, q_after, p_after, c_after, states = every_action(
-                target, tg_state, detections[:, t], inputs[:, t], k, scores_t, subset)
-            if infomax:
-                reward = rewards.information_gain(tg_p[:, None], m_after)
-            else:
-                inter, union = rewards.intersection_union(truth[:, t, None], m_after,
-                                                          config.soft_reward,
-                                                          correct(c_after, t))  # (B, A')
-                if config.reward == "db_iou":
-                    past = history[-config.block:]
-                    pi = sum((i for i, _ in past), torch.zeros(batch))[:, None]
-                    pu = sum((u for _, u in past), torch.zeros(batch))[:, None]
-                    before = rewards.iou_ratio(pi, pu) if past else torch.zeros_like(pi)
-                    reward = rewards.iou_ratio(pi + inter, pu + union) - before
-                else:
-                    reward = rewards.iou_ratio(inter, union)
-                if tg_p is not None:
-                    reward = reward + config.infogain_weight * rewards.information_gain(
-                        tg_p[:, None], m_after)
-            if t < steps - 1 and gamma > 0:
-                reward = reward + gamma * q_after.max(dim=2).values
-            q_targets.append(reward)
-            taken = actions[:, t]
-            if subset is None:
-                tg_state = _select(states, rows * n_actions + taken)
-                tg_p = p_after[rows, taken] if p_after is not None else None
-                m_taken = m_after[rows, taken]
-                c_taken = c_after[rows, taken] if c_after is not None else None
-            else:  # the taken action may lie outside the subset: step it on its own
-                tg_out, tg_state = target.step(inputs[:, t + 1], tg_state)
-                tg_p = torch.sigmoid(tg_out.p) if tg_out.p is not None else None
-                m_taken, c_taken = torch.sigmoid(tg_out.m), tg_out.c
-            history.append(rewards.intersection_union(truth[:, t], m_taken, config.soft_reward,
-                                                      correct(c_taken, t)))
-    losses = {"loss_m": rewards.wbce(torch.stack(m_logits, 1), truth, config.empty_weight)}
-    if c_logits:
-        losses["loss_c"] = rewards.class_loss(torch.stack(c_logits, 1), classes)
-    if p_logits:
-        losses["loss_p"] = rewards.wbce(torch.stack(p_logits, 1), truth, config.empty_weight)
-    q, target_q = torch.stack(q_values, 1), torch.stack(q_targets, 1)        # (B, T, A)
-    losses["loss_q"] = F_.mse_loss(q, target_q) if infomax else F_.smooth_l1_loss(q, target_q)
+    losses["loss_q"] = F_.mse_loss(q, targets) if infomax else F_.smooth_l1_loss(q, targets)
     return losses

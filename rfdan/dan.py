@@ -1,6 +1,7 @@
 """The DAN networks: ConvLSTM-DAN (with the Predictive head) and the original dense DANs.
 
-Paper section 3.2 (Figure 2: DAN; Figure 3: ConvLSTM-DAN; "Predictive DAN") and Table 3.
+Paper section 3.2 (Figure 2: DAN; Figure 3: ConvLSTM-DAN; "Predictive DAN") and Table 2
+(Separate Dense, Shared Dense and Shared ConvLSTM, with their parameter counts).
 Every network reads, at each step, what the receiver did and saw, and produces:
 
 - ``m`` (B, F) logits: M, the probability that each band is on at this step;
@@ -13,8 +14,15 @@ A sequence starts from a blank input (nothing seen yet), whose Q chooses the fir
 
 - :class:`ConvLSTMDAN`: one shared trunk, a convolution and ConvLSTM layers over the band
   axis. Its parameter count does not depend on the number of bands.
-- :class:`SharedDenseDAN`: dense layers and an LSTM shared by M and Q (the original DAN).
-- :class:`SeparateDenseDAN`: separate M-net and Q-net, each dense layers and an LSTM.
+- :class:`SeparateDenseDAN`: separate M-net and Q-net, each dense layers followed by an
+  LSTM (the original DAN, as the paper's Table 2 describes it).
+- :class:`SharedDenseDAN`: "a single network with shared initial layers and separate
+  outputs": shared dense layers and an LSTM, then a hidden dense layer in each of the M,
+  Q (and P) heads, so that it has more layers than the separate one ("Both shared models
+  have more layers than Sep.Dense").
+
+The shipped presets size them to the paper's parameter counts on 20 bands
+(``configs/dense-*.yaml``; ``rfdan table 2`` prints ours beside the paper's).
 """
 from __future__ import annotations
 
@@ -137,17 +145,29 @@ class DuelingDenseHead(nn.Module):
         return dueling(self.value(h), self.advantage(h))
 
 
+class HiddenHead(nn.Module):
+    """One hidden dense layer, then a head: (B, D) -> what ``head`` gives."""
+
+    def __init__(self, units: int, head: nn.Module):
+        super().__init__()
+        self.hidden, self.head = nn.Linear(units, units), head
+
+    def forward(self, h: torch.Tensor) -> torch.Tensor:
+        return self.head(torch.relu(self.hidden(h)))
+
+
 class SharedDenseDAN(nn.Module):
-    """The original DAN, shared: one dense+LSTM trunk, M, dueling Q and P heads."""
+    """The original DAN, shared: a dense+LSTM trunk, then M, dueling Q (and P) heads, each
+    with a hidden layer of its own."""
 
     def __init__(self, config: NetConfig):
         super().__init__()
         d, bands = config.channels, config.bands
         self.config = config
         self.trunk = DenseLSTM(bands, d, config.layers)
-        self.m_head = nn.Linear(d, bands)
-        self.p_head = nn.Linear(d, bands) if config.predictive else None
-        self.q_head = DuelingDenseHead(d, bands - config.receiver_bands + 1)
+        self.m_head = HiddenHead(d, nn.Linear(d, bands))
+        self.p_head = HiddenHead(d, nn.Linear(d, bands)) if config.predictive else None
+        self.q_head = HiddenHead(d, DuelingDenseHead(d, bands - config.receiver_bands + 1))
 
     def initial_state(self, batch: int) -> Any:
         return self.trunk.initial_state(batch)

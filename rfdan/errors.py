@@ -18,3 +18,8 @@ class SpecError(RfdanError, ValueError):
 
 class ConfigError(RfdanError, ValueError):
     """A training config that cannot be used."""
+
+
+class Interrupted(Exception):
+    """The user stopped a command (Ctrl-C, SIGTERM) and what it made was saved; the CLI
+    prints the message as one line and exits with code 130."""

@@ -64,11 +64,13 @@ class DeploymentRecords:
     def receiver_bands(self) -> int:
         return self.observed.shape[2]
 
-    def observed_bands(self, t: int) -> np.ndarray:
-        """``(n, bands)`` uint8: step ``t``'s reports at their bands, 0 elsewhere."""
-        full = np.zeros((self.n, self.bands), np.uint8)
-        window = self.actions[:, t, None] + np.arange(self.receiver_bands)
-        full[np.arange(self.n)[:, None], window] = self.observed[:, t]
+    def observed_bands(self, t: int, rows: slice = slice(None)) -> np.ndarray:
+        """``(n, bands)`` uint8: step ``t``'s reports at their bands, 0 elsewhere (for the
+        episodes ``rows``)."""
+        actions, observed = self.actions[rows, t], self.observed[rows, t]
+        full = np.zeros((len(actions), self.bands), np.uint8)
+        window = actions[:, None] + np.arange(self.receiver_bands)
+        full[np.arange(len(actions))[:, None], window] = observed
         return full
 
     def save(self, path: str | Path) -> Path:
@@ -87,18 +89,27 @@ class DeploymentRecords:
             raise RfdanError(f"{path}: not readable deployment records ({exc})") from None
 
 
+CHUNK = 64  # episodes deployed (and replayed through the estimator) at once: the
+# estimator's hypothesis sets under the broad search space take about 1.3 MB an episode
+
+
 def deploy(controller: Controller, field: Source, episodes: int, seed: int) -> DeploymentRecords:
-    """Run ``controller`` on ``episodes`` field episodes; keep what a receiver keeps."""
+    """Run ``controller`` on ``episodes`` field episodes, ``CHUNK`` at a time; keep what a
+    receiver keeps."""
     if episodes < 1:
         raise RfdanError(f"--episodes: must be at least 1, got {episodes}")
     env_rng, ctrl_rng = generators(seed, 2)
-    batch = sample_source(field, episodes, env_rng)
-    result = rollout(controller, batch, ctrl_rng)
     k = cover_of(field).receiver_bands
-    window = result.actions[:, :, None] + np.arange(k)                   # (n, T, k)
-    observed = np.take_along_axis(batch.detections, window, axis=2)      # (n, T, k)
-    return DeploymentRecords(result.actions, observed.astype(np.uint8), result.predictions,
-                             bands=batch.state.shape[2], controller=controller.name)
+    parts = []
+    for lo in range(0, episodes, CHUNK):
+        batch = sample_source(field, min(CHUNK, episodes - lo), env_rng)
+        result = rollout(controller, batch, ctrl_rng)
+        window = result.actions[:, :, None] + np.arange(k)               # (n, T, k)
+        observed = np.take_along_axis(batch.detections, window, axis=2)  # (n, T, k)
+        parts.append((result.actions, observed.astype(np.uint8), result.predictions))
+    actions, observed, predictions = (np.concatenate(a) for a in zip(*parts))
+    return DeploymentRecords(actions, observed, predictions, bands=batch.state.shape[2],
+                             controller=controller.name)
 
 
 @dataclass(frozen=True)
@@ -168,18 +179,20 @@ def estimate_spec(records: DeploymentRecords, space: SearchSpace = SearchSpace()
     """Estimate a field spec from deployment records alone; see the module docstring."""
     space_spec = space.as_spec(records.bands, records.steps, records.receiver_bands)
     estimator = EliminationEstimator(space_spec)
-    estimator.reset(records.n)
-    for t in range(records.steps):
-        estimator.update(t, records.actions[:, t], records.observed_bands(t))
     hyp = estimator.hyp
     evidence: dict[str, list[np.ndarray]] = {k: [] for k in ("width", "period", "duty_cycle", "start")}
     counts = []
-    for e in range(records.n):
-        tracks = estimator.tracks(e)
-        counts.append(len(tracks))
-        for alive in tracks:
-            for key in evidence:
-                evidence[key].append(np.unique(getattr(hyp, key)[alive]))
+    for lo in range(0, records.n, CHUNK):  # episodes are independent: replay them in chunks
+        rows = slice(lo, min(records.n, lo + CHUNK))
+        estimator.reset(rows.stop - lo)
+        for t in range(records.steps):
+            estimator.update(t, records.actions[rows, t], records.observed_bands(t, rows))
+        for e in range(rows.stop - lo):
+            tracks = estimator.tracks(e)
+            counts.append(len(tracks))
+            for alive in tracks:
+                for key in evidence:
+                    evidence[key].append(np.unique(getattr(hyp, key)[alive]))
     notes = []
     if not any(counts):
         raise RfdanError("the deployment found no signal pair in any episode; "
@@ -261,11 +274,13 @@ def compare_specs(estimated: Spec, truth: Spec) -> dict[str, dict[str, Any]]:
 def retrain_config(parent_config: dict[str, Any], parent: str | Path, episodes: int,
                    seed: int, threads: int | None = None) -> "Any":
     """The config of a fine-tuning run: the parent's, continued from its weights with a
-    short exploration phase (epsilon 0.3 -> end over a fifth of the episodes)."""
+    short exploration phase (epsilon 0.3 -> end over a fifth of the episodes), on the
+    generator stream after the parent's, so it does not draw its parent's episodes again."""
     from rfdan.config import TrainConfig  # torch-free, but keep feedback's import light
     base = TrainConfig(**{k: v for k, v in parent_config.items()
                           if k in {f.name for f in dataclasses.fields(TrainConfig)}})
     return base.replace(parent=str(parent), episodes=episodes, seed=seed,
+                        stream=base.stream + 1,
                         epsilon_start=max(base.epsilon_end, 0.3),
                         epsilon_decay_episodes=max(1, episodes // 5),
                         **({"threads": threads} if threads else {}))

@@ -1,17 +1,20 @@
-"""The paper's experience-feedback experiments (section 4.3, Figures 5a, 5b and 6).
+"""The paper's experience-feedback experiments (section 4.3, Figures 7a, 7b and 8).
 
 Each is one function over a :class:`~rfdan.experiment.Workspace`, so it is cached and
 resumable, and all three share one workspace: the lab model of a seed is trained once.
 
-- ``estimate`` (Figure 5a, "Estimating Spec from Feedback"): the expert, assuming only the
+- ``estimate`` (Figure 7a, "Estimating Spec from Feedback"): the expert, assuming only the
   search space, is deployed in field F3; a DAN is trained from scratch on the estimated
-  spec alone. Rows: Lab on Lab, Lab on Field, Field on Field, Field Est on Field, and the
-  expert that assumes the true field spec.
-- ``retrain`` (Figure 5b, "Estimating Spec for Retraining"): lab A (2 pairs, width 2),
+  spec alone. Rows: Lab on Lab, Lab on Field, Field on Field, Field Est on Field, and, as
+  row 5, the paper's hand-coded row: scan-and-dwell given the large search space ("takes
+  a long time to reduce uncertainty"). rfdan adds the expert that assumes the exact field
+  ranges as a labelled extra row.
+- ``retrain`` (Figure 7b, "Estimating Spec for Retraining"): lab A (2 pairs, width 2),
   field F1 (1 pair, width 3). The lab DAN is deployed in the field; it is fine-tuned on
   the estimate alone and on the pool estimate 0.7 + lab 0.3. Tested on an even mix of A
-  and F1 (and on each).
-- ``bootstrap`` (Figure 6): lab A, then fields F1, F2, F3 in turn; at each, the current
+  and F1 (and on each). Row 5 is scan-and-dwell over the search space, as in 7a; the
+  expert assuming the smallest spec covering A and F1 is rfdan's extra row.
+- ``bootstrap`` (Figure 8): lab A, then fields F1, F2, F3 in turn; at each, the current
   DAN is deployed, the field spec estimated, and the DAN fine-tuned on lab 0.3 plus 0.7
   shared by the estimates so far ("estimated"), by the current estimate only
   ("current"), or by the true field specs so far ("truth"). Tested on all four specs.
@@ -92,6 +95,13 @@ class Context:
             return ExpertController(assume)
         return make
 
+    @staticmethod
+    def dwell(assume: Spec) -> Callable:
+        def make():
+            from rfdan.expert import ScanAndDwellController
+            return ScanAndDwellController(assume)
+        return make
+
     def test(self, name: str, make: Callable, source: Source, seed: int, label: str) -> dict:
         return self.ws.evaluate(name, make, source, self.budget.test_episodes, seed, label)
 
@@ -135,10 +145,11 @@ def _write(ctx: Context, name: str, title: str, table: str, data: dict, runs: li
 
 
 def estimate_experiment(ctx: Context) -> Path:
-    """Figure 5a: train on the spec estimated from the expert's field deployment."""
+    """Figure 7a: train on the spec estimated from the expert's field deployment."""
     lab, field = load_spec("A"), load_spec("F3")
     labels = ["1 Lab on Lab", "2 Lab on Field", "3 Field on Field", "4 Field Est on Field",
-              "5 Expert on Field"]
+              "5 Expert on Field (scan-and-dwell, search space)",
+              "extra: expert, exact field ranges (rfdan)"]
     rows: dict[str, dict[str, list]] = {k: {"test": []} for k in labels}
     runs = []
     for seed in ctx.budget.seeds:
@@ -151,22 +162,26 @@ def estimate_experiment(ctx: Context) -> Path:
                  (labels[1], "lab-A", ctx.dan(lab_model), field),
                  (labels[2], "field-F3", ctx.dan(field_model), field),
                  (labels[3], "est-F3-by-expert", ctx.dan(est_model), field),
-                 (labels[4], "expert-F3", ctx.expert(field), field)]
+                 (labels[4], "dwell-space", ctx.dwell(ctx.space), field),
+                 (labels[5], "expert-F3", ctx.expert(field), field)]
         for label, model, make, spec in cases:
             rows[label]["test"].append(ctx.test(f"{model}-seed{seed}-on-{spec.name}", make,
                                                 spec, seed, label))
     table, data = _rows_table(rows, ["test"])
     curves = {k: v["test"]["block_iou_curve"] for k, v in data.items()}
-    return _write(ctx, "estimate", "Estimating spec from feedback (Figure 5a)", table, data,
+    return _write(ctx, "estimate", "Estimating spec from feedback (Figure 7a)", table, data,
                   runs, curves, "Lab spec A, field spec F3 (hidden). The expert assumes only the "
-                  "search space while deployed; row 5 assumes the true field spec.")
+                  "search space while deployed. Row 5 is the paper's: scan-and-dwell given the large "
+                  "search space; the extra row is rfdan's expert assuming the exact field "
+                  "ranges.")
 
 
 def retrain_experiment(ctx: Context) -> Path:
-    """Figure 5b: fine-tune the lab DAN on estimate 0.7 + lab 0.3; test on a mix."""
+    """Figure 7b: fine-tune the lab DAN on estimate 0.7 + lab 0.3; test on a mix."""
     lab, field = load_spec("A"), load_spec("F1")
     mix = make_pool([lab, field], [0.5, 0.5], "mix-A-F1")
-    labels = ["1 Lab", "2 Field", "3 Re Field Est", "4 Re Lab Field Est", "5 Expert"]
+    labels = ["1 Lab", "2 Field", "3 Re Field Est", "4 Re Lab Field Est",
+              "5 Expert (scan-and-dwell, search space)", "extra: expert, covering A and F1 (rfdan)"]
     columns = ["mix", "A", "F1"]
     rows: dict[str, dict[str, list]] = {k: {c: [] for c in columns} for k in labels}
     runs = []
@@ -183,17 +198,19 @@ def retrain_experiment(ctx: Context) -> Path:
                   labels[1]: ("field-F1", ctx.dan(field_model)),
                   labels[2]: ("re-est-F1", ctx.dan(re_est)),
                   labels[3]: ("re-lab-est-F1", ctx.dan(re_mix)),
-                  labels[4]: ("expert-cover-A-F1", ctx.expert(cover_spec([lab, field], "A+F1")))}
+                  labels[4]: ("dwell-space", ctx.dwell(ctx.space)),
+                  labels[5]: ("expert-cover-A-F1", ctx.expert(cover_spec([lab, field], "A+F1")))}
         for label, (model, make) in makers.items():
             for column, source in zip(columns, (mix, lab, field)):
                 rows[label][column].append(ctx.test(f"{model}-seed{seed}-on-{column}", make,
                                                     source, seed, label))
     table, data = _rows_table(rows, columns)
     curves = {k: v["mix"]["block_iou_curve"] for k, v in data.items()}
-    return _write(ctx, "retrain", "Estimating spec for retraining (Figure 5b)", table, data,
+    return _write(ctx, "retrain", "Estimating spec for retraining (Figure 7b)", table, data,
                   runs, curves, "Lab spec A (2 pairs, width 2), field spec F1 (1 pair, width 3); "
-                  "the lab DAN is deployed in the field. Test: an even mix of A and F1. The "
-                  "expert assumes the smallest spec covering both.")
+                  "the lab DAN is deployed in the field. Test: an even mix of A and F1. Row 5 is "
+                  "the paper's scan-and-dwell given the large search space; the extra row is "
+                  "rfdan's expert assuming the smallest spec covering both.")
 
 
 def bootstrap_chain(ctx: Context, chain: str, seed: int, fields: list[Spec],
@@ -218,7 +235,7 @@ def bootstrap_chain(ctx: Context, chain: str, seed: int, fields: list[Spec],
 
 
 def bootstrap_experiment(ctx: Context) -> Path:
-    """Figure 6: three bootstrap iterations (F1, F2, F3); test on A, F1, F2, F3."""
+    """Figure 8: three bootstrap iterations (F1, F2, F3); test on A, F1, F2, F3."""
     lab = load_spec("A")
     fields = [load_spec(n) for n in ("F1", "F2", "F3")]
     tests = [lab, *fields]
@@ -233,7 +250,8 @@ def bootstrap_experiment(ctx: Context) -> Path:
             final, chain_runs = bootstrap_chain(ctx, chain, seed, fields, lab, lab_model)
             makers[label] = (f"boot-{chain}-final", ctx.dan(final))
             runs += chain_runs
-        makers["4 Expert"] = ("expert-cover-A-F", ctx.expert(cover_spec(tests, "A+F1+F2+F3")))
+        makers["extra: expert, covering A, F1-F3 (rfdan)"] = (
+            "expert-cover-A-F", ctx.expert(cover_spec(tests, "A+F1+F2+F3")))
         for label, (model, make) in makers.items():
             for spec in tests:
                 rows.setdefault(label, {s.name: [] for s in tests})[spec.name].append(
@@ -248,7 +266,7 @@ def bootstrap_experiment(ctx: Context) -> Path:
         ["controller", "mean over A, F1, F2, F3"], mean_rows)
     curves = {k: [sum(v[s.name]["block_iou_curve"][t] for s in tests) / len(tests)
                   for t in range(len(v["A"]["block_iou_curve"]))] for k, v in data.items()}
-    return _write(ctx, "bootstrap", "Bootstrapping (Figure 6)", table, data, runs, curves,
+    return _write(ctx, "bootstrap", "Bootstrapping (Figure 8)", table, data, runs, curves,
                   "Lab spec A, then fields F1, F2, F3; each iteration retrains the previous "
                   "model on lab 0.3 + 0.7 shared by its field specs. Curves: block IoU "
                   "averaged over the four test specs.")
@@ -279,7 +297,7 @@ def run_bootstrap(lab_ref: str, field_refs: list[str], out: str | Path, budget: 
                   "The start model and the model after the last retraining, on every spec.")
 
 
-STEPS_PER_SEED = {"estimate": 9, "retrain": 20, "bootstrap": 36}
+STEPS_PER_SEED = {"estimate": 10, "retrain": 23, "bootstrap": 36}
 
 
 def run_feedback_experiments(names: list[str], budget: str = "default", out: str | Path =

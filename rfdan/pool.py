@@ -11,8 +11,10 @@ field spec = 0.7, lab spec = 0.3"). A pool is a YAML file::
 
 Every episode of a batch first draws which spec it comes from (with the weights,
 normalised to sum to 1), then is drawn from that spec, all with the caller's generator.
-The specs of a pool must agree on ``bands``, ``steps`` and ``receiver_bands``, the shape
-every controller and network is built for.
+The specs of a pool must agree on ``bands``, ``steps``, ``receiver_bands`` and the number
+of signal classes, the shape every controller and network is built for; a pool of
+multi-class specs keeps each episode's class map and classifier reports, so it is scored
+class-aware like a single multi-class spec.
 
 Wherever rfdan takes a spec (``rfdan train --spec``, ``rfdan eval --spec``, the trainer,
 the evaluation harness) it takes a pool: :func:`load_source` reads either, and
@@ -32,9 +34,9 @@ import yaml
 
 from rfdan.sim import EpisodeBatch, PairParams, sample_episodes
 from rfdan.errors import SpecError
-from rfdan.spec import IntRange, Spec, load_spec, resolve_spec_path, spec_from_dict
+from rfdan.spec import IntRange, Spec, load_spec, parse_yaml, resolve_spec_path, spec_from_dict
 
-GEOMETRY = ("bands", "steps", "receiver_bands")
+GEOMETRY = ("bands", "steps", "receiver_bands", "n_classes")
 
 
 @dataclass(frozen=True)
@@ -59,6 +61,9 @@ class SpecPool:
         shape = (n, first.steps, first.bands)
         state = np.zeros(shape, np.uint8)
         detections = np.zeros(shape, np.uint8)
+        multiclass = first.n_classes > 0
+        classes = np.zeros(shape, np.uint8) if multiclass else None
+        reports = np.zeros(shape, np.uint8) if multiclass else None
         pairs = max(s.number.hi for s in self.specs)
         keys = ("freq", "width", "period", "duty_cycle", "phase", "start")
         params = {k: np.full((n, pairs), -1, np.int64) for k in keys}
@@ -69,13 +74,16 @@ class SpecPool:
                 continue
             part = sample_episodes(spec, len(rows), rng, backend=backend)
             state[rows], detections[rows] = part.state, part.detections
+            if multiclass:
+                classes[rows], reports[rows] = part.classes, part.reports
             count[rows] = part.params.count
             for k in keys:
                 params[k][rows, :spec.number.hi] = getattr(part.params, k)
-        state.setflags(write=False)
-        detections.setflags(write=False)
+        for a in (state, detections, classes, reports):
+            if a is not None:
+                a.setflags(write=False)
         return EpisodeBatch(self.cover, state, detections, PairParams(count, **params),
-                            origin=origin)
+                            origin=origin, classes=classes, reports=reports)
 
     def to_dict(self) -> dict[str, Any]:
         """Self-contained YAML data: every member spec inline."""
@@ -144,6 +152,10 @@ def make_pool(specs: list[Spec], weights: list[float], name: str, source: str = 
             names = ", ".join(f"{s.name} has {getattr(s, key)}" for s in specs)
             raise SpecError(f"{source}: pool: {key}: every spec of a pool needs the same "
                             f"{key} ({names})")
+    confidences = {s.classes.confidence for s in specs if s.classes is not None}
+    if len(confidences) > 1:  # one score table serves the whole pool
+        raise SpecError(f"{source}: pool: classifier.confidence: every multi-class spec of a "
+                        f"pool needs the same ({', '.join(map(str, sorted(confidences)))})")
     total = float(sum(weights))
     return SpecPool(name, tuple(specs), tuple(float(w) / total for w in weights), source)
 
@@ -187,10 +199,7 @@ def source_from_dict(data: Any, source: str = "<dict>", default_name: str = "spe
 def load_source(ref: str | Path) -> Source:
     """Read a spec file or a pool file (a path, or the name of a shipped spec)."""
     path = resolve_spec_path(ref)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError):
-        return load_spec(path)  # let the spec loader word the error
+    data = parse_yaml(path)
     if isinstance(data, dict) and "pool" in data:
         return source_from_dict(data, str(path), path.stem, base=path.parent)
     return load_spec(path)

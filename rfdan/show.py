@@ -1,7 +1,7 @@
-"""Drawing one episode as a time x frequency picture, like the paper's Figures 1 and 3.
+"""Drawing one episode as a time x frequency picture, like the paper's Figure 1.
 
-Section 3.1 (Figure 1: a partially observed RF environment) and section 4 (Figure 3:
-full state with actions, M's prediction, per-step IoU). Three panels share the time axis
+Section 3.1 (Figure 1: a partially observed RF environment) and section 3.2 (Figure 3,
+the ConvLSTM-DAN figure, draws full state, actions, M's prediction and Q). Three panels share the time axis
 (rows, step 0 at the top) and the band axis (columns, band 0 at the left):
 
 - **signals and looks**: ``#`` signal not sampled, ``@`` sampled and detected,
@@ -17,11 +17,13 @@ when matplotlib is installed.
 """
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
 
 from rfdan import metrics
+from rfdan.atomic import atomic_write_bytes
 from rfdan.controllers import Controller
 from rfdan.rollout import Rollout, rollout
 from rfdan.sim import EpisodeBatch, generators, sample_episodes
@@ -97,7 +99,7 @@ def episode_png(batch: EpisodeBatch, result: Rollout, path: str | Path, e: int =
     axes[1].scatter(t_on, b_on, s=4, color="tab:blue")
     axes[1].set_ylabel("band")
     axes[1].set_title("prediction P(on) (black >= 0.5), true signals (blue)")
-    if result.values is not None:  # Q's values, as in the paper's Figure 3, third row
+    if result.values is not None:  # Q's values, as the paper's Figure 3 shows them
         advantage = result.values[e] - result.values[e].mean(axis=1, keepdims=True)  # per step
         axes[2].imshow(advantage.T, cmap="Greys", origin="lower", aspect="auto")
         axes[2].scatter(np.arange(steps), result.actions[e], s=14, marker="s",
@@ -112,12 +114,10 @@ def episode_png(batch: EpisodeBatch, result: Rollout, path: str | Path, e: int =
     axes[-1].set_ylabel("IoU")
     axes[-1].set_xlabel("step")
     fig.tight_layout()
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.tmp.png")
-    fig.savefig(tmp, dpi=100)
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=100)
     plt.close(fig)
-    tmp.replace(path)  # atomic, like every result file
-    return path
+    return atomic_write_bytes(path, buffer.getvalue())  # atomic, like every result file
 
 
 def show_episode(controller: Controller, spec: Spec, seed: int = 0,

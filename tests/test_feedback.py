@@ -170,8 +170,9 @@ def test_train_on_a_pool_and_retrain_from_a_parent(run_cli, tmp_path):
     assert saved["train"]["parent"] == str(tmp_path / "lab" / "model.pt")
     assert saved["train"]["episodes"] == 16 and saved["train"]["epsilon_start"] == 0.3
     # With no steps of its own yet, a child starts from exactly the parent's weights.
-    from rfdan.train import Trainer
-    child = Trainer(one, TrainConfig(**saved["train"]), tmp_path / "unused")
+    from rfdan.learner import DANLearner
+    child = DANLearner(one, TrainConfig(**saved["train"]))
+    assert saved["train"]["stream"] == 1  # not the parent's draws again
     parent = read_checkpoint(tmp_path / "lab" / "model.pt", "model")["state_dict"]
     for k, v in child.net.state_dict().items():
         assert torch.equal(v, parent[k])

@@ -1,4 +1,4 @@
-"""Harder worlds: non-stationary changes, the multi-class world, their agents, Table 2."""
+"""Harder worlds: non-stationary changes, the multi-class world, their agents, Tables 2 and 3."""
 from __future__ import annotations
 
 import numpy as np
@@ -177,14 +177,12 @@ QUICK = dict(episodes=32, batch_episodes=16, learn_batch=8, replay_episodes=64, 
                                           ("predictive", {}), ("infomax", {"counterfactual_actions": 4})])
 def test_agents_train_on_the_multiclass_world_and_resume(tmp_path, agent, extra):
     from rfdan.agent import load_agent
-    from rfdan.train import Trainer, train
+    from rfdan.train import train
     spec = spec_from_dict(MULTI)
     config = TrainConfig().replace(agent=agent, **{**QUICK, "episodes": 64}, **extra)
     train(spec, config, tmp_path / "full")
     train(spec, config.replace(episodes=32), tmp_path / "half")  # stopped at an evaluation
-    trainer = Trainer.resume(tmp_path / "half")
-    trainer.config = trainer.config.replace(episodes=64)
-    trainer.run()
+    train(spec, config, tmp_path / "half", resume=True, extend_to=64)
     full = (tmp_path / "full" / "metrics.csv").read_text()
     assert full == (tmp_path / "half" / "metrics.csv").read_text()
     header, first = full.splitlines()[:2]
@@ -193,18 +191,51 @@ def test_agents_train_on_the_multiclass_world_and_resume(tmp_path, agent, extra)
     assert 0 <= r.cumulative_iou <= 1 and "class_cumulative_iou" in r.extra
 
 
-def test_table2_quick_runs_and_resumes(tmp_path):
-    from rfdan.table2 import run_table2
+def test_table3_quick_runs_and_resumes(tmp_path):
+    from rfdan.table3 import run_table3
     lines: list[str] = []
-    path = run_table2("quick", tmp_path / "t2", log=lines.append)
+    path = run_table3("quick", tmp_path / "t3", log=lines.append)
     table = path.read_text()
-    for row in ("ConvLSTM-DAN w/ db_iou", "InfoMax-DAN", "scan", "expert"):
+    assert table.startswith("# Table 3")
+    for row in ("ConvLSTM-DAN w/ db_iou", "InfoMax-DAN", "scan", "expert", "q_targets: all"):
         assert row in table
     lines.clear()
-    run_table2("quick", tmp_path / "t2", log=lines.append)
+    run_table3("quick", tmp_path / "t3", log=lines.append)
     assert not any(line.lstrip().startswith("train ") for line in lines)
 
 
+def test_table3_multiclass_cells_take_the_multiclass_preset():
+    from rfdan.config import load_config
+    from rfdan.table3 import BUDGETS, cell_config
+    preset = load_config("multiclass")
+    cell = cell_config(BUDGETS["default"], "Predictive-DAN", "multiclass", 1, None)
+    assert (cell.agent, cell.reward, cell.seed, cell.episodes) == ("predictive", "in_iou", 1, 1200)
+    for key in ("counterfactual_actions", "batch_episodes", "learn_batch", "eval_episodes"):
+        assert getattr(cell, key) == getattr(preset, key)
+    assert (cell.epsilon_decay_episodes, cell.eval_every) == (600, 25)  # the budget's, stated
+
+
+def test_table2_models_match_the_papers_counts_and_order(tmp_path):
+    from rfdan.table2 import BUDGETS, MODELS, PAPER, parameters, run_table2
+    counts = {row: parameters(row, BUDGETS["default"]) for row in MODELS}
+    for row, count in counts.items():
+        assert abs(count - PAPER[row][1]) <= 0.1 * PAPER[row][1], (row, count)
+    assert counts["Shared Dense"] > counts["Sep. Dense"] > counts["Shared Conv."]
+    from rfdan.dan import NetConfig, build_network
+
+    def layers(kind: str, layers: int) -> int:  # dense and LSTM layers of the network
+        net = build_network(NetConfig(kind=kind, channels=8, layers=layers))
+        return sum(isinstance(m, (torch.nn.Linear, torch.nn.LSTMCell)) for m in net.modules())
+    shared = layers("dense-shared", 3)
+    separate = layers("dense-separate", 2) // 2  # per network (M-net, Q-net)
+    assert shared > separate  # "Both shared models have more layers than Sep.Dense"
+    path = run_table2("quick", tmp_path / "t2", log=lambda line: None)
+    table = path.read_text()
+    assert table.startswith("# Table 2") and "82,216" in table and "39,234" in table
+    for row in MODELS:
+        assert row in table
+
+
 def test_table_cli_refuses_unknown_tables(run_cli):
-    r = run_cli("table", "3")
-    assert r.code == 2 and "Invalid value for 'NUMBER': '3' is not '2'" in r.err
+    r = run_cli("table", "4")
+    assert r.code == 2 and "'4' is not one of '2', '3'" in r.err

@@ -1,3 +1,5 @@
-# Separate Dense DAN (paper Table 3): separate M-net and Q-net, each dense layers + LSTM.
+# Separate Dense DAN (paper Table 2): separate M-net and Q-net, each dense layers + LSTM.
+# 62 units, 2 dense layers: 82,935 parameters on 20 bands (the paper's: 82,216).
 agent: dense-separate
-channels: 64
+channels: 62
+layers: 2

@@ -1,3 +1,6 @@
-# Shared Dense DAN (paper Table 3): the original DAN's dense layers + LSTM, shared by M and Q.
+# Shared Dense DAN (paper Table 2): shared dense layers + LSTM, then a hidden layer per
+# head (more layers than Separate Dense, as the paper says). 81 units, 3 dense layers:
+# 89,627 parameters on 20 bands (the paper's: 89,858).
 agent: dense-shared
-channels: 64
+channels: 81
+layers: 3

@@ -1,0 +1,205 @@
+"""How a DAN learns: collect episodes, keep them whole in a replay, take gradient steps.
+
+Paper section 3.2 (DAN: M supervised on the full state, Q rewarded when M predicts well),
+3.2.1 (ConvLSTM-, Predictive- and InfoMax-DAN) and 3.2.2 (rewards). One iteration:
+
+1. draw ``batch_episodes`` episodes; the environment does not depend on the actions, so
+   they are rendered up front (``rfdan/sim.py``);
+2. run the online network over them side by side, epsilon-greedy on Q, through the
+   act-observe-predict loop every controller uses (``rfdan/rollout.py``);
+3. store the episodes (full state, detections, actions) in a replay of whole episodes;
+4. for each of ``updates_per_iteration`` gradient steps, replay ``learn_batch`` episodes,
+   unroll the network over each whole episode (back-propagation through time) and add
+   M's weighted BCE, Predictive-DAN's P loss and Q's loss: the paper's one-step TD on the
+   taken action (``q_targets: taken``, ``rfdan/dqn.py``) or rfdan's regression on every
+   action's counterfactual target (``q_targets: all``, the default, and InfoMax-DAN
+   always; ``rfdan/counterfactual.py``). The target network is copied every
+   ``target_update`` gradient steps. Dueling yes, double DQN no, as the paper says.
+
+Every random draw comes from three generators seeded from the config's ``seed`` (and
+``stream``, so a fine-tuning run does not replay its parent's draws); :meth:`state_dict`
+holds everything needed to continue to the same result. Files and evaluation are not
+here: see ``rfdan/rundir.py`` and ``rfdan/train.py``.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+from rfdan import metrics
+from rfdan.agent import DANController, EpsilonGreedy, load_network
+from rfdan.config import TrainConfig
+from rfdan.counterfactual import counterfactual_losses
+from rfdan.dan import NetConfig, build_network
+from rfdan.dqn import dqn_losses
+from rfdan.encoding import episode_inputs
+from rfdan.errors import RfdanError
+from rfdan.pool import Source, cover_of, sample_source
+from rfdan.rollout import rollout
+from rfdan.spec import Spec
+
+TRAIN_TAG = 0x74726169  # keeps the training streams apart from evaluation's
+
+
+def net_config_for(config: TrainConfig, spec: Spec) -> NetConfig:
+    kind = config.agent if config.agent.startswith("dense") else "convlstm"
+    return NetConfig(kind=kind, bands=spec.bands, receiver_bands=spec.receiver_bands,
+                     channels=config.channels, layers=config.layers,
+                     kernel_size=config.kernel_size,
+                     predictive=config.agent in ("predictive", "infomax"),
+                     classes=spec.n_classes)
+
+
+def training_generators(config: TrainConfig) -> list[np.random.Generator]:
+    """The environment, acting and replay streams of a run."""
+    entropy = [TRAIN_TAG, config.seed] + ([config.stream] if config.stream else [])
+    return [np.random.default_rng(s) for s in np.random.SeedSequence(entropy).spawn(3)]
+
+
+@dataclass
+class Replay:
+    """A ring buffer of whole episodes."""
+
+    state: np.ndarray       # (capacity, T, F) uint8
+    detections: np.ndarray  # (capacity, T, F) uint8
+    actions: np.ndarray     # (capacity, T) int64
+    classes: np.ndarray     # (capacity, T, F) uint8 class codes (multi-class; else (0, T, F))
+    reports: np.ndarray     # (capacity, T, F) uint8 classifier reports (likewise)
+    size: int = 0
+    cursor: int = 0
+
+    KEYS = ("state", "detections", "actions", "classes", "reports")
+
+    @classmethod
+    def empty(cls, capacity: int, steps: int, bands: int, multiclass: bool = False) -> "Replay":
+        shape = (capacity if multiclass else 0, steps, bands)
+        return cls(np.zeros((capacity, steps, bands), np.uint8),
+                   np.zeros((capacity, steps, bands), np.uint8),
+                   np.zeros((capacity, steps), np.int64),
+                   np.zeros(shape, np.uint8), np.zeros(shape, np.uint8))
+
+    def add(self, batch, actions: np.ndarray) -> None:
+        capacity = len(self.actions)
+        index = (self.cursor + np.arange(len(actions))) % capacity
+        self.state[index], self.detections[index] = batch.state, batch.detections
+        self.actions[index] = actions
+        if len(self.classes):
+            self.classes[index], self.reports[index] = batch.classes, batch.reports
+        self.cursor = int((self.cursor + len(actions)) % capacity)
+        self.size = min(capacity, self.size + len(actions))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**{k: torch.from_numpy(getattr(self, k)) for k in self.KEYS},
+                "size": self.size, "cursor": self.cursor}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Replay":
+        steps, bands = d["state"].shape[1:]
+        empty = torch.zeros((0, steps, bands), dtype=torch.uint8)  # checkpoints before classes
+        return cls(*(d.get(k, empty).numpy().copy() for k in cls.KEYS), d["size"], d["cursor"])
+
+
+class DANLearner:
+    """The networks, optimizer, replay and generators of one run; see the module docstring."""
+
+    def __init__(self, source: Source, config: TrainConfig):
+        self.source, self.config = source, config
+        self.spec = spec = cover_of(source)  # the shape: bands, steps, receiver_bands
+        torch.manual_seed(config.seed)
+        self.net = build_network(net_config_for(config, spec))
+        if config.parent:  # fine-tuning: start from the parent run's weights
+            parent, _ = load_network(config.parent)
+            if parent.config != self.net.config:
+                raise RfdanError(f"{config.parent}: the parent model's network "
+                                 f"({parent.config.to_dict()}) differs from this run's "
+                                 f"({self.net.config.to_dict()})")
+            self.net.load_state_dict(parent.state_dict())
+        self.target = build_network(self.net.config)
+        self.target.load_state_dict(self.net.state_dict())
+        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)
+        self.env_rng, self.act_rng, self.replay_rng = training_generators(config)
+        self.replay = Replay.empty(config.replay_episodes, spec.steps, spec.bands,
+                                   multiclass=spec.n_classes > 0)
+        self.score_table = None
+        if spec.n_classes:
+            from rfdan.multiclass import score_table
+            self.score_table = torch.from_numpy(score_table(spec))  # (C + 1, C)
+        self.iteration = self.episodes = self.updates = 0
+
+    def epsilon(self) -> float:
+        c = self.config
+        frac = min(1.0, self.episodes / c.epsilon_decay_episodes)
+        return c.epsilon_start + frac * (c.epsilon_end - c.epsilon_start)
+
+    def losses(self, index: np.ndarray) -> dict[str, torch.Tensor]:
+        """The losses on the replayed episodes ``index``, by the config's Q rule."""
+        c, k = self.config, self.spec.receiver_bands
+        truth = torch.from_numpy(self.replay.state[index])
+        detections = torch.from_numpy(self.replay.detections[index])
+        actions = torch.from_numpy(self.replay.actions[index])
+        classes = scores = None
+        if self.score_table is not None:
+            classes = torch.from_numpy(self.replay.classes[index])
+            scores = self.score_table[torch.from_numpy(self.replay.reports[index]).long()]
+        inputs = episode_inputs(detections, actions, k, scores)
+        if c.agent == "infomax" or c.q_targets == "all":
+            offset = int(self.replay_rng.integers(0, c.counterfactual_stride))
+            return counterfactual_losses(self.net, self.target, inputs, truth, detections,
+                                         actions, c, k, offset, classes, scores, self.replay_rng)
+        return dqn_losses(self.net, self.target, inputs, truth, actions, c, classes)
+
+    def learn(self) -> dict[str, float]:
+        """One gradient step on ``learn_batch`` replayed episodes."""
+        c = self.config
+        index = self.replay_rng.integers(0, self.replay.size, size=c.learn_batch)
+        self.net.train()
+        losses = self.losses(index)
+        self.optimizer.zero_grad()
+        sum(losses.values()).backward()
+        torch.nn.utils.clip_grad_norm_(self.net.parameters(), c.grad_clip)
+        self.optimizer.step()
+        self.updates += 1
+        if self.updates % c.target_update == 0:
+            self.target.load_state_dict(self.net.state_dict())
+        return {k: float(v.detach()) for k, v in losses.items()}
+
+    def iterate(self, episodes: int | None = None) -> dict[str, Any]:
+        """Collect ``episodes`` (default ``batch_episodes``) and learn from the replay."""
+        c = self.config
+        n = c.batch_episodes if episodes is None else episodes
+        epsilon = self.epsilon()
+        batch = sample_source(self.source, n, self.env_rng)
+        self.net.eval()
+        result = rollout(EpsilonGreedy(DANController(self.net), epsilon), batch, self.act_rng)
+        self.replay.add(batch, result.actions)
+        train_iou = float(metrics.instantaneous_iou(batch.state, result.predictions).mean())
+        losses: dict[str, list[float]] = {}
+        for _ in range(c.updates_per_iteration):
+            for k, v in self.learn().items():
+                losses.setdefault(k, []).append(v)
+        self.iteration += 1
+        self.episodes += n
+        row = {"iteration": self.iteration, "episodes": self.episodes,
+               "epsilon": round(epsilon, 6), "train_iou": round(train_iou, 6)}
+        row.update({k: round(float(np.mean(v)), 6) for k, v in losses.items()})
+        return row
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"state_dict": self.net.state_dict(), "target": self.target.state_dict(),
+                "optimizer": self.optimizer.state_dict(), "replay": self.replay.to_dict(),
+                "rngs": [json.dumps(g.bit_generator.state) for g in
+                         (self.env_rng, self.act_rng, self.replay_rng)],
+                "counters": [self.iteration, self.episodes, self.updates]}
+
+    def load_state_dict(self, data: dict[str, Any]) -> None:
+        self.net.load_state_dict(data["state_dict"])
+        self.target.load_state_dict(data["target"])
+        self.optimizer.load_state_dict(data["optimizer"])
+        self.replay = Replay.from_dict(data["replay"])
+        for g, s in zip((self.env_rng, self.act_rng, self.replay_rng), data["rngs"]):
+            g.bit_generator.state = json.loads(s)
+        self.iteration, self.episodes, self.updates = data["counters"]
