@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from rfdan.sim import check_backend
 from rfdan.spec import Spec
 
 
@@ -60,11 +61,10 @@ def render_changing(spec: Spec, params, draws: ChangeDraws, backend: str = "numb
             params.phase, params.start, draws.every, draws.period, draws.duty_cycle,
             draws.phase_u, draws.freq_u, "period" in redraw, "duty_cycle" in redraw,
             "freq" in redraw, spec.bands, spec.steps)
-    if backend == "numba":
+    if check_backend(backend) == "numba":
         return _render_changing_numba(*args)
-    if backend == "numpy":
-        return _render_changing_python(*args)
-    raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
+    return _render_changing_python(*args)
+
 
 
 @njit(cache=True)

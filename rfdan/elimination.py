@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from rfdan.sim import check_backend
 from rfdan.spec import Spec
 
 
@@ -285,9 +286,7 @@ class EliminationEstimator:
         self.assumed = assumed
         self.hyp = enumerate_hypotheses(assumed)
         self.slots = 1 + assumed.number.hi  # the background + one track per assumed pair
-        if backend not in ("numba", "numpy"):
-            raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
-        self.backend = backend
+        self.backend = check_backend(backend)
 
     def reset(self, n: int) -> None:
         self.alive = np.zeros((n, self.slots, len(self.hyp)), dtype=np.bool_)

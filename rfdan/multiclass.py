@@ -35,6 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from rfdan.sim import check_backend
 from rfdan.spec import Spec
 
 
@@ -82,7 +83,7 @@ def render_classes(pair_state: np.ndarray, spec: Spec, emitters: EmitterParams,
     c = spec.classes
     burst_u = rng.random((n, c.burst_number.hi, steps + 1))
     hopper_u = rng.random((n, c.hopper_number.hi, steps + 1))
-    kernel = _render_emitters_numba if backend == "numba" else _render_emitters_python
+    kernel = _render_emitters_numba if check_backend(backend) == "numba" else _render_emitters_python
     classes = pair_state  # pairs are class 1 (a fresh array: written in place)
     kernel(classes, emitters.burst_count, emitters.burst_band, burst_u, c.burst_p_on,
            c.burst_p_off, emitters.hopper_count, emitters.hopper_lo, emitters.hopper_span,

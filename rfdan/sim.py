@@ -106,6 +106,16 @@ class EpisodeBatch:
         return np.where(sampled, self.reports[:, t], 0).astype(np.uint8)
 
 
+BACKENDS = ("numba", "numpy")  # the jitted kernels, or their numpy twins
+
+
+def check_backend(backend: str) -> str:
+    """``backend`` if it names one; a misspelled backend is refused, never taken for numpy."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
+    return backend
+
+
 def generators(seed: int, count: int) -> list[np.random.Generator]:
     """``count`` independent generators derived from one run seed."""
     return [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(count)]
@@ -159,6 +169,7 @@ def place_spans(count: np.ndarray, width: np.ndarray, bands: int, rng: np.random
     placements in which no two spans share a band: a random order of the spans, then a
     uniform choice of ``count`` gap positions among ``free + count`` slots (stars and bars).
     Each configuration arises from exactly one (order, slots) draw."""
+    check_backend(backend)
     n, pairs = width.shape
     active = np.arange(pairs) < count[:, None]
     free = bands - np.where(active, width, 0).sum(axis=1)  # (n,)
@@ -226,11 +237,9 @@ def render_state(params: PairParams, bands: int, steps: int,
     """Full state ``y[n, steps, bands]`` (uint8) of the episodes ``params`` describes."""
     args = (params.count, params.freq, params.width, params.period,
             params.duty_cycle, params.phase, params.start)
-    if backend == "numba":
+    if check_backend(backend) == "numba":
         return _render_state_numba(*args, bands, steps)
-    if backend == "numpy":
-        return _render_state_numpy(*args, bands, steps)
-    raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
+    return _render_state_numpy(*args, bands, steps)
 
 
 @njit(cache=True)
@@ -271,6 +280,7 @@ def sample_episodes(spec: Spec, n: int, rng: np.random.Generator,
     A spec with ``changes`` renders through ``rfdan/changes.py``; one with ``classes``
     adds bursts, hoppers and the classifier's reports (``rfdan/multiclass.py``).
     """
+    check_backend(backend)
     if spec.classes is not None:
         return _sample_multiclass(spec, n, rng, backend)
     params = sample_params(spec, n, rng, backend=backend)
