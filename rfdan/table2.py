@@ -5,7 +5,8 @@ and Q-net are separate networks, dense layers followed by an LSTM), *Shared Dens
 initial layers, separate outputs; more layers than the separate one) and *Shared Conv.*
 (ConvLSTM-DAN), with their IoU and parameter counts (paper: 0.17 / 0.25 / 0.35 and
 82,216 / 89,858 / 39,234). The networks are ``rfdan/dan.py``'s, sized by the presets in
-``configs/`` to the paper's counts; the table prints ours beside the paper's.
+``configs/`` (``dense-separate``, ``dense-shared``, ``convlstm-39k``) to the paper's counts;
+the table prints ours beside the paper's.
 
 The paper does not say on which spec, for how long, or which IoU; rfdan trains each
 network on spec A (Table 1), for the budget's episodes, and scores the cumulative IoU on
@@ -27,7 +28,7 @@ from rfdan.spec import load_spec
 from rfdan.table3 import BUDGETS as TABLE3_BUDGETS, TableBudget
 
 MODELS = {"Sep. Dense": "dense-separate", "Shared Dense": "dense-shared",
-          "Shared Conv.": "convlstm"}
+          "Shared Conv.": "convlstm-39k"}  # row -> preset in configs/
 PAPER = {"Sep. Dense": (0.17, 82_216), "Shared Dense": (0.25, 89_858),
          "Shared Conv.": (0.35, 39_234)}
 SPEC = "A"
@@ -35,8 +36,8 @@ BUDGETS: dict[str, TableBudget] = TABLE3_BUDGETS  # the 20-band budgets of Table
 
 
 def cell_config(budget: TableBudget, row: str, seed: int, threads: int | None) -> TrainConfig:
-    config = load_config(None, MODELS[row]).replace(episodes=budget.episodes, seed=seed,
-                                                    **dict(budget.config))
+    config = load_config(MODELS[row]).replace(episodes=budget.episodes, seed=seed,
+                                              **dict(budget.config))
     return config.replace(threads=threads) if threads else config
 
 

@@ -185,6 +185,7 @@ def test_train_on_a_pool_and_retrain_from_a_parent(run_cli, tmp_path):
     assert r.code == 0 and "tiny-pool" not in r.out and "0.70" in r.out
 
 
+@pytest.mark.slow
 def test_quick_experiments_run_resume_and_repeat(tmp_path):
     lines: list[str] = []
     first = run_feedback_experiments(["estimate"], "quick", tmp_path / "w", log=lines.append)

@@ -228,6 +228,7 @@ def _wait_for(path: Path, proc: subprocess.Popen, seconds: float = 60) -> None:
         time.sleep(0.02)
 
 
+@pytest.mark.slow
 def test_sigterm_saves_a_resumable_checkpoint(tmp_path):
     spec, config = tiny_files(tmp_path, episodes=800, eval_every=5)
     args = ["train", "--spec", spec, "--config", config]
@@ -250,6 +251,7 @@ def test_sigterm_saves_a_resumable_checkpoint(tmp_path):
     assert_same_run(tmp_path / "whole", tmp_path / "cut")
 
 
+@pytest.mark.slow
 def test_sigkill_at_random_moments_then_resume(tmp_path):
     """Killed at three moments drawn from a seeded generator, the run resumes each time
     with no corrupt file, and ends with the uninterrupted run's files."""

@@ -73,11 +73,12 @@ def assert_same_run(a, b):
     assert all(torch.equal(weights_a[k], weights_b[k]) for k in weights_a)
 
 
-def test_a_finished_run_extends_to_the_longer_runs_result(tmp_path):
+@pytest.mark.parametrize("first", [32, 48])  # 48: the first run ends off the validation schedule
+def test_a_finished_run_extends_to_the_longer_runs_result(tmp_path, first):
     spec = spec_from_dict(TINY)
     train(spec, quick(), tmp_path / "whole")                   # 64 episodes at once
-    train(spec, quick(episodes=32), tmp_path / "extended")
-    with pytest.raises(RfdanError, match="already trained 32 episodes"):
+    train(spec, quick(episodes=first), tmp_path / "extended")
+    with pytest.raises(RfdanError, match=f"already trained {first} episodes"):
         train(spec, quick(), tmp_path / "extended", resume=True, extend_to=16)
     summary = train(spec, quick(), tmp_path / "extended", resume=True, extend_to=64)
     assert summary["episodes"] == 64
@@ -141,6 +142,7 @@ def test_cli_train_eval_and_bad_checkpoints(run_cli, tmp_path):
     assert res.code == 2 and "no such config file" in res.err
 
 
+@pytest.mark.slow
 def test_learns_a_tiny_spec(tmp_path):
     """One fixed pair in 8 bands: the trained agent must clearly beat scan."""
     spec = spec_from_dict(TINY)

@@ -191,6 +191,7 @@ def test_agents_train_on_the_multiclass_world_and_resume(tmp_path, agent, extra)
     assert 0 <= r.cumulative_iou <= 1 and "class_cumulative_iou" in r.extra
 
 
+@pytest.mark.slow
 def test_table3_quick_runs_and_resumes(tmp_path):
     from rfdan.table3 import run_table3
     lines: list[str] = []
