@@ -1,8 +1,10 @@
 """rfdan: learned sensor control for RF spectrum monitoring.
 
-The reference implementation of Deep Anticipatory Networks (DANs) with ConvLSTM layers
-for choosing which band of a wide spectrum a band-limited receiver looks at, so that it
-can report every band's state at every step. One concept per file; ``docs/index.md``
+A reimplementation of "Sensor Control for Information Gain in Dynamic, Sparse and
+Partially Observed Environments" (Burns, Sundaresan, Sequeira, Sadhu; SRI International):
+Deep Anticipatory Networks (DANs) with ConvLSTM layers that choose which band of a wide
+spectrum a band-limited receiver looks at, so that it can report every band's state at
+every step. One concept per file; ``docs/index.md``
 maps the concepts to the paper's sections and to the files.
 """
 __version__ = "0.1.0"
