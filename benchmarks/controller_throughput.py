@@ -17,7 +17,7 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 from rfdan.evaluate import evaluate  # noqa: E402
 from rfdan.registry import make_controller  # noqa: E402
-from rfdan.spec import load_spec  # noqa: E402
+from rfdan.spec_file import load_spec  # noqa: E402
 
 EPISODES, REPEATS = 200, 3  # both paths: the twins are too slow for more
 

@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 from rfdan.evaluate import evaluate  # noqa: E402
 from rfdan.registry import make_controller  # noqa: E402
 from rfdan.sim import sample_episodes  # noqa: E402
-from rfdan.spec import load_spec  # noqa: E402
+from rfdan.spec_file import load_spec  # noqa: E402
 
 
 def episodes_per_second(spec, backend: str, batch: int, seconds: float = 2.0) -> float:

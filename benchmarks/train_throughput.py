@@ -17,7 +17,7 @@ import torch
 
 from rfdan.config import load_config
 from rfdan.learner import DANLearner
-from rfdan.spec import load_spec
+from rfdan.spec_file import load_spec
 
 
 def env_steps_per_second(batch_episodes: int, learn_batch: int, seconds: float) -> float:

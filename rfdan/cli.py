@@ -19,7 +19,7 @@ from rfdan.show import show_episode
 from rfdan.config import AGENTS, REWARDS, resolve_train_config
 from rfdan.pool import cover_of, load_source
 from rfdan.errors import Interrupted, RfdanError
-from rfdan.spec import load_spec
+from rfdan.spec_file import load_spec
 
 @contextlib.contextmanager
 def progress_bar(length: int, label: str) -> Iterator[Callable[..., None]]:

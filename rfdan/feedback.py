@@ -37,7 +37,8 @@ from rfdan.rollout import rollout
 from rfdan.pool import Source, cover_of, sample_source
 from rfdan.sim import generators
 from rfdan.errors import RfdanError
-from rfdan.spec import IntRange, Spec, load_spec, spec_from_dict
+from rfdan.spec import IntRange, Spec
+from rfdan.spec_file import load_spec, spec_from_dict
 
 RECORD_KEYS = ("actions", "observed", "predictions")
 

@@ -35,7 +35,8 @@ from rfdan.experiment import (Workspace, budget_settings, claim_workspace, fmt,
 from rfdan.feedback import SearchSpace
 from rfdan.pool import Source, cover_spec, load_source, make_pool
 from rfdan.errors import RfdanError
-from rfdan.spec import Spec, load_spec
+from rfdan.spec import Spec
+from rfdan.spec_file import load_spec
 
 DEPLOY_TAG = 0x6465706C  # deployment episodes: a stream apart from training and testing
 LAB_WEIGHT = 0.3

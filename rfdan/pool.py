@@ -34,7 +34,8 @@ import yaml
 
 from rfdan.sim import EpisodeBatch, PairParams, sample_episodes
 from rfdan.errors import SpecError
-from rfdan.spec import IntRange, Spec, load_spec, parse_yaml, resolve_spec_path, spec_from_dict
+from rfdan.spec import IntRange, Spec
+from rfdan.spec_file import load_spec, parse_yaml, resolve_spec_path, spec_from_dict
 
 GEOMETRY = ("bands", "steps", "receiver_bands", "n_classes")
 

@@ -24,7 +24,7 @@ from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.config import TrainConfig, load_config
 from rfdan.experiment import (Workspace, budget_settings, claim_workspace, fmt,
                               markdown_table, pick_budget, read_curve, run_cells, summarise)
-from rfdan.spec import load_spec
+from rfdan.spec_file import load_spec
 from rfdan.table3 import BUDGETS as TABLE3_BUDGETS, TableBudget
 
 MODELS = {"Sep. Dense": "dense-separate", "Shared Dense": "dense-shared",

@@ -30,7 +30,7 @@ from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.config import TrainConfig, load_config
 from rfdan.experiment import (Workspace, budget_settings, claim_workspace, fmt,
                               markdown_table, pick_budget, read_curve, run_cells, summarise)
-from rfdan.spec import load_spec
+from rfdan.spec_file import load_spec
 
 ENVIRONMENTS = {"Stationary": "stationary", "Non-stationary": "nonstationary",
                 "Multi": "multiclass"}

@@ -14,7 +14,7 @@ from rfdan.registry import make_controller
 from rfdan.rollout import rollout
 from rfdan.sim import sample_episodes
 from rfdan.errors import RfdanError
-from rfdan.spec import load_spec, spec_from_dict
+from rfdan.spec_file import load_spec, spec_from_dict
 
 
 class Oracle(Controller):

@@ -11,7 +11,7 @@ from rfdan.rollout import rollout
 from rfdan.expert import ExpertController, binary_entropy, window_sums
 from rfdan.sim import sample_episodes
 from rfdan.errors import RfdanError
-from rfdan.spec import load_spec, spec_from_dict
+from rfdan.spec_file import load_spec, spec_from_dict
 
 FIXED_PAIR = {"number": 1, "width": 2, "period": 6, "duty_cycle": 2, "freq": "rand",
               "start": 0, "phase": 0}

@@ -15,7 +15,8 @@ from rfdan.pool import (SpecPool, load_source, make_pool, parse_pool_args, sampl
                         source_from_dict)
 from rfdan.sim import sample_episodes
 from rfdan.errors import SpecError
-from rfdan.spec import IntRange, load_spec, spec_from_dict
+from rfdan.spec import IntRange
+from rfdan.spec_file import load_spec, spec_from_dict
 
 SPACE = SearchSpace().as_spec(20, 100, 1)
 

@@ -19,7 +19,8 @@ from rfdan.controllers import Controller
 from rfdan.errors import RfdanError
 from rfdan.evaluate import evaluate
 from rfdan.registry import make_controller
-from rfdan.spec import Geometry, load_spec, spec_from_dict
+from rfdan.spec import Geometry
+from rfdan.spec_file import load_spec, spec_from_dict
 from tests.test_train import QUICK, TINY
 
 RFDAN = [sys.executable, "-m", "rfdan.cli"]

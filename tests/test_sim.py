@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from rfdan.sim import generators, sample_episodes, sample_params
-from rfdan.spec import load_spec, shipped_specs, spec_from_dict
+from rfdan.spec_file import load_spec, shipped_specs, spec_from_dict
 
 
 @pytest.mark.parametrize("name", shipped_specs())

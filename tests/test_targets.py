@@ -112,7 +112,7 @@ def test_the_papers_dqn_learns_a_pair_that_never_moves(tmp_path):
     from rfdan.registry import make_controller
     from rfdan.rollout import rollout
     from rfdan.sim import sample_episodes
-    from rfdan.spec import spec_from_dict
+    from rfdan.spec_file import spec_from_dict
     from rfdan.train import train
     spec = spec_from_dict({"number": 1, "width": 2, "period": 4, "duty_cycle": 2, "freq": 3,
                            "start": 0, "phase": "rand", "bands": 8, "steps": 16})

@@ -9,7 +9,7 @@ from rfdan.config import ConfigError, TrainConfig, config_from_dict, load_config
 from rfdan.evaluate import evaluate
 from rfdan.registry import make_controller
 from rfdan.errors import RfdanError
-from rfdan.spec import spec_from_dict
+from rfdan.spec_file import spec_from_dict
 from rfdan.train import train
 
 TINY = {"number": 1, "width": 2, "period": 4, "duty_cycle": 2, "freq": "rand", "start": 0,

@@ -16,7 +16,7 @@ from rfdan.metrics import class_intersection_union, per_class_cumulative_iou
 from rfdan.multiclass import score_table
 from rfdan.sim import sample_episodes
 from rfdan.errors import SpecError
-from rfdan.spec import load_spec, spec_from_dict
+from rfdan.spec_file import load_spec, spec_from_dict
 
 BASE = {"number": [1, 2], "width": [2, 3], "period": [4, 7], "duty_cycle": [1, 3],
         "freq": "rand", "start": [0, 3], "bands": 12, "steps": 40}
