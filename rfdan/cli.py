@@ -201,14 +201,8 @@ def feedback_estimate_command(controller_name: str, field_ref: str, assume_ref: 
                               force: bool) -> None:
     """Deploy a controller in the field and estimate the field spec from what it saw."""
     from rfdan.feedback import deploy_and_estimate
-    for option, path in (("--out", out), ("--records", records)):
-        if path is None:
-            continue
-        if path.exists() and not force:
-            raise RfdanError(f"{option}: {path} exists; pass --force to replace it")
-        check_writable(path, option)
     click.echo(deploy_and_estimate(controller_name, field_ref, assume_ref, episodes, seed,
-                                   out, records))
+                                   out, records, force))
 
 
 @feedback_group.command("retrain")

@@ -232,10 +232,17 @@ def field_estimate(controller: Controller, field: Source, episodes: int, seed: i
 
 def deploy_and_estimate(controller: str, field_ref: str, assume_ref: str | None,
                         episodes: int, seed: int, out: str | Path,
-                        records_path: str | Path | None = None) -> str:
+                        records_path: str | Path | None = None, force: bool = False) -> str:
     """``rfdan feedback estimate``: deploy, estimate from the records, write the spec file,
-    and report the estimate beside the (hidden) truth."""
-    from rfdan.atomic import atomic_write_text
+    and report the estimate beside the (hidden) truth. ``out`` and ``records_path`` are
+    checked first: an existing file is replaced only with ``force``."""
+    from rfdan.atomic import atomic_write_text, check_writable
+    for option, path in (("--out", out), ("--records", records_path)):
+        if path is None:
+            continue
+        if Path(path).exists() and not force:
+            raise RfdanError(f"{option}: {path} exists; pass --force to replace it")
+        check_writable(path, option)
     from rfdan.registry import make_controller
     from rfdan.pool import load_source
     field = load_source(field_ref)

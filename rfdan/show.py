@@ -1,8 +1,9 @@
 """Drawing one episode as a time x frequency picture, like the paper's Figure 1.
 
-Section 3.1 (Figure 1: a partially observed RF environment) and section 3.2 (Figure 3,
-the ConvLSTM-DAN figure, draws full state, actions, M's prediction and Q). Three panels share the time axis
-(rows, step 0 at the top) and the band axis (columns, band 0 at the left):
+Section 3.1 (Figure 1: a partially observed RF environment); for a trained agent the
+PNG adds Q's values, as the paper's Figure 3 (ConvLSTM-DAN) shows them. Three panels
+share the time axis (rows, step 0 at the top) and the band axis (columns, band 0 at the
+left):
 
 - **signals and looks**: ``#`` signal not sampled, ``@`` sampled and detected,
   ``o`` sampled and nothing detected, ``.`` idle and not sampled;
