@@ -1,9 +1,9 @@
 """The experiment runner: cached, resumable steps under one results folder.
 
 Not a paper concept but the machinery behind every figure and table command (``rfdan
-feedback experiment ...``, ``rfdan table 2``, ``rfdan table 3``). An experiment is a plain function that
-asks a :class:`Workspace` for what it needs -- a trained model, an evaluation, a
-deployment's estimated spec -- by name. Each answer is a file under the workspace root:
+feedback experiment ...``, ``rfdan table 2``, ``rfdan table 3``). An experiment is a
+plain function that asks a :class:`Workspace` for what it needs -- a trained model, an
+evaluation, a deployment's estimated spec -- by name. Each answer is a file under the workspace root:
 
 - ``runs/NAME/`` a training run (``rfdan/train.py``); ``done.json`` marks it finished. An
   unfinished one resumes from its checkpoint, so an interrupted experiment continues

@@ -192,7 +192,9 @@ def test_quick_experiments_run_resume_and_repeat(tmp_path):
     first = run_feedback_experiments(["estimate"], "quick", tmp_path / "w", log=lines.append)
     assert any("train lab-A-seed0" in line for line in lines)
     table = first[0].read_text()
-    assert "5 Expert on Field" in table and (tmp_path / "w" / "estimate" / "results.json").is_file()
+    assert "5 Expert on Field (scan-and-dwell, search space)" in table  # the paper's row 5
+    assert "extra: expert, exact field ranges (rfdan)" in table
+    assert (tmp_path / "w" / "estimate" / "results.json").is_file()
     lines.clear()
     again = run_feedback_experiments(["estimate"], "quick", tmp_path / "w", log=lines.append)
     assert again[0].read_text() == table and not any("train" in line for line in lines)
