@@ -198,7 +198,7 @@ def test_episodes_are_exact_and_resume_refuses_conflicts(run_cli, tmp_path):
     assert (out / "metrics.csv").read_text().splitlines()[-1].split(",")[1] == "40"
     for option, value in (("--seed", "3"), ("--agent", "infomax"), ("--spec", "A")):
         one_line_exit_2(run_cli("train", "--resume", "--out", out, option, value),
-                        f"--resume continues it with its own")
+                        "--resume continues it with its own")
     one_line_exit_2(run_cli("train", "--resume"), "--resume: needs --out")
 
 
