@@ -129,7 +129,8 @@ def train_command(spec_ref: str, agent: str | None, config_ref: str | None, rewa
                            f"{row['eval_block_iou_late']} ({row['wall_s']:.0f} s, {rate})",
                            err=True)
         summary = train(spec, config, out, resume=resume, progress=show,
-                        extend_to=episodes if resume else None, expect=expect)
+                        extend_to=episodes if resume else None, expect=expect,
+                        threads=threads if resume else None)
     click.echo(f"trained {summary['episodes']} episodes in {summary['wall_s']:.0f} s; "
                f"eval cumulative IoU {summary['eval_cumulative_iou']}, block IoU late "
                f"{summary['eval_block_iou_late']}; model: {out / 'model.pt'}")

@@ -127,7 +127,8 @@ def _check_resume(expect: dict[str, Any], config: TrainConfig, spec_data: dict, 
 
 def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = False,
           progress: Callable[[int, dict[str, Any]], None] | None = None,
-          extend_to: int | None = None, expect: dict[str, Any] | None = None) -> dict[str, Any]:
+          extend_to: int | None = None, expect: dict[str, Any] | None = None,
+          threads: int | None = None) -> dict[str, Any]:
     """Train a DAN agent into run directory ``out``.
 
     ``spec`` may be a spec or a pool (``rfdan/pool.py``); with ``config.parent`` set, the
@@ -135,7 +136,8 @@ def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = Fal
     With ``resume``, continue the run there from its checkpoint, with the config and spec
     it saved; ``expect`` holds the options the user gave (``spec``, ``agent``, ``reward``,
     ``seed``), refused where they differ from the run's. ``extend_to`` raises its episode
-    budget, so a finished run trains on as if given the larger budget from the start.
+    budget, so a finished run trains on as if given the larger budget from the start;
+    ``threads`` sets the resumed run's torch threads (how it computes, not what).
     """
     run = RunDirectory(out)
     run.claim()
@@ -147,13 +149,13 @@ def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = Fal
             # The checkpoint's weights replace the parent's.
             learner = DANLearner(source_from_dict(data["spec"], str(run.out / "spec.yaml")),
                                  saved.replace(parent=""))
-            learner.config = saved
+            learner.config = saved.replace(threads=threads) if threads else saved
             learner.load_state_dict(data)
             if extend_to is not None:
                 if extend_to < learner.episodes:
                     raise RfdanError(f"--episodes: {run.out} has already trained "
                                      f"{learner.episodes} episodes; cannot extend it to {extend_to}")
-                learner.config = saved.replace(episodes=extend_to)
+                learner.config = learner.config.replace(episodes=extend_to)
                 run.write_run_files(learner.config.to_dict(), learner.net.config.to_dict(),
                                     learner.source)
         else:
