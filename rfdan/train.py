@@ -110,9 +110,6 @@ def _loop(learner: DANLearner, run: RunDirectory,
             "eval_cumulative_iou": final[0], "eval_block_iou_late": final[1]}
 
 
-RESUME_CHECKED = ("agent", "reward", "seed")
-
-
 def _check_resume(expect: dict[str, Any], config: TrainConfig, spec_data: dict, out: Path) -> None:
     """Options given with ``--resume`` must agree with the run's own, or be left out."""
     for key, value in expect.items():
