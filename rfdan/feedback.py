@@ -100,16 +100,16 @@ def deploy(controller: Controller, field: Source, episodes: int, seed: int) -> D
     if episodes < 1:
         raise RfdanError(f"--episodes: must be at least 1, got {episodes}")
     env_rng, ctrl_rng = generators(seed, 2)
-    k = cover_of(field).receiver_bands
+    shape = cover_of(field)
     parts = []
     for lo in range(0, episodes, CHUNK):
         batch = sample_source(field, min(CHUNK, episodes - lo), env_rng)
         result = rollout(controller, batch, ctrl_rng)
-        window = result.actions[:, :, None] + np.arange(k)               # (n, T, k)
+        window = result.actions[:, :, None] + np.arange(shape.receiver_bands)  # (n, T, k)
         observed = np.take_along_axis(batch.detections, window, axis=2)  # (n, T, k)
         parts.append((result.actions, observed.astype(np.uint8), result.predictions))
     actions, observed, predictions = (np.concatenate(a) for a in zip(*parts))
-    return DeploymentRecords(actions, observed, predictions, bands=batch.state.shape[2],
+    return DeploymentRecords(actions, observed, predictions, bands=shape.bands,
                              controller=controller.name)
 
 
