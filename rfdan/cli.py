@@ -49,7 +49,8 @@ def cli() -> None:
 
 @cli.command("eval")
 @click.option("--controller", "controller_name", default="scan", show_default=True,
-              help="random, scan, scan-and-dwell, expert, or a trained runs/NAME/model.pt")
+              help="random, scan, scan-and-dwell, expert, a trained runs/NAME/model.pt, "
+                   "a stable-baselines3 MODEL.zip, or a MODULE:NAME policy")
 @click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
 @click.option("--assume-spec", "assume_ref", default=None,
               help="the spec scan-and-dwell and expert assume [default: --spec]")

@@ -77,15 +77,25 @@ class StepEncoder:
         self.last_scores = np.zeros((n, bands, classes), np.float32)
 
     def blank(self) -> torch.Tensor:
-        n, bands = self.last.shape
-        x = np.zeros((n, channels(self.last_scores.shape[2]), bands), np.float32)
-        x[:, 3] = 1.0
-        return torch.from_numpy(x)
+        return torch.from_numpy(self.blank_features())
 
     def step(self, sampled: np.ndarray, observed: np.ndarray,
              scores: np.ndarray | None = None) -> torch.Tensor:
         """(n, F) bool and (n, F) detections of step ``t`` (and, multi-class, the score
         vectors (n, F, C)) -> (n, 4 [+ C], F)."""
+        return torch.from_numpy(self.features(sampled, observed, scores))
+
+    # The numpy halves, for the Gymnasium environment's observations (rfdan/envs.py).
+    def blank_features(self) -> np.ndarray:
+        """The blank step's input, (n, 4 [+ C], F) float32."""
+        n, bands = self.last.shape
+        x = np.zeros((n, channels(self.last_scores.shape[2]), bands), np.float32)
+        x[:, 3] = 1.0
+        return x
+
+    def features(self, sampled: np.ndarray, observed: np.ndarray,
+                 scores: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`step` as a numpy array, (n, 4 [+ C], F) float32."""
         self.last[sampled] = observed[sampled]
         self.last_step[sampled] = self.t
         seen = self.last_step >= 0
@@ -95,4 +105,4 @@ class StepEncoder:
         if self.last_scores.shape[2]:
             self.last_scores[sampled] = scores[sampled]
             x = np.concatenate([x, self.last_scores.transpose(0, 2, 1)], axis=1)
-        return torch.from_numpy(x.astype(np.float32))
+        return x.astype(np.float32)

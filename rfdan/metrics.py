@@ -50,7 +50,8 @@ def _positions(truth: np.ndarray, pred: np.ndarray, soft: bool) -> tuple[np.ndar
     return inter, union
 
 
-def _ratio(inter: np.ndarray, union: np.ndarray) -> np.ndarray:
+def iou_ratio(inter: np.ndarray, union: np.ndarray) -> np.ndarray:
+    """``inter / union``, 1 where the union is empty (the convention above)."""
     safe = np.where(union > 0, union, 1.0)
     return np.where(union > 0, inter / safe, 1.0)
 
@@ -71,13 +72,13 @@ def intersection_union(truth: np.ndarray, pred: np.ndarray,
 
 def instantaneous_iou(truth: np.ndarray, pred: np.ndarray, soft: bool = False) -> np.ndarray:
     """IoU of each step alone: ``(n, steps)``."""
-    return _ratio(*_positions(truth, pred, soft))
+    return iou_ratio(*_positions(truth, pred, soft))
 
 
 def cumulative_iou(truth: np.ndarray, pred: np.ndarray, soft: bool = False) -> np.ndarray:
     """IoU over steps ``0..t`` for every ``t``: ``(n, steps)``; the last column scores the episode."""
     inter, union = _positions(truth, pred, soft)
-    return _ratio(np.cumsum(inter, axis=-1), np.cumsum(union, axis=-1))
+    return iou_ratio(np.cumsum(inter, axis=-1), np.cumsum(union, axis=-1))
 
 
 def block_iou(truth: np.ndarray, pred: np.ndarray, block: int, soft: bool = False) -> np.ndarray:
@@ -85,7 +86,7 @@ def block_iou(truth: np.ndarray, pred: np.ndarray, block: int, soft: bool = Fals
     if block < 1:
         raise ValueError(f"block must be at least 1, got {block}")
     inter, union = _positions(truth, pred, soft)
-    return _ratio(_window_sum(inter, block), _window_sum(union, block))
+    return iou_ratio(_window_sum(inter, block), _window_sum(union, block))
 
 
 def differential_block_iou(truth: np.ndarray, pred: np.ndarray, block: int,
@@ -94,19 +95,20 @@ def differential_block_iou(truth: np.ndarray, pred: np.ndarray, block: int,
     if block < 1:
         raise ValueError(f"block must be at least 1, got {block}")
     inter, union = _positions(truth, pred, soft)
-    with_t = _ratio(_window_sum(inter, block + 1), _window_sum(union, block + 1))
+    with_t = iou_ratio(_window_sum(inter, block + 1), _window_sum(union, block + 1))
     before_i = _window_sum(inter, block)[..., :-1]
     before_u = _window_sum(union, block)[..., :-1]
-    before = np.concatenate([np.zeros_like(with_t[..., :1]), _ratio(before_i, before_u)], axis=-1)
+    before = np.concatenate([np.zeros_like(with_t[..., :1]), iou_ratio(before_i, before_u)],
+                            axis=-1)
     return with_t - before
 
 
 def iou_curves(inter: np.ndarray, union: np.ndarray, block: int) -> dict[str, np.ndarray]:
     """Instantaneous, block and cumulative IoU from per-step ``(n, steps)`` intersections
     and unions (for intersections other than the plain one, e.g. the multi-class world's)."""
-    return {"instant": _ratio(inter, union),
-            "block": _ratio(_window_sum(inter, block), _window_sum(union, block)),
-            "cumulative": _ratio(np.cumsum(inter, axis=-1), np.cumsum(union, axis=-1))}
+    return {"instant": iou_ratio(inter, union),
+            "block": iou_ratio(_window_sum(inter, block), _window_sum(union, block)),
+            "cumulative": iou_ratio(np.cumsum(inter, axis=-1), np.cumsum(union, axis=-1))}
 
 
 def band_coverage(actions: np.ndarray, bands: int, receiver_bands: int) -> np.ndarray:

@@ -1,7 +1,8 @@
 """Controllers by name: what ``--controller`` and ``--looks`` accept.
 
 Not a paper concept: the one place that maps a name (``random``, ``scan``,
-``scan-and-dwell``, ``expert``) or a trained ``model.pt`` to a controller, so the CLI, the
+``scan-and-dwell``, ``expert``), a trained ``model.pt`` or an outside policy (an SB3
+``MODEL.zip``, a ``MODULE:NAME`` callable) to a controller, so the CLI, the
 experiment commands and the benchmarks build controllers the same way. The estimating
 controllers (section 4.1) are built with the spec they *assume*; no controller is ever
 handed the spec it is evaluated on (``rfdan/rollout.py``).
@@ -29,7 +30,8 @@ def make_controller(name: str, assume_spec: Spec | None = None, looks: str | Non
 
     ``assume_spec`` is the spec the estimating controllers (Scan-and-Dwell, Expert) assume;
     they need one (the CLI passes ``--assume-spec``, or ``--spec`` when it is not given). A
-    path to a ``model.pt`` loads a trained DAN agent. ``looks`` names a second controller
+    path to a ``model.pt`` loads a trained DAN agent, a ``MODEL.zip`` a stable-baselines3
+    model and ``MODULE:NAME`` a callable policy (``rfdan/external.py``). ``looks`` names a second controller
     whose looks replace the first one's (:class:`~rfdan.controllers.BorrowedLooks`, a
     diagnostic). ``backend`` picks the estimators' numba kernels or their numpy twins.
     """
@@ -43,8 +45,15 @@ def make_controller(name: str, assume_spec: Spec | None = None, looks: str | Non
             raise RfdanError(f"{option}: {name} estimates the signals' parameters and needs "
                              "the spec it assumes (--assume-spec)")
         return ESTIMATING[name](assume_spec, backend)
+    if name.endswith(".zip"):
+        from rfdan.external import load_sb3
+        return load_sb3(name)
+    if ":" in name and not Path(name).exists():
+        from rfdan.external import load_callable
+        return load_callable(name, option)
     if name.endswith(".pt") or Path(name).is_file():
         from rfdan.agent import load_agent  # torch loads only when a trained agent is asked for
         return load_agent(name)
     raise RfdanError(f"{option}: unknown controller {name!r} "
-                     f"(choose from {', '.join(controller_names())}, or a trained model.pt)")
+                     f"(choose from {', '.join(controller_names())}, a trained model.pt, "
+                     "a stable-baselines3 MODEL.zip or a MODULE:NAME policy)")
