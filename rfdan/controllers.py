@@ -72,7 +72,7 @@ class PersistentState:
         return self.memory.copy()
 
     def update_scores(self, sampled: np.ndarray, scores: np.ndarray) -> None:
-        self.last_scores[sampled] = scores[sampled]
+        np.copyto(self.last_scores, scores, where=sampled[..., None])
 
     def class_probabilities(self) -> np.ndarray:
         total = self.last_scores.sum(axis=2, keepdims=True)

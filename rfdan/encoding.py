@@ -101,8 +101,10 @@ class StepEncoder:
         seen = self.last_step >= 0
         age = np.where(seen, np.minimum(self.t - self.last_step, AGE_CAP) / AGE_CAP, 1.0)
         self.t += 1
-        x = np.stack([sampled, observed * sampled, self.last, age], axis=1)
+        n, bands = self.last.shape
+        x = np.empty((n, channels(self.last_scores.shape[2]), bands), np.float32)
+        x[:, 0], x[:, 1], x[:, 2], x[:, 3] = sampled, observed * sampled, self.last, age
         if self.last_scores.shape[2]:
-            self.last_scores[sampled] = scores[sampled]
-            x = np.concatenate([x, self.last_scores.transpose(0, 2, 1)], axis=1)
-        return x.astype(np.float32)
+            np.copyto(self.last_scores, scores, where=sampled[..., None])
+            x[:, CHANNELS:] = self.last_scores.transpose(0, 2, 1)
+        return x

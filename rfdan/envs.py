@@ -45,7 +45,7 @@ step's report is ignored and its reward is 0. Nothing truncates.
 ## Arguments
 ``spec`` (a shipped name, a spec or pool file, or a ``Spec``/``SpecPool``), ``reward``
 (``in_iou``, ``db_iou``), ``block`` (``db_iou``'s block, 5), ``report`` (``persistent``,
-``agent``), ``render_mode`` (``ansi``), ``backend`` (the simulator's ``numba`` kernels or
+``agent``), ``render_mode`` (``ansi``, ``rgb_array``), ``backend`` (the simulator's ``numba`` kernels or
 their ``numpy`` twins). ``info`` holds ``step`` (the step reported), ``truth`` and
 ``report`` (``(bands,)`` uint8; class codes in the multi-class world).
 
@@ -159,76 +159,74 @@ class SpectrumMonitor:
         reward = np.zeros(n)
         if self.report == "agent":
             if self.k > 0:  # score the report of the step seen last
-                reward, info = self._score(self.k - 1, *self._agent_report(reports))
+                reward, info = self._score(self.k - 1, self._agent_report(reports))
             if self.k < steps:
                 self._observe(self.k, looks)
         else:
             self._observe(self.k, looks)
-            memory = self.persistent.memory
-            p_class = self.persistent.class_probabilities() if self.classes else None
-            reward, info = self._score(self.k, memory, p_class)
+            reward, info = self._score(self.k, self._persistent_report())
         self.k += 1
         return self.obs, reward, self.k == self.calls, info
 
     def _observe(self, t: int, looks: np.ndarray) -> None:
-        rows = np.arange(len(looks))
         sampled = self.windows[looks]                                    # (n, F)
-        observed = np.where(sampled, self.detections[rows, t], 0).astype(np.uint8)
+        observed = self.detections[:, t] * sampled
         scores = None
         if self.classes:  # the classifier's score vectors where it looked (0 elsewhere)
-            scores = self.table[np.where(sampled, self.class_reports[rows, t], 0)]
+            scores = self.table[self.class_reports[:, t] * sampled]      # (n, F, C)
             self.persistent.update_scores(sampled, scores)
         self.persistent.update(sampled, observed)
         self.obs = self.encoder.features(sampled, observed, scores)
 
-    def _agent_report(self, reports: np.ndarray | None) -> tuple[np.ndarray, np.ndarray | None]:
+    def _agent_report(self, reports: np.ndarray | None) -> np.ndarray:
         n, _, bands = self.state.shape
         codes = np.asarray(reports)
         top = self.classes if self.classes else 1
         if codes.shape != (n, bands) or codes.min() < 0 or codes.max() > top:
             raise RfdanError(f"action: report must be {bands} integers in 0..{top} per "
                              f"episode, got shape {codes.shape}")
-        if not self.classes:
-            return codes.astype(np.float32), None
-        one_hot = np.eye(self.classes, dtype=np.float32)[np.clip(codes - 1, 0, None)]
-        return (codes > 0).astype(np.float32), one_hot
+        return codes.astype(np.uint8)
 
-    def _score(self, t: int, p_on: np.ndarray, p_class: np.ndarray | None
-               ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        """Reward and info for the report ``p_on`` (``(n, F)``) of step ``t``."""
+    def _persistent_report(self) -> np.ndarray:
+        """The persistent state as codes: 0/1, or the last reported class where on. (The
+        last score vector's argmax is its normalised one's, so no normalising.)"""
         if self.classes:
-            inter, union = metrics.class_intersection_union(
-                self.class_map[:, t:t + 1], p_on[:, None], p_class[:, None])
-            codes = np.where(p_on >= metrics.THRESHOLD, p_class.argmax(-1) + 1, 0)
+            return metrics.predicted_codes(self.persistent.memory,
+                                           self.persistent.last_scores).astype(np.uint8)
+        return (self.persistent.memory >= metrics.THRESHOLD).astype(np.uint8)
+
+    def _score(self, t: int, codes: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Reward and info for the report ``codes`` (``(n, F)``) of step ``t``."""
+        if self.classes:
             truth = self.class_map[:, t]
+            inter, union = metrics.code_intersection_union(truth, codes)
         else:
-            inter, union = metrics.intersection_union(self.state[:, t:t + 1], p_on[:, None])
-            codes = (p_on >= metrics.THRESHOLD)
             truth = self.state[:, t]
-        self.inter[:, t], self.union[:, t] = inter[:, 0], union[:, 0]
+            inter, union = metrics.intersection_union(truth[:, None], codes[:, None])
+            inter, union = inter[:, 0], union[:, 0]
+        self.inter[:, t], self.union[:, t] = inter, union
         if self.reward == "in_iou":
-            reward = metrics.iou_ratio(inter[:, 0], union[:, 0])
+            reward = metrics.iou_ratio(inter, union)
         else:  # what step t adds to its block: BIoU(t-block..t) - BIoU(t-block..t-1)
             lo = max(0, t - self.block)
             def block(a: int, b: int) -> np.ndarray:  # the IoU of steps a..b-1
                 return metrics.iou_ratio(self.inter[:, a:b].sum(1), self.union[:, a:b].sum(1))
             reward = block(lo, t + 1) - (block(lo, t) if t > 0 else 0.0)
-        n = len(p_on)
-        info = {"step": np.full(n, t), "truth": np.array(truth, np.uint8),
-                "report": codes.astype(np.uint8)}
+        n = len(codes)
+        info = {"step": np.full(n, t), "truth": np.array(truth, np.uint8), "report": codes}
         return reward, info
 
 
 class SpectrumMonitorEnv(gym.Env):
     """One episode at a time (see the module docstring for the template)."""
 
-    metadata = {"render_modes": ["ansi"], "render_fps": 10}
+    metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 10}
 
     def __init__(self, spec: str | Source = "A", reward: str = "in_iou", block: int = 5,
                  report: str = "persistent", render_mode: str | None = None,
                  backend: str = "numba"):
         if render_mode not in (None, *self.metadata["render_modes"]):
-            raise RfdanError(f"render_mode: must be ansi or None, got {render_mode!r}")
+            raise RfdanError(f"render_mode: must be ansi, rgb_array or None, got {render_mode!r}")
         self.source = load_env_source(spec)
         self.backend = check_backend(backend)
         self.engine = SpectrumMonitor(self.source, reward, block, report)
@@ -253,17 +251,31 @@ class SpectrumMonitorEnv(gym.Env):
         self._last["look"] = looks[0]
         return obs[0].copy(), float(reward[0]), done, False, dict(self._last)
 
-    def render(self) -> str | None:
-        """``ansi``: one line per step, truth and report per band (``#`` on, ``.`` off)."""
+    def render(self) -> str | np.ndarray | None:
+        """``ansi``: a line of the step reported, truth and report per band (``#`` or the
+        class code where on, ``.`` off) and the look. ``rgb_array``: the same as three
+        rows of 8x8-pixel cells: truth (white), report (green), the window looked at (blue)."""
+        if self.render_mode == "rgb_array":
+            return self._image()
         if self.render_mode != "ansi":
             return None
         if "truth" not in self._last:
             return "step   -  nothing reported yet"
+
         def line(codes: np.ndarray) -> str:
             return "".join("." if c == 0 else "#" if not self.engine.classes else str(c)
                            for c in codes)
         return (f"step {int(self._last['step']):>3}  truth {line(self._last['truth'])}  "
                 f"report {line(self._last['report'])}  look {int(self._last['look'])}")
+
+    def _image(self) -> np.ndarray:
+        spec = self.engine.spec
+        rows = np.zeros((3, spec.bands, 3), np.uint8)
+        if "truth" in self._last:
+            rows[0][self._last["truth"] > 0] = 255
+            rows[1][self._last["report"] > 0] = (0, 200, 0)
+            rows[2][self.engine.windows[int(self._last["look"])]] = (60, 60, 255)
+        return np.repeat(np.repeat(rows, 8, axis=0), 8, axis=1)       # (24, 8F, 3)
 
 
 class SpectrumMonitorVectorEnv(VectorEnv):

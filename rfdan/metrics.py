@@ -133,24 +133,34 @@ def class_intersection_union(classes: np.ndarray, p_on: np.ndarray, p_class: np.
     (n, T, F, C) class probabilities. Binary: predicted on where ``p_on >= 0.5``, with the
     class of highest probability. Soft: a true signal's hit is ``p_on * p_class[true]``.
     """
+    if not soft:
+        return code_intersection_union(classes, predicted_codes(p_on, p_class))
     truth = (classes > 0).astype(np.float64)
     index = np.clip(classes.astype(np.int64) - 1, 0, None)[..., None]
-    if soft:
-        pred = p_on.astype(np.float64)
-        right = np.take_along_axis(p_class, index, axis=-1)[..., 0].astype(np.float64)
-        inter = (truth * pred * right).sum(-1)
-    else:
-        pred = (p_on >= THRESHOLD).astype(np.float64)
-        right = (np.argmax(p_class, axis=-1) == index[..., 0]).astype(np.float64)
-        inter = (truth * pred * right).sum(-1)
+    pred = p_on.astype(np.float64)
+    right = np.take_along_axis(p_class, index, axis=-1)[..., 0].astype(np.float64)
+    inter = (truth * pred * right).sum(-1)
     union = truth.sum(-1) + pred.sum(-1) - inter
     return inter, union
+
+
+def predicted_codes(p_on: np.ndarray, p_class: np.ndarray) -> np.ndarray:
+    """The binary multi-class report: class code ``argmax + 1`` where ``p_on >= 0.5``, else 0."""
+    return np.where(p_on >= THRESHOLD, np.argmax(p_class, axis=-1) + 1, 0)
+
+
+def code_intersection_union(classes: np.ndarray, codes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`class_intersection_union` of a report given as class codes ``(..., F)``
+    (0: none): a hit is a true signal reported with its class."""
+    truth, pred = classes > 0, codes > 0
+    inter = (truth & (codes == classes)).sum(-1).astype(np.float64)
+    return inter, truth.sum(-1) + pred.sum(-1) - inter
 
 
 def per_class_cumulative_iou(classes: np.ndarray, p_on: np.ndarray,
                              p_class: np.ndarray) -> np.ndarray:
     """Each episode's IoU of each class over the whole episode (binary): ``(n, C)``."""
-    predicted = np.where(p_on >= THRESHOLD, np.argmax(p_class, axis=-1) + 1, 0)
+    predicted = predicted_codes(p_on, p_class)
     out = []
     for c in range(1, p_class.shape[-1] + 1):
         t, p = classes == c, predicted == c

@@ -26,10 +26,25 @@ SPECS = ("A", "B1", "nonstationary", "multiclass")
 @pytest.mark.parametrize("name", SPECS)
 @pytest.mark.parametrize("report", ["persistent", "agent"])
 def test_check_env_passes_without_warnings(name, report):
-    env = gym.make(ENV_ID, spec=name, report=report, reward="db_iou", render_mode="ansi")
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        check_env(env.unwrapped)
+    for mode in ("ansi", "rgb_array"):
+        env = gym.make(ENV_ID, spec=name, report=report, reward="db_iou", render_mode=mode)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            check_env(env.unwrapped)
+
+
+def test_renders():
+    env = gym.make(ENV_ID, spec="multiclass", render_mode="ansi")
+    env.reset(seed=0)
+    env.step(0)
+    assert env.render().startswith("step   0  truth ")
+    env = gym.make(ENV_ID, spec="A", render_mode="rgb_array")
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(3)
+    image = env.render()
+    assert image.shape == (24, 160, 3) and image.dtype == np.uint8
+    assert (image[16:, 24:32] == (60, 60, 255)).all()  # the window looked at, band 3
+    np.testing.assert_array_equal(image[0, ::8, 0] == 255, info["truth"] > 0)
 
 
 def tiny_spec(**extra):
@@ -176,7 +191,6 @@ def test_a_policy_on_observations_is_a_controller(k):
     np.testing.assert_array_equal(ours.predictions, scan.predictions)
     with pytest.raises(RfdanError, match="must return 4 integer looks"):
         evaluate(PolicyController(lambda obs: np.full(len(obs), 99)), spec, episodes=4)
-    assert metrics.iou_ratio(np.array([0.0]), np.array([0.0]))[0] == 1.0
 
 
 def test_an_sb3_model_round_trips_into_rfdan_eval(tmp_path, run_cli):
@@ -199,3 +213,30 @@ def test_an_sb3_model_round_trips_into_rfdan_eval(tmp_path, run_cli):
     assert result.code == 2
     assert result.err.count("\n") == 1
     assert "was trained on observations of shape (4, 20), this spec gives (4, 10)" in result.err
+
+
+def test_a_pool_file_is_an_environment_too(tmp_path):
+    pool = tmp_path / "pool.yaml"
+    pool.write_text("pool:\n  - {spec: A, weight: 0.7}\n  - {spec: B1, weight: 0.3}\n")
+    env = gym.make(ENV_ID, spec=str(pool))
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (4, 20)
+    with pytest.raises(RfdanError, match="no-such-spec"):
+        gym.make(ENV_ID, spec="no-such-spec")
+
+
+def test_the_sb3_example_runs(tmp_path):
+    """examples/sb3_dqn.py end to end, at a tiny budget (the docs give the real one)."""
+    pytest.importorskip("stable_baselines3")
+    import subprocess
+    import sys
+    from pathlib import Path
+    script = Path(__file__).parent.parent / "examples" / "sb3_dqn.py"
+    out = subprocess.run([sys.executable, str(script), "--timesteps", "3000", "--episodes", "5",
+                          "--eval-every", "2000", "--out", str(tmp_path / "m.zip")],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert "2,000 steps" in out.stdout and "saved" in out.stdout
+    assert [line.split()[0] for line in out.stdout.splitlines()
+            if "+-" in line and "(late" in line] == ["sb3", "scan", "random"]
+    assert (tmp_path / "m.zip").is_file()
