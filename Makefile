@@ -33,6 +33,8 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/controller_throughput.py
 	$(BIN)/python benchmarks/train_throughput.py
 	$(BIN)/python benchmarks/gym_vector.py
+	$(BIN)/python benchmarks/train_breakdown.py
+	$(BIN)/python benchmarks/learning_curve.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -26,11 +26,13 @@ FORMAT = "rfdan-dan-1"
 
 
 class DANController(Controller):
-    """Greedy on Q; predicts with M. One network step per environment step."""
+    """Greedy on Q; predicts with M. One network step per environment step, on the
+    network's own device (inputs go there, outputs come back as numpy arrays)."""
 
     def __init__(self, net: torch.nn.Module, name: str = "dan"):
         self.net = net
         self.name = name
+        self.device = next(net.parameters()).device
 
     def reset(self, geometry: Geometry, n: int, rng: np.random.Generator) -> None:
         super().reset(geometry, n, rng)
@@ -48,8 +50,8 @@ class DANController(Controller):
         self.class_logits = None
         with torch.no_grad():
             self.state = self.net.initial_state(n)
-            out, self.state = self.net.step(self.encoder.blank(), self.state)
-        self.q = out.q.numpy()  # (n, A): values of the first action
+            out, self.state = self.net.step(self.encoder.blank().to(self.device), self.state)
+        self.q = out.q.cpu().numpy()  # (n, A): values of the first action
 
     def act(self, t: int) -> np.ndarray:
         return np.argmax(self.q, axis=1).astype(np.int64)
@@ -57,11 +59,11 @@ class DANController(Controller):
     def observe(self, t: int, actions: np.ndarray, sampled: np.ndarray,
                 observed: np.ndarray) -> np.ndarray:
         with torch.no_grad():
-            x = self.encoder.step(sampled, observed, self.scores)
+            x = self.encoder.step(sampled, observed, self.scores).to(self.device)
             out, self.state = self.net.step(x, self.state)
-        self.q = out.q.numpy()
+        self.q = out.q.cpu().numpy()
         self.class_logits = out.c
-        return torch.sigmoid(out.m).numpy()
+        return torch.sigmoid(out.m).cpu().numpy()
 
     def observe_reports(self, t: int, sampled: np.ndarray, scores: np.ndarray) -> None:
         self.scores = scores
@@ -69,7 +71,7 @@ class DANController(Controller):
     def class_probabilities(self) -> np.ndarray | None:
         if self.class_logits is None:
             return None
-        return torch.softmax(self.class_logits, -1).numpy()
+        return torch.softmax(self.class_logits, -1).cpu().numpy()
 
     def action_values(self) -> np.ndarray:
         return self.q
@@ -112,7 +114,7 @@ def save_model(path: str | Path, net: torch.nn.Module, train_config: dict[str, A
     buffer = io.BytesIO()
     torch.save({"format": FORMAT, "net_config": net.config.to_dict(),
                 "train_config": train_config, "spec": spec.to_dict(),
-                "state_dict": net.state_dict()}, buffer)
+                "state_dict": {k: v.cpu() for k, v in net.state_dict().items()}}, buffer)
     return atomic_write_bytes(path, buffer.getvalue())
 
 

@@ -16,7 +16,7 @@ from rfdan.atomic import atomic_write_json, check_writable
 from rfdan.evaluate import evaluate
 from rfdan.registry import make_controller
 from rfdan.show import show_episode
-from rfdan.config import AGENTS, REWARDS, resolve_train_config
+from rfdan.config import AGENTS, DEVICES, REWARDS, resolve_train_config
 from rfdan.pool import cover_of, load_source
 from rfdan.errors import Interrupted, RfdanError
 from rfdan.spec_file import load_spec
@@ -97,16 +97,20 @@ def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, ep
               help="run directory [default: runs/SPEC-AGENT-seedN]")
 @click.option("--threads", type=click.IntRange(min=1), default=None,
               help="torch threads [default: the config's, 1]")
+@click.option("--device", type=click.Choice(DEVICES), default=None,
+              help="where torch computes: auto picks CUDA when present [default: the config's, "
+                   "auto]")
 @click.option("--resume", is_flag=True,
               help="continue the run in --out from its checkpoint, with its saved config "
                    "(with --episodes N: extend it to N episodes)")
 def train_command(spec_ref: str, agent: str | None, config_ref: str | None, reward: str | None,
                   budget: str, episodes: int | None, seed: int | None, threads: int | None,
-                  out: Path | None, resume: bool) -> None:
+                  device: str | None, out: Path | None, resume: bool) -> None:
     """Train a DAN agent; writes config, metrics, timing and checkpoints to --out."""
     from rfdan.train import train  # torch loads only for the commands that need it
 
-    config = resolve_train_config(config_ref, agent, reward, budget, episodes, seed, threads)
+    config = resolve_train_config(config_ref, agent, reward, budget, episodes, seed, threads,
+                                  device)
     spec = load_source(spec_ref)
     if resume and out is None:
         raise RfdanError("--resume: needs --out, the run directory to continue")
@@ -131,8 +135,10 @@ def train_command(spec_ref: str, agent: str | None, config_ref: str | None, rewa
                            err=True)
         summary = train(spec, config, out, resume=resume, progress=show,
                         extend_to=episodes if resume else None, expect=expect,
-                        threads=threads if resume else None)
-    click.echo(f"trained {summary['episodes']} episodes in {summary['wall_s']:.0f} s; "
+                        threads=threads if resume else None,
+                        device=device if resume else None)
+    click.echo(f"trained {summary['episodes']} episodes in {summary['wall_s']:.0f} s "
+               f"on {summary['device']}; "
                f"eval cumulative IoU {summary['eval_cumulative_iou']}, block IoU late "
                f"{summary['eval_block_iou_late']}; model: {out / 'model.pt'}")
 

@@ -20,6 +20,7 @@ from rfdan.errors import ConfigError
 CONFIG_DIR = Path(__file__).parent / "configs"
 AGENTS = ("convlstm", "predictive", "infomax", "dense-separate", "dense-shared")
 REWARDS = ("db_iou", "in_iou")
+DEVICES = ("auto", "cpu", "cuda")
 
 
 @dataclass(frozen=True)
@@ -52,6 +53,7 @@ class TrainConfig:
     eval_every: int = 10             # iterations between evaluations and checkpoints
     eval_episodes: int = 100
     threads: int = 1                 # torch threads: 1, so a busy machine does not collapse
+    device: str = "auto"             # where torch computes: auto (CUDA when present), cpu, cuda
     seed: int = 0
     stream: int = 0                  # generator stream: 0 from scratch, parent's + 1 fine-tuning
     parent: str = ""                 # model.pt to start from (fine-tuning); "" = from scratch
@@ -84,6 +86,7 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
         ("agent", config.agent in AGENTS, f"must be one of {', '.join(AGENTS)}"),
         ("reward", config.reward in REWARDS, f"must be one of {', '.join(REWARDS)}"),
         ("q_targets", config.q_targets in ("all", "taken"), "must be all or taken"),
+        ("device", config.device in DEVICES, f"must be one of {', '.join(DEVICES)}"),
         ("gamma", 0 <= config.gamma < 1, "must be in [0, 1)"),
         ("epsilon_end", 0 <= config.epsilon_end <= config.epsilon_start <= 1,
          "needs 0 <= epsilon_end <= epsilon_start <= 1"),
@@ -127,7 +130,8 @@ def load_config(ref: str | Path | None = None, agent: str | None = None) -> Trai
 
 def resolve_train_config(ref: str | Path | None, agent: str | None, reward: str | None,
                          budget: str = "default", episodes: int | None = None,
-                         seed: int | None = None, threads: int | None = None) -> TrainConfig:
+                         seed: int | None = None, threads: int | None = None,
+                         device: str | None = None) -> TrainConfig:
     """A config with the CLI's overrides applied (``None`` leaves a setting alone)."""
     config = load_config(ref, agent)
     changes: dict[str, Any] = {}
@@ -147,4 +151,6 @@ def resolve_train_config(ref: str | Path | None, agent: str | None, reward: str 
         changes["seed"] = seed
     if threads is not None:
         changes["threads"] = threads
+    if device is not None:
+        changes["device"] = device
     return config.replace(**changes) if changes else config

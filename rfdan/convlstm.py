@@ -30,7 +30,8 @@ class ConvLSTMCell(nn.Module):
             self.gates.bias[hidden_channels:2 * hidden_channels].fill_(1.0)
 
     def initial_state(self, batch: int, bands: int) -> State:
-        zeros = torch.zeros(batch, self.hidden_channels, bands)
+        # On the layer's own device, so the state follows the network (--device).
+        zeros = torch.zeros(batch, self.hidden_channels, bands, device=self.gates.weight.device)
         return zeros, zeros.clone()
 
     def forward(self, x: torch.Tensor, state: State) -> State:

@@ -53,7 +53,7 @@ def action_inputs(detections_t: torch.Tensor, previous: torch.Tensor, k: int,
     input (B, 4 [+ C], F) and, multi-class, the step's score vectors (B, F, C)
     -> (B*A, 4 [+ C], F)."""
     batch, bands = detections_t.shape
-    chosen = torch.arange(bands - k + 1) if subset is None else subset
+    chosen = torch.arange(bands - k + 1, device=detections_t.device) if subset is None else subset
     actions = len(chosen)
     sampled = window_mask(chosen, bands, k).expand(batch, actions, bands)
     observed = sampled * detections_t[:, None].float()                     # (B, A, F)
@@ -122,8 +122,9 @@ def action_rewards(config, truth_t: torch.Tensor, m_after: torch.Tensor, p_befor
     if config.reward == "db_iou":
         batch = truth_t.shape[0]
         past = history[-config.block:]
-        pi = sum((i for i, _ in past), torch.zeros(batch))[:, None]
-        pu = sum((u for _, u in past), torch.zeros(batch))[:, None]
+        zero = torch.zeros(batch, device=truth_t.device)
+        pi = sum((i for i, _ in past), zero)[:, None]
+        pu = sum((u for _, u in past), zero)[:, None]
         before = rewards.iou_ratio(pi, pu) if past else torch.zeros_like(pi)
         reward = rewards.iou_ratio(pi + inter, pu + union) - before
     else:
@@ -150,7 +151,7 @@ def counterfactual_targets(target, inputs: torch.Tensor, truth: torch.Tensor,
     n_actions = bands - k + 1
     sampling = 0 < config.counterfactual_actions < n_actions
     chosen = set(steps)
-    rows = torch.arange(batch)
+    rows = torch.arange(batch, device=truth.device)
     out, state = target.step(inputs[:, 0], target.initial_state(batch))
     p_now = torch.sigmoid(out.p) if out.p is not None else None  # (B, F): P of step 0
     history: list[tuple[torch.Tensor, torch.Tensor]] = []  # the taken M's (I, U) per step
@@ -164,7 +165,7 @@ def counterfactual_targets(target, inputs: torch.Tensor, truth: torch.Tensor,
             subset = None
             if sampling:
                 subset = torch.from_numpy(rng.choice(n_actions, config.counterfactual_actions,
-                                                     replace=False)).sort().values
+                                                     replace=False)).sort().values.to(truth.device)
             scores_t = scores[:, t] if scores is not None else None
             m_after, q_after, p_after, c_after, states = every_action(
                 target, state, detections[:, t], inputs[:, t], k, scores_t, subset)

@@ -128,7 +128,7 @@ class DenseLSTM(nn.Module):
         self.units = units
 
     def initial_state(self, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
-        zeros = torch.zeros(batch, self.units)
+        zeros = torch.zeros(batch, self.units, device=self.lstm.weight_ih.device)
         return zeros, zeros.clone()
 
     def forward(self, x: torch.Tensor, state):

@@ -34,7 +34,7 @@ AGE_CAP = 32
 
 def window_mask(actions: torch.Tensor, bands: int, k: int) -> torch.Tensor:
     """Bands each action's window covers: actions (...,) -> (..., F) float."""
-    band = torch.arange(bands)
+    band = torch.arange(bands, device=actions.device)
     return ((band >= actions[..., None]) & (band < actions[..., None] + k)).float()
 
 
@@ -52,7 +52,7 @@ def episode_inputs(detections: torch.Tensor, actions: torch.Tensor, k: int,
     batch, steps, bands = detections.shape
     sampled = window_mask(actions, bands, k)                                # (B, T, F)
     observed = sampled * detections.float()
-    t = torch.arange(steps).view(1, steps, 1)
+    t = torch.arange(steps, device=detections.device).view(1, steps, 1)
     last_step = torch.where(sampled > 0, t, torch.full_like(t, -1)).cummax(dim=1).values
     seen = last_step >= 0
     last = torch.where(seen, observed.gather(1, last_step.clamp_min(0)), torch.zeros(()))
@@ -62,7 +62,7 @@ def episode_inputs(detections: torch.Tensor, actions: torch.Tensor, k: int,
         index = last_step.clamp_min(0)[..., None].expand(-1, -1, -1, scores.shape[3])
         last_scores = torch.where(seen[..., None], scores.gather(1, index), torch.zeros(()))
         x = torch.cat([x, last_scores.permute(0, 1, 3, 2)], dim=2)        # (B, T, 4 + C, F)
-    blank = torch.zeros(batch, 1, x.shape[2], bands)
+    blank = torch.zeros(batch, 1, x.shape[2], bands, device=x.device)
     blank[:, :, 3] = 1.0
     return torch.cat([blank, x], dim=1)
 

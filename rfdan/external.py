@@ -98,8 +98,10 @@ def load_callable(reference: str, option: str = "--controller") -> PolicyControl
 
 
 def sb3_algorithm(path: Path) -> str:
-    """The algorithm class (``DQN``, ``PPO``, ...) a stable-baselines3 model file was saved
-    by, read from the policy class recorded in its ``data`` member."""
+    """The algorithm class (``DQN``, ``PPO``, ``A2C``, ...) a stable-baselines3 model file was
+    saved by. SB3 records the policy's class, not the algorithm's: DQN's policies live in
+    ``stable_baselines3.dqn.policies``, but PPO and A2C share ``common.policies``, and are
+    told apart by the settings saved beside it (only PPO has ``clip_range``)."""
     try:
         with zipfile.ZipFile(path) as archive:
             data = json.loads(archive.read("data"))
@@ -107,8 +109,10 @@ def sb3_algorithm(path: Path) -> str:
     except (zipfile.BadZipFile, KeyError, ValueError, TypeError):
         raise RfdanError(f"--controller: {path}: not a stable-baselines3 model file") from None
     parts = module.split(".")
-    if len(parts) < 2 or parts[0] not in ("stable_baselines3", "sb3_contrib"):
+    if len(parts) < 2 or parts[0] != "stable_baselines3":
         raise RfdanError(f"--controller: {path}: not a stable-baselines3 model ({module})")
+    if parts[1] == "common":
+        return "PPO" if "clip_range" in data else "A2C"
     return parts[1].upper()
 
 

@@ -45,6 +45,16 @@ from rfdan.spec import Spec
 TRAIN_TAG = 0x74726169  # keeps the training streams apart from evaluation's
 
 
+def resolve_device(name: str) -> torch.device:
+    """``auto``: CUDA when this machine has it, else the CPU; ``cuda`` without it is refused."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise RfdanError("--device: cuda: this machine has no CUDA device torch can use "
+                         "(choose auto or cpu)")
+    return torch.device(name)
+
+
 def net_config_for(config: TrainConfig, spec: Spec) -> NetConfig:
     kind = config.agent if config.agent.startswith("dense") else "convlstm"
     return NetConfig(kind=kind, bands=spec.bands, receiver_bands=spec.receiver_bands,
@@ -109,7 +119,8 @@ class DANLearner:
     def __init__(self, source: Source, config: TrainConfig):
         self.source, self.config = source, config
         self.spec = spec = cover_of(source)  # the shape: bands, steps, receiver_bands
-        torch.manual_seed(config.seed)
+        self.device = resolve_device(config.device)
+        torch.manual_seed(config.seed)  # seeds CUDA too; CUDA kernels may still not be exact
         self.net = build_network(net_config_for(config, spec))
         if config.parent:  # fine-tuning: start from the parent run's weights
             parent, _ = load_network(config.parent)
@@ -118,7 +129,8 @@ class DANLearner:
                                  f"({parent.config.to_dict()}) differs from this run's "
                                  f"({self.net.config.to_dict()})")
             self.net.load_state_dict(parent.state_dict())
-        self.target = build_network(self.net.config)
+        self.net.to(self.device)
+        self.target = build_network(self.net.config).to(self.device)
         self.target.load_state_dict(self.net.state_dict())
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=config.lr)
         self.env_rng, self.act_rng, self.replay_rng = training_generators(config)
@@ -127,7 +139,7 @@ class DANLearner:
         self.score_table = None
         if spec.n_classes:
             from rfdan.multiclass import score_table
-            self.score_table = torch.from_numpy(score_table(spec))  # (C + 1, C)
+            self.score_table = torch.from_numpy(score_table(spec)).to(self.device)  # (C + 1, C)
         self.iteration = self.episodes = self.updates = 0
 
     def epsilon(self) -> float:
@@ -138,13 +150,15 @@ class DANLearner:
     def losses(self, index: np.ndarray) -> dict[str, torch.Tensor]:
         """The losses on the replayed episodes ``index``, by the config's Q rule."""
         c, k = self.config, self.spec.receiver_bands
-        truth = torch.from_numpy(self.replay.state[index])
-        detections = torch.from_numpy(self.replay.detections[index])
-        actions = torch.from_numpy(self.replay.actions[index])
+        def tensor(array: np.ndarray) -> torch.Tensor:
+            return torch.from_numpy(array).to(self.device)
+        truth = tensor(self.replay.state[index])
+        detections = tensor(self.replay.detections[index])
+        actions = tensor(self.replay.actions[index])
         classes = scores = None
         if self.score_table is not None:
-            classes = torch.from_numpy(self.replay.classes[index])
-            scores = self.score_table[torch.from_numpy(self.replay.reports[index]).long()]
+            classes = tensor(self.replay.classes[index])
+            scores = self.score_table[tensor(self.replay.reports[index]).long()]
         inputs = episode_inputs(detections, actions, k, scores)
         if c.agent == "infomax" or c.q_targets == "all":
             offset = int(self.replay_rng.integers(0, c.counterfactual_stride))

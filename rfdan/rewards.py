@@ -56,11 +56,12 @@ def class_correct(class_logits: torch.Tensor, classes: torch.Tensor, soft: bool)
 
 
 def class_loss(class_logits: torch.Tensor, classes: torch.Tensor) -> torch.Tensor:
-    """Cross-entropy of the class where a signal is present (multi-class world)."""
-    present = classes > 0
-    if not present.any():
-        return class_logits.sum() * 0.0
-    return F_.cross_entropy(class_logits[present], classes[present].long() - 1)
+    """Cross-entropy of the class where a signal is present (multi-class world), 0 where
+    none is. Masked, not indexed, so that no step depends on the data (no device sync)."""
+    present = (classes > 0).flatten().float()
+    each = F_.cross_entropy(class_logits.flatten(0, -2), (classes.long() - 1).clamp_min(0).flatten(),
+                            reduction="none")
+    return (each * present).sum() / present.sum().clamp_min(1.0)
 
 
 def instantaneous_iou(truth: torch.Tensor, prob: torch.Tensor, soft: bool = False,

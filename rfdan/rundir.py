@@ -34,7 +34,7 @@ from rfdan.errors import RfdanError
 METRIC_FIELDS = ["iteration", "episodes", "epsilon", "loss_m", "loss_q", "loss_p", "loss_c",
                  "train_iou", "eval_cumulative_iou", "eval_block_iou_late"]
 TIMING_FIELDS = ["iteration", "episodes", "wall_s", "train_s", "env_steps_per_s",
-                 "eval_cumulative_iou", "eval_block_iou_late"]
+                 "eval_cumulative_iou", "eval_block_iou_late", "device"]
 
 
 def _write_csv(path: Path, fieldnames: list[str], rows: list[dict[str, Any]]) -> None:

@@ -28,7 +28,7 @@ from rfdan.agent import DANController, save_model
 from rfdan.config import TrainConfig
 from rfdan.errors import Interrupted, RfdanError
 from rfdan.evaluate import evaluate
-from rfdan.learner import DANLearner
+from rfdan.learner import DANLearner, resolve_device
 from rfdan.pool import Source, source_from_dict
 from rfdan.rundir import RunDirectory
 
@@ -79,7 +79,8 @@ def _loop(learner: DANLearner, run: RunDirectory,
             train_s = time.perf_counter() - start
             rate = n * learner.spec.steps / train_s
             timing = {"iteration": learner.iteration, "episodes": learner.episodes,
-                      "train_s": round(train_s, 3), "env_steps_per_s": round(rate)}
+                      "train_s": round(train_s, 3), "env_steps_per_s": round(rate),
+                      "device": learner.device.type}
             evaluated = learner.iteration % c.eval_every == 0
             if evaluated:
                 row["eval_cumulative_iou"], row["eval_block_iou_late"] = validate(learner)
@@ -107,6 +108,7 @@ def _loop(learner: DANLearner, run: RunDirectory,
         save_model(run.out / "best.pt", learner.net, c.to_dict(), learner.source)
     final = validate(learner)  # the final model, on the schedule or not (not in metrics.csv)
     return {"out": str(run.out), "episodes": learner.episodes, "wall_s": run.wall_s,
+            "device": learner.device.type,
             "eval_cumulative_iou": final[0], "eval_block_iou_late": final[1]}
 
 
@@ -125,7 +127,7 @@ def _check_resume(expect: dict[str, Any], config: TrainConfig, spec_data: dict, 
 def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = False,
           progress: Callable[[int, dict[str, Any]], None] | None = None,
           extend_to: int | None = None, expect: dict[str, Any] | None = None,
-          threads: int | None = None) -> dict[str, Any]:
+          threads: int | None = None, device: str | None = None) -> dict[str, Any]:
     """Train a DAN agent into run directory ``out``.
 
     ``spec`` may be a spec or a pool (``rfdan/pool.py``); with ``config.parent`` set, the
@@ -134,8 +136,10 @@ def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = Fal
     it saved; ``expect`` holds the options the user gave (``spec``, ``agent``, ``reward``,
     ``seed``), refused where they differ from the run's. ``extend_to`` raises its episode
     budget, so a finished run trains on as if given the larger budget from the start;
-    ``threads`` sets the resumed run's torch threads (how it computes, not what).
+    ``threads`` and ``device`` set the resumed run's torch threads and device (how it
+    computes, not what; ``timing.csv`` records each iteration's device).
     """
+    resolve_device(device or config.device)  # refuse a missing CUDA before touching --out
     run = RunDirectory(out)
     run.claim()
     try:
@@ -144,9 +148,11 @@ def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = Fal
             saved = TrainConfig(**data["train_config"])
             _check_resume(expect or {}, saved, data["spec"], run.out)
             # The checkpoint's weights replace the parent's.
+            how = {k: v for k, v in (("threads", threads), ("device", device)) if v}
+            saved = saved.replace(**how) if how else saved
             learner = DANLearner(source_from_dict(data["spec"], str(run.out / "spec.yaml")),
                                  saved.replace(parent=""))
-            learner.config = saved.replace(threads=threads) if threads else saved
+            learner.config = saved
             learner.load_state_dict(data)
             if extend_to is not None:
                 if extend_to < learner.episodes:

@@ -193,13 +193,20 @@ def test_a_policy_on_observations_is_a_controller(k):
         evaluate(PolicyController(lambda obs: np.full(len(obs), 99)), spec, episodes=4)
 
 
-def test_an_sb3_model_round_trips_into_rfdan_eval(tmp_path, run_cli):
+@pytest.mark.parametrize("algorithm,settings", [
+    ("DQN", {"learning_starts": 50, "buffer_size": 1000}),
+    ("PPO", {"n_steps": 64, "batch_size": 32, "n_epochs": 1}),
+    ("A2C", {"n_steps": 8}),
+])
+def test_sb3_models_round_trip_into_rfdan_eval(tmp_path, run_cli, algorithm, settings):
     sb3 = pytest.importorskip("stable_baselines3")
+    from rfdan.external import sb3_algorithm
     env = SpectrumMonitorEnv("A")
-    model = sb3.DQN("MlpPolicy", env, learning_starts=50, buffer_size=1000, seed=0,
-                    policy_kwargs={"net_arch": [16]}, device="cpu")
-    model.learn(200)
+    model = getattr(sb3, algorithm)("MlpPolicy", env, seed=0, device="cpu",
+                                    policy_kwargs={"net_arch": [16]}, **settings)
+    model.learn(128)
     model.save(tmp_path / "dqn.zip")
+    assert sb3_algorithm(tmp_path / "dqn.zip") == algorithm
     result = run_cli("eval", "--controller", tmp_path / "dqn.zip", "--spec", "A",
                      "--episodes", "8")
     assert result.code == 0, result.err

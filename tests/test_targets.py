@@ -69,6 +69,21 @@ def test_rewards_by_hand():
     assert rewards.information_gain(p_before, m_after).item() == pytest.approx((0.5 + 0.75) / 3)
 
 
+def test_class_loss_by_hand():
+    # Two episodes of one step and two bands, three classes. Only two positions hold a
+    # signal: band 0 of episode 0 (class 2) and band 1 of episode 1 (class 3).
+    logits = torch.zeros(2, 1, 2, 3)
+    logits[0, 0, 0] = torch.tensor([0.0, 1.0, 0.0])
+    logits[1, 0, 1] = torch.tensor([2.0, 0.0, 0.0])
+    logits[0, 0, 1] = torch.tensor([9.0, -9.0, 0.0])   # no signal here: ignored
+    classes = torch.tensor([[[2, 0]], [[0, 3]]])
+    e = np.e
+    first = -np.log(e / (e + 2))                       # softmax(0, 1, 0)[1]
+    second = -np.log(1 / (e ** 2 + 2))                 # softmax(2, 0, 0)[2]
+    assert rewards.class_loss(logits, classes).item() == pytest.approx((first + second) / 2)
+    assert rewards.class_loss(logits, torch.zeros_like(classes)).item() == 0.0
+
+
 def test_wbce_weights_by_hand():
     logits = torch.tensor([[0.0, np.log(3.0)]])  # p = 0.5 and 0.75
     truth = torch.tensor([[1, 0]])

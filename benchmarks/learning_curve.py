@@ -1,0 +1,123 @@
+"""Learning per CPU minute: DAN learning curves against training wall time, over seeds,
+for two configs side by side in one run.
+
+Run: .venv/bin/python benchmarks/learning_curve.py [--config convlstm] [--against CONFIG]
+         [--spec A] [--seeds 0 1 2] [--threads 2] [--episodes N] [--max-seconds S]
+
+Each (config, seed) trains with ``rfdan/learner.py`` exactly as ``rfdan train`` does (same
+config, same generators; budgets in episodes, so a run is deterministic) and is evaluated on
+the same 100 fresh episodes of ``rfdan eval``'s seed 0, which no training or validation
+stream draws from. Evaluations happen when the run's *training* time (collection and
+gradient steps; evaluation excluded) first passes each mark of ``--marks`` seconds
+(default 60, 120, 180, 300, 600) and at the end; the IoU printed at a mark is the model's
+after the iteration that crossed it, at the training time printed beside it. A run stops at
+its episode budget (the config's, or ``--episodes``) or, with ``--max-seconds``, at the
+first iteration past that much training time.
+
+It prints every curve, then per config and mark the median and the worst seed, and the
+training time at which each seed first reached 0.5 / 0.62 / 0.8 cumulative IoU. Runs are
+sequential (the two configs take turns, seed by seed), so both see the same machine; do not
+run anything else beside it.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+
+os.environ.setdefault("NUMBA_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from rfdan.agent import DANController  # noqa: E402
+from rfdan.config import resolve_train_config  # noqa: E402
+from rfdan.evaluate import evaluate  # noqa: E402
+from rfdan.learner import DANLearner  # noqa: E402
+from rfdan.pool import load_source  # noqa: E402
+
+LEVELS = (0.5, 0.62, 0.8)
+
+
+def curve(config_ref: str, source, seed: int, threads: int, episodes: int | None,
+          max_seconds: float | None, marks: list[float], test_episodes: int) -> list[dict]:
+    """Evaluation points of one training run: train_s, episodes, cumulative and late IoU."""
+    config = resolve_train_config(config_ref, None, None, "default", episodes, seed, threads)
+    torch.set_num_threads(threads)
+    learner = DANLearner(source, config)
+    pending = sorted(marks)
+    points, train_s = [], 0.0
+
+    def point() -> None:
+        r = evaluate(DANController(learner.net), source, episodes=test_episodes, seed=0)
+        points.append({"train_s": train_s, "episodes": learner.episodes,
+                       "cum": r.cumulative_iou, "late": r.block_iou_late})
+        print(f"  {Path(config_ref).stem:>14} seed {seed}: {train_s:>7.0f} s {learner.episodes:>7,} eps"
+              f"  cum {r.cumulative_iou:.3f}  late {r.block_iou_late:.3f}", flush=True)
+
+    while learner.episodes < config.episodes:
+        start = time.perf_counter()
+        learner.iterate(min(config.batch_episodes, config.episodes - learner.episodes))
+        train_s += time.perf_counter() - start
+        crossed = False
+        while pending and train_s >= pending[0]:
+            pending.pop(0)
+            crossed = True
+        stop = max_seconds is not None and train_s >= max_seconds
+        if crossed and not stop and learner.episodes < config.episodes:
+            point()
+        if stop:
+            break
+    point()  # the end of the budget
+    return points
+
+
+def first_reaching(points: list[dict], level: float) -> float | None:
+    return next((p["train_s"] for p in points if p["cum"] >= level), None)
+
+
+def summary(label: str, runs: dict[int, list[dict]], marks: list[float]) -> None:
+    print(f"\n{label}: cumulative IoU at training-time marks (median / worst of "
+          f"{len(runs)} seeds)")
+    for mark in [*marks, None]:
+        # A seed's value at a mark: its evaluation at the first iteration past the mark.
+        values = [next((p["cum"] for p in points if p["train_s"] >= mark), None)
+                  if mark is not None else points[-1]["cum"] for points in runs.values()]
+        if all(v is not None for v in values):
+            name = "end" if mark is None else f"{mark:.0f} s"
+            print(f"  {name:>7}: {np.median(values):.3f} / {min(values):.3f}   "
+                  f"({', '.join(f'{v:.3f}' for v in values)})")
+    for level in LEVELS:
+        times = [first_reaching(p, level) for p in runs.values()]
+        shown = ", ".join("never" if t is None else f"{t:.0f} s" for t in times)
+        print(f"  first at >= {level}: {shown}")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--config", default="convlstm", help="a config file or preset")
+    parser.add_argument("--against", default=None, help="a second config, run side by side")
+    parser.add_argument("--spec", default="A")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--episodes", type=int, default=None, help="episode budget override")
+    parser.add_argument("--max-seconds", type=float, default=None)
+    parser.add_argument("--marks", type=float, nargs="+", default=[60, 120, 180, 300, 600])
+    parser.add_argument("--test-episodes", type=int, default=100)
+    args = parser.parse_args()
+    source = load_source(args.spec)
+    configs = [args.config] + ([args.against] if args.against else [])
+    print(f"spec {args.spec}, seeds {args.seeds}, {args.threads} torch threads, "
+          f"{args.test_episodes} test episodes (rfdan eval seed 0)")
+    runs: dict[str, dict[int, list[dict]]] = {c: {} for c in configs}
+    for seed in args.seeds:
+        for c in configs:
+            runs[c][seed] = curve(c, source, seed, args.threads, args.episodes,
+                                  args.max_seconds, args.marks, args.test_episodes)
+    for c in configs:
+        summary(Path(c).stem, runs[c], args.marks)
+
+
+if __name__ == "__main__":
+    main()
