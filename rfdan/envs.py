@@ -66,7 +66,6 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from rfdan import metrics
-from rfdan.controllers import PersistentState
 from rfdan.encoding import StepEncoder, channels
 from rfdan.errors import RfdanError
 from rfdan.pool import Source, cover_of, load_source, sample_source
@@ -137,7 +136,6 @@ class SpectrumMonitor:
         self.class_map, self.class_reports = classes, reports
         self.k = 0  # calls made in these episodes
         self.encoder = StepEncoder(n, self.spec.bands, self.classes)
-        self.persistent = PersistentState(n, self.spec.bands, self.classes)
         self.inter = np.zeros((n, self.spec.steps))
         self.union = np.zeros((n, self.spec.steps))
         self.obs = self.encoder.blank_features()
@@ -174,8 +172,6 @@ class SpectrumMonitor:
         scores = None
         if self.classes:  # the classifier's score vectors where it looked (0 elsewhere)
             scores = self.table[self.class_reports[:, t] * sampled]      # (n, F, C)
-            self.persistent.update_scores(sampled, scores)
-        self.persistent.update(sampled, observed)
         self.obs = self.encoder.features(sampled, observed, scores)
 
     def _agent_report(self, reports: np.ndarray | None) -> np.ndarray:
@@ -188,12 +184,13 @@ class SpectrumMonitor:
         return codes.astype(np.uint8)
 
     def _persistent_report(self) -> np.ndarray:
-        """The persistent state as codes: 0/1, or the last reported class where on. (The
-        last score vector's argmax is its normalised one's, so no normalising.)"""
+        """The persistent state as codes: 0/1, or the last reported class where on. The
+        encoder already keeps each band's last detection and score vector (section 4.1's
+        predictor is its ``last`` channels); an argmax needs no normalising."""
+        last = self.encoder.last                                         # (n, F)
         if self.classes:
-            return metrics.predicted_codes(self.persistent.memory,
-                                           self.persistent.last_scores).astype(np.uint8)
-        return (self.persistent.memory >= metrics.THRESHOLD).astype(np.uint8)
+            return metrics.predicted_codes(last, self.encoder.last_scores).astype(np.uint8)
+        return (last >= metrics.THRESHOLD).astype(np.uint8)
 
     def _score(self, t: int, codes: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         """Reward and info for the report ``codes`` (``(n, F)``) of step ``t``."""
