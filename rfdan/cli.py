@@ -41,6 +41,30 @@ SPEC_HELP = ("spec file, pool file, or the name of a shipped spec "
              "(A, B1, B2, C1, C2, F1, F2, F3)")
 
 
+def grid_options(command: Callable) -> Callable:
+    """The grid runner's options (``rfdan/grid.py``), shared by every experiment command."""
+    options = [
+        click.option("--backend", type=click.Choice(["local", "dask"]), default="local",
+                     show_default=True, help="local process pool, or Dask distributed"),
+        click.option("--address", default=None,
+                     help="a running Dask scheduler (tcp://HOST:8786) [default with dask: "
+                          "start a LocalCluster]"),
+        click.option("--jobs", type=click.IntRange(min=1), default=None,
+                     help="cells run side by side [default: the cores]"),
+        click.option("--threads", type=click.IntRange(min=1), default=1, show_default=True,
+                     help="torch and numba threads per cell"),
+    ]
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
+def make_grid(backend: str, address: str | None, jobs: int | None, threads: int):
+    from rfdan.grid import Grid
+    return Grid(backend=backend, address=address, jobs=jobs, threads=threads,
+                log=lambda line: click.echo(line, err=True))
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="rfdan")
 def cli() -> None:
@@ -268,19 +292,21 @@ def feedback_bootstrap_command(lab_ref: str, field_refs: tuple[str, ...],
 @click.argument("names", nargs=-1, required=True)
 @click.option("--budget", default="default", show_default=True, help=BUDGET_HELP)
 @click.option("--agent", type=click.Choice(AGENTS), default="convlstm", show_default=True)
-@click.option("--threads", type=click.IntRange(min=1), default=None,
-              help="torch threads [default: the config's, 1]")
+@grid_options
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="workspace [default: results/feedback-BUDGET]")
-def feedback_experiment_command(names: tuple[str, ...], budget: str, agent: str,
-                                threads: int | None, out: Path | None) -> None:
+def feedback_experiment_command(names: tuple[str, ...], budget: str, agent: str, backend: str,
+                                address: str | None, jobs: int | None, threads: int,
+                                out: Path | None) -> None:
     """The paper's experiments: estimate (Fig. 7a), retrain (Fig. 7b), bootstrap (Fig. 8), all.
 
     Resumable: run it again after an interruption and finished steps are kept.
     """
     from rfdan.feedback_experiments import run_feedback_experiments
-    paths = run_feedback_experiments(list(names), budget, out or Path(f"results/feedback-{budget}"),
-                                     agent, threads, log=lambda line: click.echo(line, err=True))
+    with make_grid(backend, address, jobs, threads) as grid:
+        paths = run_feedback_experiments(list(names), budget,
+                                         out or Path(f"results/feedback-{budget}"), agent, grid,
+                                         log=lambda line: click.echo(line, err=True))
     for path in paths:
         click.echo(path.read_text())
 
@@ -289,22 +315,41 @@ def feedback_experiment_command(names: tuple[str, ...], budget: str, agent: str,
 @click.argument("number", type=click.Choice(["2", "3"]), metavar="NUMBER")
 @click.option("--budget", default="default", show_default=True,
               help="quick (a smoke test), default (the documented figures) or long")
-@click.option("--jobs", default=1, show_default=True, type=int,
-              help="cells trained side by side, in separate processes")
-@click.option("--threads", type=click.IntRange(min=1), default=None,
-              help="torch threads per cell [default: the config's, 1]")
+@grid_options
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="results folder [default: results/tableNUMBER-BUDGET]")
-def table_command(number: str, budget: str, jobs: int, threads: int | None,
-                  out: Path | None) -> None:
+def table_command(number: str, budget: str, backend: str, address: str | None,
+                  jobs: int | None, threads: int, out: Path | None) -> None:
     """Reproduce a table of the paper (2: dense vs ConvLSTM DANs; 3: four DAN
     configurations x three environments). Resumable."""
     if number == "2":
         from rfdan.table2 import run_table2 as run
     else:
         from rfdan.table3 import run_table3 as run
-    path = run(budget, out, jobs, threads, log=lambda line: click.echo(line, err=True))
+    with make_grid(backend, address, jobs, threads) as grid:
+        path = run(budget, out, grid, log=lambda line: click.echo(line, err=True))
     click.echo(path.read_text())
+
+
+@cli.command("reproduce")
+@click.argument("targets", nargs=-1, metavar="[all|table2|table3|fig6|fig7|fig8]...")
+@click.option("--budget", default="default", show_default=True,
+              help="quick (a smoke test, minutes), default (the documented figures) or long")
+@grid_options
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="results folder [default: results/reproduce-BUDGET]")
+def reproduce_command(targets: tuple[str, ...], budget: str, backend: str, address: str | None,
+                      jobs: int | None, threads: int, out: Path | None) -> None:
+    """The paper's tables and figures in one report (report.md, results.json, PNGs).
+
+    Every cell runs through one grid runner, on this machine or a Dask cluster; resumable.
+    """
+    from rfdan.reproduce import check_targets, reproduce
+    targets = tuple(check_targets(list(targets)))
+    with make_grid(backend, address, jobs, threads) as grid:
+        path = reproduce(list(targets) or ["all"], budget, out, grid,
+                         log=lambda line: click.echo(line, err=True))
+    click.echo(f"wrote {path}")
 
 
 def _interrupted(exc: BaseException) -> bool:

@@ -1,7 +1,8 @@
 """The experiment runner: cached, resumable steps under one results folder.
 
 Not a paper concept but the machinery behind every figure and table command (``rfdan
-feedback experiment ...``, ``rfdan table 2``, ``rfdan table 3``). An experiment is a
+feedback experiment ...``, ``rfdan table 2``, ``rfdan table 3``, ``rfdan reproduce``).
+The grid runner (``rfdan/grid.py``) runs an experiment's independent cells; each cell is a
 plain function that asks a :class:`Workspace` for what it needs -- a trained model, an
 evaluation, a deployment's estimated spec -- by name. Each answer is a file under the workspace root:
 
@@ -132,31 +133,7 @@ class Workspace:
         return path
 
 
-def run_cells(cells: list[tuple], run_one: Callable[..., Any], jobs: int, log: Log,
-              describe: Callable[[tuple], str] = lambda cell: ", ".join(map(str, cell))
-              ) -> dict[tuple, Any]:
-    """``run_one(*cell)`` for every cell, ``jobs`` at a time in spawned processes (one at a
-    time in this process with ``jobs == 1``); results by cell. ``run_one`` must be a
-    module-level function (it is pickled to the workers)."""
-    if jobs < 1:
-        raise RfdanError(f"--jobs: must be at least 1, got {jobs}")
-    start = time.perf_counter()
-    results: dict[tuple, Any] = {}
-    if jobs == 1:
-        for i, cell in enumerate(cells, 1):
-            log(f"cell {i}/{len(cells)}: {describe(cell)} "
-                f"({time.perf_counter() - start:.0f} s so far)")
-            results[cell] = run_one(*cell)
-        return results
-    from concurrent.futures import ProcessPoolExecutor, as_completed
-    from multiprocessing import get_context
-    with ProcessPoolExecutor(jobs, mp_context=get_context("spawn")) as pool:
-        futures = {pool.submit(run_one, *cell): cell for cell in cells}
-        for i, future in enumerate(as_completed(futures), 1):
-            results[futures[future]] = future.result()
-            log(f"cell {i}/{len(cells)} done: {describe(futures[future])} "
-                f"({time.perf_counter() - start:.0f} s so far)")
-    return results
+BUDGET_NAMES = ("quick", "default", "long")  # every experiment command has these three
 
 
 def pick_budget(budgets: dict[str, Any], name: str) -> Any:

@@ -1,7 +1,10 @@
 """The paper's experience-feedback experiments (section 4.3, Figures 7a, 7b and 8).
 
-Each is one function over a :class:`~rfdan.experiment.Workspace`, so it is cached and
-resumable, and all three share one workspace: the lab model of a seed is trained once.
+Each is a function of one seed over a :class:`~rfdan.experiment.Workspace` (its steps in
+order: train, deploy, estimate, retrain, test), run as one cell per seed by the grid runner
+(``rfdan/grid.py``), and a function that tabulates the seeds. So it is cached and
+resumable, and all three share one workspace: the lab model of a seed is trained once, by
+a first grid of one cell per seed.
 
 - ``estimate`` (Figure 7a, "Estimating Spec from Feedback"): the expert, assuming only the
   search space, is deployed in field F3; a DAN is trained from scratch on the estimated
@@ -32,6 +35,7 @@ from rfdan.config import TrainConfig, load_config
 from rfdan.experiment import (Workspace, budget_settings, claim_workspace, fmt,
                               markdown_table, mean_curve, pick_budget, plot_curves, read_curve,
                               summarise)
+from rfdan.grid import Cell, Grid, cell_log
 from rfdan.feedback import SearchSpace
 from rfdan.pool import Source, cover_spec, load_source, make_pool
 from rfdan.errors import RfdanError
@@ -145,29 +149,43 @@ def _write(ctx: Context, name: str, title: str, table: str, data: dict, runs: li
     return folder / "table.md"
 
 
-def estimate_experiment(ctx: Context) -> Path:
-    """Figure 7a: train on the spec estimated from the expert's field deployment."""
+def gather(per_seed: list[dict[str, Any]]) -> tuple[dict[str, dict[str, list]], list[str]]:
+    """The seeds' rows ``{label: {column: result}}`` as ``{label: {column: [results]}}``."""
+    rows: dict[str, dict[str, list]] = {}
+    for part in per_seed:
+        for label, columns in part["rows"].items():
+            for column, result in columns.items():
+                rows.setdefault(label, {}).setdefault(column, []).append(result)
+    return rows, [run for part in per_seed for run in part["runs"]]
+
+
+ESTIMATE_ROWS = ["1 Lab on Lab", "2 Lab on Field", "3 Field on Field", "4 Field Est on Field",
+                 "5 Expert on Field (scan-and-dwell, search space)",
+                 "extra: expert, exact field ranges (rfdan)"]
+
+
+def estimate_seed(ctx: Context, seed: int) -> dict[str, Any]:
+    """Figure 7a for one seed: train on the spec estimated from the expert's deployment."""
     lab, field = load_spec("A"), load_spec("F3")
-    labels = ["1 Lab on Lab", "2 Lab on Field", "3 Field on Field", "4 Field Est on Field",
-              "5 Expert on Field (scan-and-dwell, search space)",
-              "extra: expert, exact field ranges (rfdan)"]
-    rows: dict[str, dict[str, list]] = {k: {"test": []} for k in labels}
-    runs = []
-    for seed in ctx.budget.seeds:
-        lab_model = ctx.lab_model(seed)
-        field_model = ctx.ws.train(f"field-F3-seed{seed}", field, ctx.config(seed))
-        estimated = ctx.deploy(f"F3-by-expert-seed{seed}", ctx.expert(ctx.space), field, seed)
-        est_model = ctx.ws.train(f"est-F3-by-expert-seed{seed}", estimated, ctx.config(seed))
-        runs += [f"lab-A-seed{seed}", f"field-F3-seed{seed}", f"est-F3-by-expert-seed{seed}"]
-        cases = [(labels[0], "lab-A", ctx.dan(lab_model), lab),
-                 (labels[1], "lab-A", ctx.dan(lab_model), field),
-                 (labels[2], "field-F3", ctx.dan(field_model), field),
-                 (labels[3], "est-F3-by-expert", ctx.dan(est_model), field),
-                 (labels[4], "dwell-space", ctx.dwell(ctx.space), field),
-                 (labels[5], "expert-F3", ctx.expert(field), field)]
-        for label, model, make, spec in cases:
-            rows[label]["test"].append(ctx.test(f"{model}-seed{seed}-on-{spec.name}", make,
-                                                spec, seed, label))
+    labels = ESTIMATE_ROWS
+    lab_model = ctx.lab_model(seed)
+    field_model = ctx.ws.train(f"field-F3-seed{seed}", field, ctx.config(seed))
+    estimated = ctx.deploy(f"F3-by-expert-seed{seed}", ctx.expert(ctx.space), field, seed)
+    est_model = ctx.ws.train(f"est-F3-by-expert-seed{seed}", estimated, ctx.config(seed))
+    cases = [(labels[0], "lab-A", ctx.dan(lab_model), lab),
+             (labels[1], "lab-A", ctx.dan(lab_model), field),
+             (labels[2], "field-F3", ctx.dan(field_model), field),
+             (labels[3], "est-F3-by-expert", ctx.dan(est_model), field),
+             (labels[4], "dwell-space", ctx.dwell(ctx.space), field),
+             (labels[5], "expert-F3", ctx.expert(field), field)]
+    rows = {label: {"test": ctx.test(f"{model}-seed{seed}-on-{spec.name}", make, spec, seed,
+                                     label)} for label, model, make, spec in cases}
+    return {"rows": rows, "runs": [f"lab-A-seed{seed}", f"field-F3-seed{seed}",
+                                   f"est-F3-by-expert-seed{seed}"]}
+
+
+def estimate_table(ctx: Context, per_seed: list[dict[str, Any]]) -> Path:
+    rows, runs = gather(per_seed)
     table, data = _rows_table(rows, ["test"])
     curves = {k: v["test"]["block_iou_curve"] for k, v in data.items()}
     return _write(ctx, "estimate", "Estimating spec from feedback (Figure 7a)", table, data,
@@ -177,35 +195,40 @@ def estimate_experiment(ctx: Context) -> Path:
                   "ranges.")
 
 
-def retrain_experiment(ctx: Context) -> Path:
-    """Figure 7b: fine-tune the lab DAN on estimate 0.7 + lab 0.3; test on a mix."""
+RETRAIN_ROWS = ["1 Lab", "2 Field", "3 Re Field Est", "4 Re Lab Field Est",
+                "5 Expert (scan-and-dwell, search space)",
+                "extra: expert, covering A and F1 (rfdan)"]
+RETRAIN_COLUMNS = ["mix", "A", "F1"]
+
+
+def retrain_seed(ctx: Context, seed: int) -> dict[str, Any]:
+    """Figure 7b for one seed: fine-tune the lab DAN on estimate 0.7 + lab 0.3."""
     lab, field = load_spec("A"), load_spec("F1")
     mix = make_pool([lab, field], [0.5, 0.5], "mix-A-F1")
-    labels = ["1 Lab", "2 Field", "3 Re Field Est", "4 Re Lab Field Est",
-              "5 Expert (scan-and-dwell, search space)", "extra: expert, covering A and F1 (rfdan)"]
-    columns = ["mix", "A", "F1"]
-    rows: dict[str, dict[str, list]] = {k: {c: [] for c in columns} for k in labels}
-    runs = []
-    for seed in ctx.budget.seeds:
-        lab_model = ctx.lab_model(seed)
-        field_model = ctx.ws.train(f"field-F1-seed{seed}", field, ctx.config(seed))
-        estimated = ctx.deploy(f"F1-by-lab-seed{seed}", ctx.dan(lab_model), field, seed)
-        n = ctx.budget.retrain_episodes
-        re_est = ctx.ws.retrain(f"re-est-F1-seed{seed}", lab_model, estimated, n, seed)
-        pool = make_pool([estimated, lab], [1 - LAB_WEIGHT, LAB_WEIGHT], "est-F1+A")
-        re_mix = ctx.ws.retrain(f"re-lab-est-F1-seed{seed}", lab_model, pool, n, seed)
-        runs += [f"field-F1-seed{seed}", f"re-est-F1-seed{seed}", f"re-lab-est-F1-seed{seed}"]
-        makers = {labels[0]: ("lab-A", ctx.dan(lab_model)),
-                  labels[1]: ("field-F1", ctx.dan(field_model)),
-                  labels[2]: ("re-est-F1", ctx.dan(re_est)),
-                  labels[3]: ("re-lab-est-F1", ctx.dan(re_mix)),
-                  labels[4]: ("dwell-space", ctx.dwell(ctx.space)),
-                  labels[5]: ("expert-cover-A-F1", ctx.expert(cover_spec([lab, field], "A+F1")))}
-        for label, (model, make) in makers.items():
-            for column, source in zip(columns, (mix, lab, field)):
-                rows[label][column].append(ctx.test(f"{model}-seed{seed}-on-{column}", make,
-                                                    source, seed, label))
-    table, data = _rows_table(rows, columns)
+    labels = RETRAIN_ROWS
+    lab_model = ctx.lab_model(seed)
+    field_model = ctx.ws.train(f"field-F1-seed{seed}", field, ctx.config(seed))
+    estimated = ctx.deploy(f"F1-by-lab-seed{seed}", ctx.dan(lab_model), field, seed)
+    n = ctx.budget.retrain_episodes
+    re_est = ctx.ws.retrain(f"re-est-F1-seed{seed}", lab_model, estimated, n, seed)
+    pool = make_pool([estimated, lab], [1 - LAB_WEIGHT, LAB_WEIGHT], "est-F1+A")
+    re_mix = ctx.ws.retrain(f"re-lab-est-F1-seed{seed}", lab_model, pool, n, seed)
+    makers = {labels[0]: ("lab-A", ctx.dan(lab_model)),
+              labels[1]: ("field-F1", ctx.dan(field_model)),
+              labels[2]: ("re-est-F1", ctx.dan(re_est)),
+              labels[3]: ("re-lab-est-F1", ctx.dan(re_mix)),
+              labels[4]: ("dwell-space", ctx.dwell(ctx.space)),
+              labels[5]: ("expert-cover-A-F1", ctx.expert(cover_spec([lab, field], "A+F1")))}
+    rows = {label: {column: ctx.test(f"{model}-seed{seed}-on-{column}", make, source, seed, label)
+                    for column, source in zip(RETRAIN_COLUMNS, (mix, lab, field))}
+            for label, (model, make) in makers.items()}
+    return {"rows": rows, "runs": [f"field-F1-seed{seed}", f"re-est-F1-seed{seed}",
+                                   f"re-lab-est-F1-seed{seed}"]}
+
+
+def retrain_table(ctx: Context, per_seed: list[dict[str, Any]]) -> Path:
+    rows, runs = gather(per_seed)
+    table, data = _rows_table(rows, RETRAIN_COLUMNS)
     curves = {k: v["mix"]["block_iou_curve"] for k, v in data.items()}
     return _write(ctx, "retrain", "Estimating spec for retraining (Figure 7b)", table, data,
                   runs, curves, "Lab spec A (2 pairs, width 2), field spec F1 (1 pair, width 3); "
@@ -235,37 +258,42 @@ def bootstrap_chain(ctx: Context, chain: str, seed: int, fields: list[Spec],
     return model, runs
 
 
-def bootstrap_experiment(ctx: Context) -> Path:
-    """Figure 8: three bootstrap iterations (F1, F2, F3); test on A, F1, F2, F3."""
-    lab = load_spec("A")
-    fields = [load_spec(n) for n in ("F1", "F2", "F3")]
-    tests = [lab, *fields]
-    labels = {"estimated": "1 Retrain Estimated", "current": "2 Retrain Current Estimate",
-              "truth": "3 Retrain Ground Truth"}
-    rows: dict[str, dict[str, list]] = {}
+BOOTSTRAP_CHAINS = {"estimated": "1 Retrain Estimated", "current": "2 Retrain Current Estimate",
+                    "truth": "3 Retrain Ground Truth"}
+BOOTSTRAP_TESTS = ("A", "F1", "F2", "F3")
+
+
+def bootstrap_seed(ctx: Context, seed: int) -> dict[str, Any]:
+    """Figure 8 for one seed: three bootstrap iterations (F1, F2, F3), three chains."""
+    tests = [load_spec(n) for n in BOOTSTRAP_TESTS]
+    lab, fields = tests[0], tests[1:]
+    lab_model = ctx.lab_model(seed)
+    makers = {"0 Lab only": ("lab-A", ctx.dan(lab_model))}
     runs = []
-    for seed in ctx.budget.seeds:
-        lab_model = ctx.lab_model(seed)
-        makers = {"0 Lab only": ("lab-A", ctx.dan(lab_model))}
-        for chain, label in labels.items():
-            final, chain_runs = bootstrap_chain(ctx, chain, seed, fields, lab, lab_model)
-            makers[label] = (f"boot-{chain}-final", ctx.dan(final))
-            runs += chain_runs
-        makers["extra: expert, covering A, F1-F3 (rfdan)"] = (
-            "expert-cover-A-F", ctx.expert(cover_spec(tests, "A+F1+F2+F3")))
-        for label, (model, make) in makers.items():
-            for spec in tests:
-                rows.setdefault(label, {s.name: [] for s in tests})[spec.name].append(
-                    ctx.test(f"{model}-seed{seed}-on-{spec.name}", make, spec, seed, label))
-    table, data = _rows_table(rows, [s.name for s in tests])
+    for chain, label in BOOTSTRAP_CHAINS.items():
+        final, chain_runs = bootstrap_chain(ctx, chain, seed, fields, lab, lab_model)
+        makers[label] = (f"boot-{chain}-final", ctx.dan(final))
+        runs += chain_runs
+    makers["extra: expert, covering A, F1-F3 (rfdan)"] = (
+        "expert-cover-A-F", ctx.expert(cover_spec(tests, "A+F1+F2+F3")))
+    rows = {label: {spec.name: ctx.test(f"{model}-seed{seed}-on-{spec.name}", make, spec, seed,
+                                        label) for spec in tests}
+            for label, (model, make) in makers.items()}
+    return {"rows": rows, "runs": runs}
+
+
+def bootstrap_table(ctx: Context, per_seed: list[dict[str, Any]]) -> Path:
+    rows, runs = gather(per_seed)
+    tests = BOOTSTRAP_TESTS
+    table, data = _rows_table(rows, list(tests))
     mean_rows = []
     for label, per in data.items():
-        means = [per[s.name]["cumulative_iou"]["mean"] for s in tests]
+        means = [per[s]["cumulative_iou"]["mean"] for s in tests]
         per["mean of the four"] = sum(means) / len(means)
         mean_rows.append([label, f"{per['mean of the four']:.3f}"])
     table += "\nMean cumulative IoU over the four specs:\n\n" + markdown_table(
         ["controller", "mean over A, F1, F2, F3"], mean_rows)
-    curves = {k: [sum(v[s.name]["block_iou_curve"][t] for s in tests) / len(tests)
+    curves = {k: [sum(v[s]["block_iou_curve"][t] for s in tests) / len(tests)
                   for t in range(len(v["A"]["block_iou_curve"]))] for k, v in data.items()}
     return _write(ctx, "bootstrap", "Bootstrapping (Figure 8)", table, data, runs, curves,
                   "Lab spec A, then fields F1, F2, F3; each iteration retrains the previous "
@@ -298,28 +326,51 @@ def run_bootstrap(lab_ref: str, field_refs: list[str], out: str | Path, budget: 
                   "The start model and the model after the last retraining, on every spec.")
 
 
-STEPS_PER_SEED = {"estimate": 10, "retrain": 23, "bootstrap": 36}
+EXPERIMENT_STEPS = {"estimate": (estimate_seed, estimate_table),
+                    "retrain": (retrain_seed, retrain_table),
+                    "bootstrap": (bootstrap_seed, bootstrap_table)}
+
+
+
+def lab_cell(root: str, seed: int, budget: FeedbackBudget, agent: str,
+             threads: int) -> dict[str, Any]:
+    """A grid cell: the lab model of a seed, which the three experiments share."""
+    ctx = Context(Workspace(root, 0, cell_log, threads), budget, agent)
+    return {"model": str(ctx.lab_model(seed))}
+
+
+def experiment_cell(root: str, experiment: str, seed: int, budget: FeedbackBudget, agent: str,
+                    threads: int) -> dict[str, Any]:
+    """A grid cell: one experiment for one seed, its steps in order."""
+    ctx = Context(Workspace(root, 0, cell_log, threads), budget, agent)
+    return EXPERIMENT_STEPS[experiment][0](ctx, seed)
 
 
 def run_feedback_experiments(names: list[str], budget: str = "default", out: str | Path =
                              "results/feedback", agent: str = "convlstm",
-                             threads: int | None = None, log: Callable[[str], None] = print
+                             grid: Grid | None = None, log: Callable[[str], None] = print
                              ) -> list[Path]:
-    """Run the named experiments (or ``all``) in one shared, resumable workspace."""
+    """Run the named experiments (or ``all``) in one shared, resumable workspace: the lab
+    models first (one cell per seed), then one cell per experiment and seed."""
     b = pick_budget(BUDGETS, budget)
+    grid = grid or Grid(jobs=1, log=log)
     names = list(EXPERIMENTS) if names == ["all"] else names
     for name in names:
         if name not in EXPERIMENTS:
             raise RfdanError(f"experiment: unknown experiment {name!r} "
                              f"(choose from {', '.join(EXPERIMENTS)}, all)")
-    total = sum(STEPS_PER_SEED[n] for n in names) * len(b.seeds)
-    ctx = Context(Workspace(out, total, log, threads), b, agent)
-    claim_workspace(ctx.ws.root, {"budget": budget, "agent": agent, **budget_settings(b)})
-    functions = {"estimate": estimate_experiment, "retrain": retrain_experiment,
-                 "bootstrap": bootstrap_experiment}
+    root = Path(out)
+    claim_workspace(root, {"budget": budget, "agent": agent, **budget_settings(b)})
+    settings = dict(budget=b, agent=agent, threads=grid.threads)
+    grid.run(root, [Cell(f"lab-A-seed{seed}", lab_cell, dict(seed=seed, **settings))
+                    for seed in b.seeds])
+    done = grid.run(root, [Cell(f"{name}-seed{seed}", experiment_cell,
+                                dict(experiment=name, seed=seed, **settings))
+                           for name in names for seed in b.seeds])
+    ctx = Context(Workspace(root, 0, log, grid.threads), b, agent)
     written = []
     for name in names:
-        path = functions[name](ctx)
+        path = EXPERIMENT_STEPS[name][1](ctx, [done[f"{name}-seed{seed}"] for seed in b.seeds])
         log(f"wrote {path}")
         written.append(path)
     return written

@@ -11,8 +11,8 @@ the table prints ours beside the paper's.
 The paper does not say on which spec, for how long, or which IoU; rfdan trains each
 network on spec A (Table 1), for the budget's episodes, and scores the cumulative IoU on
 fresh test episodes (mean and standard deviation over seeds; ``docs/worlds.md``). Every
-row uses rfdan's all-action Q targets (``q_targets: all``). ``rfdan table 2`` runs it
-through :class:`~rfdan.experiment.Workspace`, so it is resumable.
+row uses rfdan's all-action Q targets (``q_targets: all``). ``rfdan table 2`` runs its
+cells through the grid runner (``rfdan/grid.py``), so it is resumable.
 """
 from __future__ import annotations
 
@@ -23,7 +23,8 @@ from typing import Any, Callable
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.config import TrainConfig, load_config
 from rfdan.experiment import (Workspace, budget_settings, claim_workspace, fmt,
-                              markdown_table, pick_budget, read_curve, run_cells, summarise)
+                              markdown_table, pick_budget, read_curve, summarise)
+from rfdan.grid import Cell, Grid, cell_log
 from rfdan.spec_file import load_spec
 from rfdan.table3 import BUDGETS as TABLE3_BUDGETS, TableBudget
 
@@ -35,7 +36,8 @@ SPEC = "A"
 BUDGETS: dict[str, TableBudget] = TABLE3_BUDGETS  # the 20-band budgets of Table 3
 
 
-def cell_config(budget: TableBudget, row: str, seed: int, threads: int | None) -> TrainConfig:
+def cell_config(budget: TableBudget, row: str, seed: int,
+                threads: int | None = None) -> TrainConfig:
     config = load_config(MODELS[row]).replace(episodes=budget.episodes, seed=seed,
                                               **dict(budget.config))
     return config.replace(threads=threads) if threads else config
@@ -53,28 +55,31 @@ def cell_name(row: str, seed: int) -> str:
     return f"{SPEC}-{MODELS[row]}-seed{seed}"
 
 
-def _run_cell(root: str, row: str, seed: int, budget: TableBudget,
-              threads: int | None) -> dict[str, Any]:
-    """Train and test one cell (in a worker process with ``--jobs``)."""
+def train_and_test(root: str, row: str, seed: int, budget: TableBudget,
+                   threads: int) -> dict[str, Any]:
+    """One cell of the grid: train a row's network and test it (``rfdan/grid.py``)."""
     from rfdan.agent import load_agent
-    ws = Workspace(root, 0, log=lambda line: print(line, flush=True))
+    ws = Workspace(root, 0, log=cell_log)
     spec = load_spec(SPEC)
     model = ws.train(cell_name(row, seed), spec, cell_config(budget, row, seed, threads))
     return ws.evaluate(f"{cell_name(row, seed)}-test", lambda: load_agent(model), spec,
                        budget.test_episodes, seed, row)
 
 
-def run_table2(budget: str = "default", out: str | Path | None = None, jobs: int = 1,
-               threads: int | None = None, log: Callable[[str], None] = print) -> Path:
-    """Train, test and tabulate every cell; returns the path of ``table.md``."""
+def run_table2(budget: str = "default", out: str | Path | None = None,
+               grid: Grid | None = None, log: Callable[[str], None] = print) -> Path:
+    """Train, test and tabulate every cell through ``grid``; returns the path of ``table.md``."""
     b = pick_budget(BUDGETS, budget)
+    grid = grid or Grid(jobs=1, log=log)
     root = Path(out or f"results/table2-{budget}")
     claim_workspace(root, {"budget": budget, "table": 2, **budget_settings(b)})
-    cells = [(str(root), row, seed, b, threads) for row in MODELS for seed in b.seeds]
+    cells = [Cell(cell_name(row, seed), train_and_test,
+                  dict(row=row, seed=seed, budget=b, threads=grid.threads))
+             for row in MODELS for seed in b.seeds]
     start = time.perf_counter()
-    log(f"Table 2 ({budget} budget): {len(cells)} cells, {jobs} at a time, in {root}")
-    done = run_cells(cells, _run_cell, jobs, log, lambda c: f"{c[1]}, seed {c[2]}")
-    results = {(c[1], c[2]): r for c, r in done.items()}
+    log(f"Table 2 ({budget} budget) in {root}")
+    done = grid.run(root, cells)
+    results = {(row, seed): done[cell_name(row, seed)] for row in MODELS for seed in b.seeds}
     path = write_table(root, b, budget, results, time.perf_counter() - start)
     log(f"wrote {path}")
     return path

@@ -12,12 +12,11 @@ The 20-band cells use the agent's preset (``configs/``) and the multi-class cell
 ``configs/multiclass.yaml`` with the row's agent and reward; a budget may override named
 keys, and the table says which.
 
-``rfdan table 3`` runs it through :class:`~rfdan.experiment.Workspace`, so it is resumable:
-finished cells are read back, an interrupted one resumes from its checkpoint. Every
-cell's learning curve (evaluation IoU against episodes and seconds) is kept in
-``results.json``, to show how far from convergence the budget stopped it. ``--jobs 2``
-trains two cells side by side with one torch thread each, which uses a 2-core machine
-better than one cell with two threads.
+``rfdan table 3`` runs its cells through the grid runner (``rfdan/grid.py``: a local
+process pool or Dask), so it is resumable: finished cells are read back, an interrupted
+one resumes from its checkpoint. Every cell's learning curve (evaluation IoU against
+episodes and seconds) is kept in ``results.json``, to show how far from convergence the
+budget stopped it.
 """
 from __future__ import annotations
 
@@ -29,7 +28,8 @@ from typing import Any, Callable
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.config import TrainConfig, load_config
 from rfdan.experiment import (Workspace, budget_settings, claim_workspace, fmt,
-                              markdown_table, pick_budget, read_curve, run_cells, summarise)
+                              markdown_table, pick_budget, read_curve, summarise)
+from rfdan.grid import Cell, Grid, cell_log
 from rfdan.spec_file import load_spec
 
 ENVIRONMENTS = {"Stationary": "stationary", "Non-stationary": "nonstationary",
@@ -70,7 +70,8 @@ BUDGETS = {
 }
 
 
-def cell_config(budget: TableBudget, row: str, env: str, seed: int, threads: int | None) -> TrainConfig:
+def cell_config(budget: TableBudget, row: str, env: str, seed: int,
+                threads: int | None = None) -> TrainConfig:
     agent, reward = AGENTS[row]
     if env == "multiclass":
         base, episodes, changes = load_config("multiclass"), budget.multiclass_episodes, \
@@ -87,11 +88,12 @@ def cell_name(row: str, env: str, seed: int) -> str:
     return f"{env}-{agent}-{reward}-seed{seed}"
 
 
-def _run_cell(root: str, row: str, env: str, seed: int, budget: TableBudget,
-              threads: int | None) -> dict[str, Any]:
-    """Train and test one cell (in a worker process with ``--jobs``)."""
+
+def train_and_test(root: str, row: str, env: str, seed: int, budget: TableBudget,
+                   threads: int) -> dict[str, Any]:
+    """One cell of the grid: train a DAN and test it (``rfdan/grid.py`` runs it)."""
     from rfdan.agent import load_agent
-    ws = Workspace(root, 0, log=lambda line: print(line, flush=True))
+    ws = Workspace(root, 0, log=cell_log)
     spec = load_spec(env)
     name = cell_name(row, env, seed)
     model = ws.train(name, spec, cell_config(budget, row, env, seed, threads))
@@ -99,26 +101,43 @@ def _run_cell(root: str, row: str, env: str, seed: int, budget: TableBudget,
                        seed, row)
 
 
-def run_table3(budget: str = "default", out: str | Path | None = None, jobs: int = 1,
-               threads: int | None = None, log: Callable[[str], None] = print) -> Path:
-    """Train, test and tabulate every cell; returns the path of ``table.md``."""
+def test_baseline(root: str, name: str, env: str, seed: int, episodes: int) -> dict[str, Any]:
+    """One cell of the grid: a hand-coded baseline on the test episodes."""
+    from rfdan.registry import make_controller
+    spec = load_spec(env)
+    return Workspace(root, 0, log=cell_log).evaluate(
+        f"{name}-{env}-seed{seed}", lambda: make_controller(name, spec), spec, episodes, seed,
+        name)
+
+
+def grid_cells(root: Path, b: TableBudget, threads: int) -> list[Cell]:
+    """Every cell of the table: the DANs', then the baselines'."""
+    cells = [Cell(cell_name(row, env, seed), train_and_test,
+                  dict(row=row, env=env, seed=seed, budget=b, threads=threads))
+             for env in ENVIRONMENTS.values() for row in AGENTS for seed in b.seeds]
+    cells += [Cell(f"{name}-{env}-seed{seed}", test_baseline,
+                   dict(name=name, env=env, seed=seed, episodes=b.test_episodes))
+              for name in BASELINES for env in ENVIRONMENTS.values() for seed in b.seeds]
+    return cells
+
+
+def run_table3(budget: str = "default", out: str | Path | None = None,
+               grid: Grid | None = None, log: Callable[[str], None] = print) -> Path:
+    """Train, test and tabulate every cell through ``grid``; returns the path of ``table.md``."""
     b = pick_budget(BUDGETS, budget)
+    grid = grid or Grid(jobs=1, log=log)
     root = Path(out or f"results/table3-{budget}")
     claim_workspace(root, {"budget": budget, "table": 3, **budget_settings(b)})
-    cells = [(str(root), row, env, seed, b, threads)
-             for env in ENVIRONMENTS.values() for row in AGENTS for seed in b.seeds]
     start = time.perf_counter()
-    log(f"Table 3 ({budget} budget): {len(cells)} cells, {jobs} at a time, in {root}")
-    done = run_cells(cells, _run_cell, jobs, log, lambda c: f"{c[1]}, {c[2]}, seed {c[3]}")
-    results = {(c[1], c[2], c[3]): r for c, r in done.items()}
-    ws = Workspace(root, len(BASELINES) * len(ENVIRONMENTS) * len(b.seeds), log)
-    for name in BASELINES:
-        for env in ENVIRONMENTS.values():
-            for seed in b.seeds:
-                from rfdan.registry import make_controller
-                results[name, env, seed] = ws.evaluate(
-                    f"{name}-{env}-seed{seed}", lambda n=name, e=env: make_controller(n, load_spec(e)), load_spec(env),
-                    b.test_episodes, seed, name)
+    log(f"Table 3 ({budget} budget) in {root}")
+    done = grid.run(root, grid_cells(root, b, grid.threads))
+    results = {}
+    for env in ENVIRONMENTS.values():
+        for seed in b.seeds:
+            for row in AGENTS:
+                results[row, env, seed] = done[cell_name(row, env, seed)]
+            for name in BASELINES:
+                results[name, env, seed] = done[f"{name}-{env}-seed{seed}"]
     path = write_table(root, b, budget, results, time.perf_counter() - start)
     log(f"wrote {path}")
     return path

@@ -1,0 +1,40 @@
+"""Cells for the grid runner's tests (a module, so spawned workers can import them)."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import time
+from pathlib import Path
+
+
+def square(root: str, x: int, pause: float = 0.0) -> dict:
+    time.sleep(pause)
+    (Path(root) / "made").mkdir(parents=True, exist_ok=True)
+    (Path(root) / "made" / f"{x}.txt").write_text(str(x * x))
+    return {"x": x, "square": x * x, "pid": os.getpid()}
+
+
+def fails(root: str) -> dict:
+    raise ValueError("this cell is broken")
+
+
+def killed_once(root: str, name: str, steps: int = 6, kill_at: int = 2) -> dict:
+    """Counts to ``steps`` with a checkpoint after each; on its first run its worker is
+    killed (SIGKILL) at step ``kill_at``; a later run resumes from the checkpoint."""
+    checkpoint = Path(root) / f"{name}.checkpoint.json"
+    state = json.loads(checkpoint.read_text()) if checkpoint.is_file() else {"step": 0, "runs": 0}
+    state["runs"] += 1
+    resumed_at = state["step"]
+    while state["step"] < steps:
+        state["step"] += 1
+        checkpoint.write_text(json.dumps(state))
+        if state["runs"] == 1 and state["step"] == kill_at:
+            os.kill(os.getpid(), signal.SIGKILL)
+        time.sleep(0.05)
+    return {"name": name, "runs": state["runs"], "resumed_at": resumed_at}
+
+
+def always_killed(root: str) -> dict:
+    os.kill(os.getpid(), signal.SIGKILL)
+    return {}

@@ -1,0 +1,127 @@
+"""The grid runner (rfdan/grid.py): read-back, completion order, faults, both backends."""
+from __future__ import annotations
+
+import json
+import os
+import time
+
+import pytest
+
+import grid_cells
+from rfdan.errors import RfdanError
+from rfdan.grid import Cell, Grid, code_version, result_path
+
+
+def squares(n: int, pause: float = 0.0) -> list[Cell]:
+    return [Cell(f"square-{x}", grid_cells.square, {"x": x, "pause": pause}) for x in range(n)]
+
+
+def test_cells_run_once_and_are_read_back(tmp_path):
+    lines: list[str] = []
+    grid = Grid(jobs=1, log=lines.append)
+    results = grid.run(tmp_path, squares(3))
+    assert {n: r["square"] for n, r in results.items()} == {"square-0": 0, "square-1": 1,
+                                                             "square-2": 4}
+    assert json.loads(result_path(tmp_path, "square-2").read_text())["square"] == 4
+    assert results["square-0"]["pid"] == os.getpid()  # jobs == 1: in this process
+    assert any("3/3 done" in line for line in lines)
+    (tmp_path / "made" / "1.txt").unlink()
+    lines.clear()
+    again = grid.run(tmp_path, squares(4))  # three read back, one new
+    assert again["square-1"] == results["square-1"] and again["square-3"]["square"] == 9
+    assert not (tmp_path / "made" / "1.txt").exists()  # not rerun
+    assert [line for line in lines if "started" in line] == [
+        line for line in lines if "started square-3" in line]
+
+
+def test_grid_options_are_checked():
+    with pytest.raises(RfdanError, match="--backend: unknown backend 'slurm'"):
+        Grid(backend="slurm")
+    with pytest.raises(RfdanError, match="--jobs: must be at least 1"):
+        Grid(jobs=0)
+    with pytest.raises(RfdanError, match="--address: only with --backend dask"):
+        Grid(address="tcp://127.0.0.1:8786")
+    with pytest.raises(ValueError, match="cell names repeat"):
+        Grid(jobs=1).run("/tmp", [squares(1)[0], squares(1)[0]])
+
+
+@pytest.mark.slow
+def test_local_pool_gathers_as_cells_complete(tmp_path):
+    lines: list[str] = []
+    cells = [Cell("slow", grid_cells.square, {"x": 5, "pause": 3.0}), *squares(3)]
+    results = Grid(jobs=2, log=lines.append).run(tmp_path, cells)
+    assert results["slow"]["square"] == 25 and len(results) == 4
+    assert results["slow"]["pid"] != os.getpid()
+    finished = [line.split("finished ")[1].split()[0] for line in lines if "finished" in line]
+    assert finished[-1] == "slow" and len(finished) == 4  # submitted first, done last
+    assert all("running" in line and "waiting" in line for line in lines[1:])
+
+
+@pytest.mark.slow
+def test_local_pool_survives_a_killed_worker_and_resumes_its_cell(tmp_path):
+    lines: list[str] = []
+    cells = [Cell("killed", grid_cells.killed_once, {"name": "killed"}), *squares(3, 0.2)]
+    results = Grid(jobs=2, log=lines.append).run(tmp_path, cells)
+    assert set(results) == {"killed", "square-0", "square-1", "square-2"}
+    assert results["killed"]["runs"] == 2 and results["killed"]["resumed_at"] == 2
+    assert any("killed again: a worker died" in line for line in lines)
+
+
+@pytest.mark.slow
+def test_a_cell_killed_every_time_is_given_up_and_the_rest_finish(tmp_path):
+    cells = [Cell("doomed", grid_cells.always_killed), *squares(2)]
+    with pytest.raises(RfdanError, match="1 of 3 cells failed .doomed: its worker died 2 times"):
+        Grid(jobs=2, retries=1, log=lambda line: None).run(tmp_path, cells)
+    assert result_path(tmp_path, "square-1").is_file()
+
+
+@pytest.mark.slow
+def test_a_cell_that_raises_fails_alone(tmp_path):
+    cells = [Cell("broken", grid_cells.fails), *squares(2)]
+    with pytest.raises(RfdanError, match="broken: ValueError: this cell is broken"):
+        Grid(jobs=2, log=lambda line: None).run(tmp_path, cells)
+    assert result_path(tmp_path, "square-0").is_file() and result_path(tmp_path, "square-1").is_file()
+    assert not result_path(tmp_path, "broken").exists()
+
+
+# -- Dask ------------------------------------------------------------------------------
+distributed = pytest.importorskip("distributed")
+
+
+@pytest.mark.slow
+def test_dask_local_cluster_runs_the_grid_through_a_killed_worker(tmp_path):
+    lines: list[str] = []
+    cells = [Cell("killed", grid_cells.killed_once, {"name": "killed"}), *squares(3, 0.2)]
+    results = Grid(backend="dask", jobs=2, log=lines.append).run(tmp_path, cells)
+    assert set(results) == {"killed", "square-0", "square-1", "square-2"}
+    assert results["killed"]["runs"] == 2 and results["killed"]["resumed_at"] == 2
+    assert results["square-0"]["pid"] != os.getpid()
+    assert any("4/4 done" in line for line in lines)
+
+
+@pytest.mark.slow
+def test_dask_refuses_workers_of_another_rfdan(tmp_path):
+    from distributed import Client, LocalCluster
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        client.run(lambda: setattr(__import__("rfdan.grid").grid, "_CODE_VERSION", "0.0.1+other"))
+        with pytest.raises(RfdanError, match=r"1 worker\(s\) run another rfdan .*0.0.1\+other; "
+                                             rf"this client: {code_version().replace('+', '.')}"):
+            Grid(backend="dask", address=cluster.scheduler_address,
+                 log=lambda line: None).run(tmp_path, squares(1))
+    assert not result_path(tmp_path, "square-0").exists()
+
+
+def test_dask_unreachable_address_is_one_line(tmp_path):
+    start = time.perf_counter()
+    with pytest.raises(RfdanError, match="--address: no Dask scheduler answered at "
+                                         "tcp://127.0.0.1:1 within 2 s"):
+        Grid(backend="dask", address="tcp://127.0.0.1:1", connect_timeout=2,
+             log=lambda line: None).run(tmp_path, squares(1))
+    assert time.perf_counter() - start < 10
+
+
+def test_dask_without_the_extra_is_one_line(tmp_path, monkeypatch):
+    monkeypatch.setitem(__import__("sys").modules, "distributed", None)
+    with pytest.raises(RfdanError, match=r"needs the cluster extra .*rfdan\[cluster\]"):
+        Grid(backend="dask", log=lambda line: None).run(tmp_path, squares(1))

@@ -1,0 +1,77 @@
+"""``rfdan reproduce`` and the experiment commands on the grid runner, both backends."""
+from __future__ import annotations
+
+import json
+import time
+
+import pytest
+
+TABLES = ["table2", "table3", "figure6", "feedback/estimate", "feedback/retrain",
+          "feedback/bootstrap"]
+
+
+def without_times(value):
+    """A results tree without its wall-clock fields, which no two runs share."""
+    if isinstance(value, dict):
+        return {k: without_times(v) for k, v in value.items() if k != "wall_s"}
+    if isinstance(value, list):
+        return [without_times(v) for v in value]
+    return value
+
+
+def rows(out, table):
+    return without_times(json.loads((out / table / "results.json").read_text())["rows"])
+
+
+@pytest.mark.slow
+def test_reproduce_quick_on_the_local_pool_and_a_local_cluster_agree(run_cli, tmp_path):
+    local, cluster = tmp_path / "local", tmp_path / "cluster"
+    r = run_cli("reproduce", "all", "--budget", "quick", "--jobs", "2", "--out", local)
+    assert r.code == 0, r.err
+    report = (local / "report.md").read_text()
+    for heading in ("## Table 2", "## Table 3", "## Figure 6", "(Figure 7a)", "(Figure 7b)",
+                    "## Bootstrapping (Figure 8)", "Not here: Table 4"):
+        assert heading in report
+    assert "(paper 0.75)" in report and "| 0.35 |" in report  # the paper's beside ours
+    for png in ("figure6/figure6a.png", "figure6/figure6b.png", "feedback/estimate/curves.png"):
+        assert f"]({png})" in report and (local / png).stat().st_size > 1000
+    everything = json.loads((local / "results.json").read_text())
+    assert sorted(everything["results"]) == sorted(TABLES)
+
+    r = run_cli("reproduce", "all", "--budget", "quick", "--backend", "dask", "--jobs", "2",
+                "--out", cluster)
+    assert r.code == 0, r.err
+    assert "dask, 2 at a time" in r.err
+    for table in TABLES:  # same seeds, same numbers, whichever backend ran the cells
+        assert rows(cluster, table) == rows(local, table), table
+
+    start = time.perf_counter()
+    r = run_cli("reproduce", "table3", "--budget", "quick", "--out", local)
+    assert r.code == 0 and "cells to run" not in r.err  # every cell read back
+    assert time.perf_counter() - start < 20
+
+
+def test_reproduce_refusals_are_one_line(run_cli, tmp_path):
+    cases = [(("reproduce", "table4"), "table4: Table 4 (field state estimation"),
+             (("reproduce", "figure9"), "unknown target 'figure9'"),
+             (("reproduce", "table2", "--budget", "huge"), "--budget: unknown budget 'huge'"),
+             (("reproduce", "table2", "--address", "tcp://127.0.0.1:1"),
+              "--address: only with --backend dask"),
+             (("table", "3", "--jobs", "0"), "Invalid value for '--jobs'"),
+             (("feedback", "experiment", "all", "--backend", "slurm"),
+              "Invalid value for '--backend'")]
+    for args, message in cases:
+        r = run_cli(*args, "--out", tmp_path / "never")
+        assert r.code == 2 and message in r.err and len(r.err.strip().splitlines()) == 1, (args, r.err)
+    assert not (tmp_path / "never").exists()
+
+
+@pytest.mark.slow
+def test_an_unreachable_scheduler_is_refused_within_30_s(run_cli, tmp_path):
+    start = time.perf_counter()
+    r = run_cli("reproduce", "table2", "--budget", "quick", "--backend", "dask",
+                "--address", "tcp://127.0.0.1:1", "--out", tmp_path / "never")
+    assert r.code == 2 and len(r.err.strip().splitlines()) == 1
+    assert "--address: no Dask scheduler answered at tcp://127.0.0.1:1 within 30 s" in r.err
+    assert time.perf_counter() - start < 40
+    assert not (tmp_path / "never").exists()  # refused before any work
