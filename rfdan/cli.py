@@ -349,7 +349,7 @@ def reproduce_command(targets: tuple[str, ...], budget: str, backend: str, addre
     with make_grid(backend, address, jobs, threads) as grid:
         path = reproduce(list(targets) or ["all"], budget, out, grid,
                          log=lambda line: click.echo(line, err=True))
-    click.echo(f"wrote {path}")
+    click.echo(str(path))
 
 
 def _interrupted(exc: BaseException) -> bool:

@@ -172,6 +172,8 @@ class Grid:
     connect_timeout: float = 30.0
     log: Log = _print_to_stderr
     _client: Any = field(default=None, init=False, repr=False)
+    _pool: Any = field(default=None, init=False, repr=False)
+    _opened: bool = field(default=False, init=False, repr=False)
     _cluster: Any = field(default=None, init=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -235,19 +237,27 @@ class Grid:
         finally:
             _cell_log = _print_to_stderr
 
+    def _local_pool(self) -> Any:
+        """The spawned process pool, made once and kept while the grid is open."""
+        if self._pool is None:
+            from concurrent.futures import ProcessPoolExecutor
+            from multiprocessing import get_context
+            self._pool = ProcessPoolExecutor(self.jobs, mp_context=get_context("spawn"),
+                                             initializer=_worker_init, initargs=(self.threads,))
+        return self._pool
+
     def _run_pool(self, root: str, todo: list[Cell], results: dict, failures: dict,
                   progress: Progress) -> None:
         from collections import deque
-        from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+        from concurrent.futures import FIRST_COMPLETED, wait
         from concurrent.futures.process import BrokenProcessPool
-        from multiprocessing import get_context
         runs = {cell.name: 0 for cell in todo}
         queue = deque(todo)
-        while queue:
-            lost: list[Cell] = []  # the cells a pool ran when one of its workers died
-            broken = False
-            with ProcessPoolExecutor(self.jobs, mp_context=get_context("spawn"),
-                                     initializer=_worker_init, initargs=(self.threads,)) as pool:
+        try:
+            while queue:
+                lost: list[Cell] = []  # the cells a pool ran when one of its workers died
+                broken = False
+                pool = self._local_pool()
                 running: dict[Any, Cell] = {}
                 while queue or running:
                     # Submit no more than the pool runs, so "running" means running.
@@ -277,15 +287,25 @@ class Grid:
                         else:
                             failures[cell.name] = _describe(exc)
                             progress.fail(cell.name, failures[cell.name].splitlines()[-1])
-            for cell in lost:
-                if runs[cell.name] > self.retries:
-                    failures[cell.name] = f"its worker died {runs[cell.name]} times"
-                    progress.fail(cell.name, failures[cell.name])
-                else:
-                    progress.requeue(cell.name, "a worker died; it resumes in a new pool")
-                    queue.appendleft(cell)
+                if broken:
+                    self._close_pool()
+                for cell in lost:
+                    if runs[cell.name] > self.retries:
+                        failures[cell.name] = f"its worker died {runs[cell.name]} times"
+                        progress.fail(cell.name, failures[cell.name])
+                    else:
+                        progress.requeue(cell.name, "a worker died; it resumes in a new pool")
+                        queue.appendleft(cell)
+        finally:
+            if not self._opened:
+                self._close_pool()
 
-    # -- Dask ------------------------------------------------------------------------
+    def _close_pool(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    # -- keeping workers between runs; Dask ---------------------------------------------
     def __enter__(self) -> "Grid":
         self.open()
         return self
@@ -294,8 +314,10 @@ class Grid:
         self.close()
 
     def open(self) -> None:
-        """Connect to Dask now (a no-op for the local backend), so that a bad address or
-        a wrong worker is refused before any work; :meth:`close` lets go."""
+        """Keep the workers between runs until :meth:`close` (a ``with`` block does both);
+        with Dask, connect now, so that a bad address or a wrong worker is refused before
+        any work."""
+        self._opened = True
         if self.backend != "dask" or self._client is not None:
             return
         try:
@@ -325,6 +347,8 @@ class Grid:
             raise
 
     def close(self) -> None:
+        self._opened = False
+        self._close_pool()
         if self._client is not None:
             self._client.close()
             self._client = None

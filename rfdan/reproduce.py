@@ -24,18 +24,23 @@ from rfdan.grid import Grid
 
 TARGETS = ("table2", "table3", "fig6", "fig7", "fig8")
 NOT_YET = {"table4": "Table 4 (field state estimation, paper 4.4) is not in rfdan yet"}
-# What the paper says of its figures, which print curves and no numbers.
+# What the paper says of its figures, which print curves and no numbers (by folder).
 PAPER_CLAIMS = {
-    "fig6": "Expert and Scan-and-Dwell (given A) correctly predict from t ~ 35 on A; on B1 the "
-            "hand-coded controllers degrade significantly more than the DAN.",
-    "fig7": "7a: Lab on Field cannot cope; Field Est on Field is similar to Field on Field; "
-            "the hand-coded controller takes long to reduce uncertainty. 7b: controllers "
-            "trained on one spec cannot cope with the mix; Re Lab Field Est does best.",
-    "fig8": "Retraining on the estimated specs stays close to retraining on the ground truth.",
+    "figure6": "Expert and Scan-and-Dwell (given A) correctly predict from t ~ 35 on A; on B1 "
+               "the hand-coded controllers degrade significantly more than the DAN.",
+    "estimate": "Lab on Field cannot cope with the field; Field Est on Field performs like "
+                "Field on Field; the hand-coded controller takes long to reduce uncertainty.",
+    "retrain": "Controllers trained on one spec (Lab, Field) cannot cope with the mix; "
+               "Re Lab Field Est copes best of the DANs.",
+    "bootstrap": "Retraining on the estimated specs comes close to retraining on the ground "
+                 "truth.",
 }
 
 
-def _run_target(target: str, budget: str, out: Path, grid: Grid,
+FEEDBACK = {"fig7": ["estimate", "retrain"], "fig8": ["bootstrap"]}
+
+
+def _run_target(target: str, targets: list[str], budget: str, out: Path, grid: Grid,
                 log: Callable[[str], None]) -> list[Path]:
     """The target's tables (``table.md`` paths), made under ``out``."""
     if target == "table2":
@@ -47,9 +52,12 @@ def _run_target(target: str, budget: str, out: Path, grid: Grid,
     if target == "fig6":
         from rfdan.figure6 import run_figure6
         return [run_figure6(budget, out / "figure6", grid, log)]
-    from rfdan.feedback_experiments import run_feedback_experiments
-    names = ["estimate", "retrain"] if target == "fig7" else ["bootstrap"]
-    return run_feedback_experiments(names, budget, out / "feedback", "convlstm", grid, log)
+    # Figures 7 and 8 share their lab models and one grid: the longest cells (Figure 8's
+    # bootstrap chains) go first, so the cores stay busy to the end.
+    from rfdan.feedback_experiments import EXPERIMENTS, run_feedback_experiments
+    names = [n for t in ("fig8", "fig7") if t in targets for n in FEEDBACK[t]]
+    paths = run_feedback_experiments(names, budget, out / "feedback", "convlstm", grid, log)
+    return sorted(paths, key=lambda path: EXPERIMENTS.index(path.parent.name))
 
 
 def _section(table: Path, out: Path) -> str:
@@ -87,16 +95,18 @@ def reproduce(targets: list[str], budget: str = "default", out: str | Path | Non
     out = Path(out or f"results/reproduce-{budget}")
     sections, everything, times = [], {}, {}
     start = time.perf_counter()
-    for target in targets:
+    order = [t for t in TARGETS if t in targets]  # the paper's order
+    for target in [t for t in order if t != "fig8" or "fig7" not in order]:
         began = time.perf_counter()
-        log(f"reproduce: {target} ({budget} budget)")
-        tables = _run_target(target, budget, out, grid, log)
-        times[target] = time.perf_counter() - began
+        label = "fig7+fig8" if target == "fig7" and "fig8" in order else target
+        log(f"reproduce: {label} ({budget} budget)")
+        tables = _run_target(target, order, budget, out, grid, log)
+        times[label] = time.perf_counter() - began
         for table in tables:
             sections.append(_section(table, out))
-            if target in PAPER_CLAIMS:
+            if table.parent.name in PAPER_CLAIMS:
                 sections.append(f"The paper's figure has no numbers; its claim: "
-                                f"{PAPER_CLAIMS[target]}\n")
+                                f"{PAPER_CLAIMS[table.parent.name]}\n")
             everything[table.parent.relative_to(out).as_posix()] = json.loads(
                 (table.parent / "results.json").read_text())
     where = f"dask at {grid.address}" if grid.address else f"{grid.backend}, {grid.jobs} jobs"

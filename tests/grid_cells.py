@@ -22,6 +22,7 @@ def fails(root: str) -> dict:
 def killed_once(root: str, name: str, steps: int = 6, kill_at: int = 2) -> dict:
     """Counts to ``steps`` with a checkpoint after each; on its first run its worker is
     killed (SIGKILL) at step ``kill_at``; a later run resumes from the checkpoint."""
+    Path(root).mkdir(parents=True, exist_ok=True)
     checkpoint = Path(root) / f"{name}.checkpoint.json"
     state = json.loads(checkpoint.read_text()) if checkpoint.is_file() else {"step": 0, "runs": 0}
     state["runs"] += 1

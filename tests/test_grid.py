@@ -61,10 +61,15 @@ def test_local_pool_gathers_as_cells_complete(tmp_path):
 def test_local_pool_survives_a_killed_worker_and_resumes_its_cell(tmp_path):
     lines: list[str] = []
     cells = [Cell("killed", grid_cells.killed_once, {"name": "killed"}), *squares(3, 0.2)]
-    results = Grid(jobs=2, log=lines.append).run(tmp_path, cells)
-    assert set(results) == {"killed", "square-0", "square-1", "square-2"}
-    assert results["killed"]["runs"] == 2 and results["killed"]["resumed_at"] == 2
-    assert any("killed again: a worker died" in line for line in lines)
+    with Grid(jobs=2, log=lines.append) as grid:
+        results = grid.run(tmp_path / "first", cells)
+        assert set(results) == {"killed", "square-0", "square-1", "square-2"}
+        assert results["killed"]["runs"] == 2 and results["killed"]["resumed_at"] == 2
+        assert any("killed again: a worker died" in line for line in lines)
+        # The open grid keeps its (rebuilt) pool between runs: the same two workers.
+        pids = {r["pid"] for run in ("second", "third")
+                for r in grid.run(tmp_path / run, squares(4, 0.2)).values()}
+        assert len(pids) == 2 and os.getpid() not in pids
 
 
 @pytest.mark.slow
