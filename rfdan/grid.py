@@ -40,7 +40,7 @@ from pathlib import Path
 from typing import Any, Callable, Iterable
 
 from rfdan.atomic import atomic_write_json
-from rfdan.errors import RfdanError
+from rfdan.errors import Interrupted, RfdanError
 
 BACKENDS = ("local", "dask")
 Log = Callable[[str], None]
@@ -284,6 +284,11 @@ class Grid:
                         elif isinstance(exc, BrokenProcessPool):
                             lost.append(cell)  # the pool is lost with every cell it ran
                             broken = True
+                        elif isinstance(exc, Interrupted) and runs[cell.name] <= self.retries:
+                            # Its worker alone was stopped (SIGTERM, SIGINT) and saved a
+                            # checkpoint: run it again, and it resumes.
+                            progress.requeue(cell.name, f"{exc}; it resumes")
+                            queue.append(cell)
                         else:
                             failures[cell.name] = _describe(exc)
                             progress.fail(cell.name, failures[cell.name].splitlines()[-1])
@@ -387,14 +392,25 @@ class Grid:
             slots = sum(client.nthreads().values())
             progress.running = min(slots, len(todo))
             progress.line(f"{len(todo)} cells submitted to {len(client.nthreads())} worker(s)")
-            for left, future in enumerate(as_completed(futures)):
-                cell = futures[future]
-                progress.running = min(slots, len(todo) - left - 1) + 1
-                if future.status == "finished":
+            runs = {cell.name: 1 for cell in todo}
+            completed = as_completed(futures)
+            for future in completed:
+                cell = futures.pop(future)
+                left = len(todo) - progress.done - progress.failed - 1
+                progress.running = min(slots, left) + 1
+                exc = future.exception() if future.status != "finished" else None
+                if exc is None:
                     results[cell.name], seconds = future.result()
                     progress.finish(cell.name, seconds)
+                elif isinstance(exc, Interrupted) and runs[cell.name] <= self.retries:
+                    progress.requeue(cell.name, f"{exc}; it resumes")  # see _run_pool
+                    runs[cell.name] += 1
+                    again = client.submit(_timed_cell, root, cell, self.threads, code_version(),
+                                          pure=False, key=f"rfdan-cell-{cell.name}-{time.time_ns()}")
+                    futures[again] = cell
+                    completed.add(again)
                 else:
-                    failures[cell.name] = _describe(future.exception())
+                    failures[cell.name] = _describe(exc)
                     progress.fail(cell.name, failures[cell.name].splitlines()[-1])
         finally:
             if opened_here:

@@ -39,3 +39,15 @@ def killed_once(root: str, name: str, steps: int = 6, kill_at: int = 2) -> dict:
 def always_killed(root: str) -> dict:
     os.kill(os.getpid(), signal.SIGKILL)
     return {}
+
+
+def interrupted_once(root: str, name: str) -> dict:
+    """Stopped on its first run as a training step is by SIGTERM (checkpoint saved and
+    ``Interrupted`` raised); a later run resumes."""
+    from rfdan.errors import Interrupted
+    Path(root).mkdir(parents=True, exist_ok=True)
+    marker = Path(root) / f"{name}.checkpoint"
+    if not marker.is_file():
+        marker.write_text("half")
+        raise Interrupted("interrupted after 1 of 2 steps; saved a resumable checkpoint")
+    return {"name": name, "resumed_from": marker.read_text()}

@@ -60,10 +60,13 @@ def test_local_pool_gathers_as_cells_complete(tmp_path):
 @pytest.mark.slow
 def test_local_pool_survives_a_killed_worker_and_resumes_its_cell(tmp_path):
     lines: list[str] = []
-    cells = [Cell("killed", grid_cells.killed_once, {"name": "killed"}), *squares(3, 0.2)]
+    cells = [Cell("killed", grid_cells.killed_once, {"name": "killed"}),
+             Cell("stopped", grid_cells.interrupted_once, {"name": "stopped"}), *squares(3, 0.2)]
     with Grid(jobs=2, log=lines.append) as grid:
         results = grid.run(tmp_path / "first", cells)
-        assert set(results) == {"killed", "square-0", "square-1", "square-2"}
+        assert set(results) == {"killed", "stopped", "square-0", "square-1", "square-2"}
+        assert results["stopped"]["resumed_from"] == "half"
+        assert any("stopped again: interrupted after 1 of 2 steps" in line for line in lines)
         assert results["killed"]["runs"] == 2 and results["killed"]["resumed_at"] == 2
         assert any("killed again: a worker died" in line for line in lines)
         # The open grid keeps its (rebuilt) pool between runs: the same two workers.
@@ -96,12 +99,14 @@ distributed = pytest.importorskip("distributed")
 @pytest.mark.slow
 def test_dask_local_cluster_runs_the_grid_through_a_killed_worker(tmp_path):
     lines: list[str] = []
-    cells = [Cell("killed", grid_cells.killed_once, {"name": "killed"}), *squares(3, 0.2)]
+    cells = [Cell("killed", grid_cells.killed_once, {"name": "killed"}),
+             Cell("stopped", grid_cells.interrupted_once, {"name": "stopped"}), *squares(3, 0.2)]
     results = Grid(backend="dask", jobs=2, log=lines.append).run(tmp_path, cells)
-    assert set(results) == {"killed", "square-0", "square-1", "square-2"}
+    assert set(results) == {"killed", "stopped", "square-0", "square-1", "square-2"}
     assert results["killed"]["runs"] == 2 and results["killed"]["resumed_at"] == 2
+    assert results["stopped"]["resumed_from"] == "half"
     assert results["square-0"]["pid"] != os.getpid()
-    assert any("4/4 done" in line for line in lines)
+    assert any("5/5 done" in line for line in lines)
 
 
 @pytest.mark.slow

@@ -75,3 +75,24 @@ def test_an_unreachable_scheduler_is_refused_within_30_s(run_cli, tmp_path):
     assert "--address: no Dask scheduler answered at tcp://127.0.0.1:1 within 30 s" in r.err
     assert time.perf_counter() - start < 40
     assert not (tmp_path / "never").exists()  # refused before any work
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_the_grid_in_one_line_and_the_same_command_finishes_it(run_cli, tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    out = tmp_path / "t3"
+    args = ["table", "3", "--budget", "quick", "--jobs", "2", "--out", str(out)]
+    p = subprocess.Popen([sys.executable, "-m", "rfdan.cli", *args], start_new_session=True,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    while not (out / "runs").exists() and p.poll() is None:
+        time.sleep(0.05)
+    time.sleep(1.0)
+    os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C does: the command and its workers
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and err.strip().splitlines()[-1] == "rfdan table 3: interrupted"
+    assert not (out / "table.md").exists()
+    r = run_cli(*args)
+    assert r.code == 0 and "| scan |" in r.out
