@@ -311,6 +311,53 @@ def feedback_experiment_command(names: tuple[str, ...], budget: str, agent: str,
         click.echo(path.read_text())
 
 
+@cli.group("store")
+def store_group() -> None:
+    """Episode stores (SQLite): partial field episodes, reconstructed and generated states."""
+
+
+@store_group.command("ls")
+@click.argument("store", type=click.Path(path_type=Path))
+def store_ls_command(store: Path) -> None:
+    """List a store's collections: kind, episodes, shape, ids."""
+    from rfdan.store import EpisodeStore, listing
+    with EpisodeStore(store) as s:
+        click.echo(listing(s))
+
+
+@store_group.command("show")
+@click.argument("store", type=click.Path(path_type=Path))
+@click.argument("episode_id", type=int, metavar="ID")
+def store_show_command(store: Path, episode_id: int) -> None:
+    """One stored episode as a time x band picture, with its provenance."""
+    from rfdan.store import EpisodeStore, episode_text
+    with EpisodeStore(store) as s:
+        click.echo(episode_text(s.episode(episode_id)))
+
+
+@store_group.command("export")
+@click.argument("store", type=click.Path(path_type=Path))
+@click.argument("npz", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--collection", default=None, help="only this collection [default: all]")
+def store_export_command(store: Path, npz: Path, collection: str | None) -> None:
+    """Write a store's episodes (or one collection's) to an .npz."""
+    from rfdan.store import EpisodeStore, export_npz
+    check_writable(npz, "NPZ")
+    with EpisodeStore(store) as s:
+        click.echo(f"exported {export_npz(s, npz, collection)} episodes to {npz}")
+
+
+@store_group.command("import")
+@click.argument("store", type=click.Path(path_type=Path))
+@click.argument("npz", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+def store_import_command(store: Path, npz: Path) -> None:
+    """Add the episodes of an exported .npz to a store (made if missing)."""
+    from rfdan.store import EpisodeStore, add_export, read_export
+    export = read_export(npz)  # a bad file is refused before the store is made
+    with EpisodeStore(store, create=True) as s:
+        click.echo(f"imported {add_export(s, export)} episodes into {store}")
+
+
 @cli.command("table")
 @click.argument("number", type=click.Choice(["2", "3"]), metavar="NUMBER")
 @click.option("--budget", default="default", show_default=True,
@@ -366,7 +413,7 @@ def _interrupted(exc: BaseException) -> bool:
 def _command_name(argv: list[str] | None) -> str:
     args = sys.argv[1:] if argv is None else argv
     words = [a for a in args[:2] if not a.startswith("-")]
-    if words[:1] in (["spec"], ["feedback"], ["table"]):
+    if words[:1] in (["spec"], ["feedback"], ["table"], ["store"]):
         return " ".join(["rfdan", *words])
     return " ".join(["rfdan", *words[:1]])
 

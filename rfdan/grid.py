@@ -291,7 +291,7 @@ class Grid:
                             queue.append(cell)
                         else:
                             failures[cell.name] = _describe(exc)
-                            progress.fail(cell.name, failures[cell.name].splitlines()[-1])
+                            progress.fail(cell.name, failures[cell.name])  # a traceback whole
                 if broken:
                     self._close_pool()
                 for cell in lost:
@@ -411,7 +411,7 @@ class Grid:
                     completed.add(again)
                 else:
                     failures[cell.name] = _describe(exc)
-                    progress.fail(cell.name, failures[cell.name].splitlines()[-1])
+                    progress.fail(cell.name, failures[cell.name])  # a traceback whole
         finally:
             if opened_here:
                 self.close()

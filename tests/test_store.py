@@ -1,0 +1,168 @@
+"""The episode store (rfdan/store.py): bit-packing, round trips, refusals, concurrency, SIGKILL."""
+from __future__ import annotations
+
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from rfdan.errors import RfdanError
+from rfdan.store import EpisodeStore, export_npz, import_npz, pack, unpack
+
+
+def test_grids_are_bit_packed_by_hand():
+    bits = np.array([[1, 0, 1], [0, 0, 1]], np.uint8)  # 1 0 1 0 0 1, padded with 0 0
+    assert pack(bits) == bytes([0b10100100])
+    assert unpack(bytes([0b10100100]), (2, 3)).tolist() == bits.tolist()
+    assert len(pack(np.ones((100, 20), np.uint8))) == 250
+
+
+def fill(store, rng, n=5, steps=12, bands=8, k=2):
+    actions = rng.integers(0, bands - k + 1, (n, steps))
+    observed = rng.integers(0, 2, (n, steps, k)).astype(np.uint8)
+    partial = store.add_partial("field-C2", actions, observed, bands,
+                                [{"controller": "scan", "episode": e} for e in range(n)])
+    probability = rng.random((n, steps, bands)).astype(np.float32)
+    state = (probability >= 0.5).astype(np.uint8)
+    recon = store.add_states("recon-C2", "reconstructed", state,
+                             [{"partial": i, "threshold": 0.5} for i in partial], probability)
+    return actions, observed, state, probability, partial, recon
+
+
+def test_episodes_round_trip_with_their_provenance(tmp_path):
+    rng = np.random.default_rng(0)
+    with EpisodeStore(tmp_path / "s.sqlite", create=True) as store:
+        actions, observed, state, probability, partial, recon = fill(store, rng)
+    with EpisodeStore(tmp_path / "s.sqlite") as store:  # reopened: what was committed
+        got = list(store.episodes("field-C2", "partial"))
+        assert [e.id for e in got] == partial
+        assert np.array_equal(np.stack([e.actions for e in got]), actions)
+        assert np.array_equal(np.stack([e.observed for e in got]), observed)
+        assert got[3].provenance == {"controller": "scan", "episode": 3}
+        assert np.array_equal(store.states("recon-C2"), state)
+        e = store.episode(recon[2])
+        assert e.provenance == {"partial": partial[2], "threshold": 0.5}
+        np.testing.assert_allclose(e.probability, probability[2], atol=1e-3)  # float16
+        summary = store.collections()
+        assert [(r["collection"], r["kind"], r["episodes"]) for r in summary] == [
+            ("field-C2", "partial", 5), ("recon-C2", "reconstructed", 5)]
+        assert store.db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+
+
+def test_export_and_import_give_the_same_episodes(tmp_path):
+    rng = np.random.default_rng(1)
+    with EpisodeStore(tmp_path / "a.sqlite", create=True) as a:
+        fill(a, rng)
+        assert export_npz(a, tmp_path / "all.npz") == 10
+        assert export_npz(a, tmp_path / "recon.npz", "recon-C2") == 5
+        before = list(a.episodes())
+    with EpisodeStore(tmp_path / "b.sqlite", create=True) as b:
+        assert import_npz(b, tmp_path / "all.npz") == 10
+        after = list(b.episodes())
+    for x, y in zip(before, after, strict=True):
+        assert (x.collection, x.kind, x.provenance) == (y.collection, y.kind, y.provenance)
+        for name in ("actions", "observed", "state", "probability"):
+            u, v = getattr(x, name), getattr(y, name)
+            assert (u is None and v is None) or np.array_equal(u, v)
+
+
+def test_store_cli(run_cli, tmp_path):
+    with EpisodeStore(tmp_path / "s.sqlite", create=True) as store:
+        _, _, _, _, partial, recon = fill(store, np.random.default_rng(2))
+    r = run_cli("store", "ls", tmp_path / "s.sqlite")
+    assert r.code == 0 and "10 episodes" in r.out and "recon-C2" in r.out and "partial" in r.out
+    r = run_cli("store", "show", tmp_path / "s.sqlite", partial[0])
+    assert r.code == 0 and '"controller": "scan"' in r.out and len(r.out.splitlines()) == 14
+    assert set(r.out.splitlines()[2].split()[1]) <= set(".o@")
+    r = run_cli("store", "export", tmp_path / "s.sqlite", tmp_path / "x.npz", "--collection",
+                "recon-C2")
+    assert r.code == 0 and "exported 5 episodes" in r.out
+    r = run_cli("store", "import", tmp_path / "new.sqlite", tmp_path / "x.npz")
+    assert r.code == 0 and "imported 5 episodes" in r.out
+    assert "recon-C2" in run_cli("store", "ls", tmp_path / "new.sqlite").out
+
+
+def test_bad_stores_are_refused_in_one_line_and_left_alone(run_cli, tmp_path):
+    corrupt = tmp_path / "corrupt.sqlite"
+    corrupt.write_bytes(b"not a database at all " * 100)
+    foreign = tmp_path / "foreign.sqlite"
+    with sqlite3.connect(foreign) as db:
+        db.execute("CREATE TABLE people (name TEXT)")
+    foreign_bytes = foreign.read_bytes()
+    with EpisodeStore(tmp_path / "s.sqlite", create=True) as store:
+        fill(store, np.random.default_rng(3), n=1)
+    cases = [(("store", "ls", tmp_path / "missing.sqlite"), "missing.sqlite: no such episode store"),
+             (("store", "ls", corrupt), "corrupt.sqlite: not an SQLite file"),
+             (("store", "show", foreign, "1"), "foreign.sqlite: an SQLite file but not an rfdan "
+                                               "episode store (no meta table)"),
+             (("store", "show", tmp_path / "s.sqlite", "99"), "s.sqlite: no episode 99"),
+             (("store", "import", tmp_path / "new.sqlite", corrupt), "not an rfdan episode export"),
+             (("store", "export", tmp_path / "s.sqlite", tmp_path / "e.npz", "--collection",
+               "nope"), "nothing to export in collection 'nope'")]
+    for args, message in cases:
+        r = run_cli(*args)
+        assert r.code == 2 and message in r.err and len(r.err.strip().splitlines()) == 1, (args, r.err)
+    assert foreign.read_bytes() == foreign_bytes  # not even its journal mode changed
+    assert not (tmp_path / "new.sqlite").exists()  # a bad export is refused before the store is made
+    with sqlite3.connect(tmp_path / "s.sqlite") as db:
+        db.execute("UPDATE meta SET value = '99' WHERE key = 'version'")
+    with pytest.raises(RfdanError, match="episode store version 99; this rfdan reads version 1"):
+        EpisodeStore(tmp_path / "s.sqlite")
+
+
+WRITER = """
+import sys, numpy as np
+from rfdan.store import EpisodeStore
+path, batches, size = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+rng = np.random.default_rng(0)
+slow = len(sys.argv) > 4  # SQLite made slow, so that a batch takes seconds to insert
+with EpisodeStore(path, create=True) as store:
+    if slow:
+        import time
+        store.db.set_progress_handler(lambda: time.sleep(0.001) or 0, 100)
+    for b in range(batches):
+        state = rng.integers(0, 2, (size, 100, 20)).astype(np.uint8)
+        print(f"begin {b}", flush=True)
+        store.add_states("gen", "generated", state, {"batch": b})
+        print(f"committed {(b + 1) * size}", flush=True)
+"""
+
+
+def test_readers_work_while_a_writer_inserts(tmp_path):
+    path = tmp_path / "s.sqlite"
+    EpisodeStore(path, create=True).close()
+    writer = subprocess.Popen([sys.executable, "-c", WRITER, str(path), "40", "50"],
+                              stdout=subprocess.PIPE, text=True)
+    seen = []
+    with EpisodeStore(path) as reader:
+        while writer.poll() is None or not seen or seen[-1] < 2000:
+            seen.append(reader.count())  # never "database is locked", never half a batch
+            assert seen[-1] % 50 == 0
+            if writer.poll() is not None and seen[-1] == 2000:
+                break
+    assert writer.wait() == 0 and seen == sorted(seen) and seen[-1] == 2000
+    assert len(set(seen)) > 2  # it read while the writer was writing
+
+
+@pytest.mark.slow
+def test_a_writer_killed_mid_insert_leaves_every_committed_batch(tmp_path):
+    path = tmp_path / "s.sqlite"
+    writer = subprocess.Popen([sys.executable, "-c", WRITER, str(path), "5", "3000", "slow"],
+                              stdout=subprocess.PIPE, text=True)
+    lines = []
+    while not lines or lines[-1] != "begin 2":  # two batches committed, the third begun
+        lines.append(writer.stdout.readline().strip())
+    time.sleep(0.5)
+    assert writer.poll() is None
+    writer.send_signal(signal.SIGKILL)  # in the middle of the third batch's transaction
+    writer.wait()
+    assert "committed 6000" in lines and (tmp_path / "s.sqlite-wal").stat().st_size > 0
+    with EpisodeStore(path) as store:
+        assert store.db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+        assert store.count() == 6000  # both committed batches, nothing of the third
+        last = store.episode(6000)
+        assert last.state.shape == (100, 20) and last.provenance == {"batch": 1}
