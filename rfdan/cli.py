@@ -335,6 +335,21 @@ def store_show_command(store: Path, episode_id: int) -> None:
         click.echo(episode_text(s.episode(episode_id)))
 
 
+@store_group.command("sample")
+@click.argument("store", type=click.Path(path_type=Path))
+@click.argument("collection")
+@click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
+@click.option("--episodes", default=1000, show_default=True, type=click.IntRange(min=1))
+@click.option("--seed", default=0, show_default=True, type=SEED)
+def store_sample_command(store: Path, collection: str, spec_ref: str, episodes: int,
+                         seed: int) -> None:
+    """Store episodes of a spec with their truth: a finite set ("1,000 unique episodes")."""
+    from rfdan.episode_set import store_spec_episodes
+    ids = store_spec_episodes(store, collection, load_spec(spec_ref), episodes, seed)
+    click.echo(f"stored {len(ids)} episodes of {spec_ref} as {collection} (ids {ids[0]}-{ids[-1]}) "
+               f"in {store}")
+
+
 @store_group.command("export")
 @click.argument("store", type=click.Path(path_type=Path))
 @click.argument("npz", type=click.Path(dir_okay=False, path_type=Path))

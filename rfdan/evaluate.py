@@ -18,6 +18,7 @@ import numpy as np
 from rfdan import metrics
 from rfdan.controllers import Controller
 from rfdan.errors import RfdanError
+from rfdan.episode_set import EpisodeSet
 from rfdan.pool import Source, cover_of, sample_source
 from rfdan.rollout import Rollout, rollout
 from rfdan.sim import EpisodeBatch, generators
@@ -113,7 +114,8 @@ def evaluate(controller: Controller, source: Source, episodes: int = 100, seed: 
              block: int = 5, late_from: int | None = None, label: str | None = None,
              progress: Callable[[int], None] | None = None,
              backend: str = "numba") -> EvalResult:
-    """Evaluate ``controller`` on ``episodes`` fresh episodes of a spec or a pool.
+    """Evaluate ``controller`` on ``episodes`` fresh episodes of a spec or a pool, or on
+    the first ``episodes`` of an episode set, each once (``rfdan/episode_set.py``).
 
     ``late_from`` (default 40% of the episode) is the first step of the "late" block-IoU
     average that the figures in the docs quote. ``progress`` is called with the number
@@ -128,11 +130,17 @@ def evaluate(controller: Controller, source: Source, episodes: int = 100, seed: 
     late_from = int(0.4 * spec.steps) if late_from is None else late_from
     if not 0 <= late_from < spec.steps:
         raise RfdanError(f"--late-from: must lie in 0..{spec.steps - 1}, got {late_from}")
+    fixed = isinstance(source, EpisodeSet)  # each of its episodes once, in order
+    if fixed and episodes > source.n:
+        raise RfdanError(f"--episodes: {source.name} holds {source.n} episodes; "
+                         f"cannot evaluate on {episodes}")
     env_rng, ctrl_rng = generators(seed, 2)
     sums = {k: np.zeros(spec.steps) for k in ("instant", "block", "cumulative")}
     finals, objectness, per_class, coverage = [], [], [], []
     for lo in range(0, episodes, CHUNK):
-        batch = sample_source(source, min(CHUNK, episodes - lo), env_rng, backend=backend)
+        hi = min(lo + CHUNK, episodes)
+        batch = (source.take(lo, hi, env_rng) if fixed else
+                 sample_source(source, hi - lo, env_rng, backend=backend))
         curves = score(batch, rollout(controller, batch, ctrl_rng), block)
         for key in sums:
             sums[key] += curves[key].sum(axis=0)

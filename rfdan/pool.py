@@ -101,20 +101,20 @@ class SpecPool:
         return "\n".join(lines)
 
 
-Source = Union[Spec, SpecPool]
+Source = Union[Spec, SpecPool, "EpisodeSet"]  # EpisodeSet: rfdan/episode_set.py
 
 
 def cover_of(source: Source) -> Spec:
     """The spec that gives a source's shape (a spec is its own)."""
-    return source.cover if isinstance(source, SpecPool) else source
+    return source if isinstance(source, Spec) else source.cover
 
 
 def sample_source(source: Source, n: int, rng: np.random.Generator,
                   backend: str = "numba") -> EpisodeBatch:
-    """``n`` episodes of a spec or a pool, every draw from ``rng``."""
-    if isinstance(source, SpecPool):
-        return source.sample(n, rng, backend)
-    return sample_episodes(source, n, rng, backend=backend)
+    """``n`` episodes of a spec, a pool or an episode set, every draw from ``rng``."""
+    if isinstance(source, Spec):
+        return sample_episodes(source, n, rng, backend=backend)
+    return source.sample(n, rng, backend)
 
 
 def _cover(ranges: list[IntRange | None]) -> IntRange | None:
@@ -163,7 +163,11 @@ def make_pool(specs: list[Spec], weights: list[float], name: str, source: str = 
 
 def source_from_dict(data: Any, source: str = "<dict>", default_name: str = "spec",
                      base: Path | None = None) -> Source:
-    """A spec or, when the mapping has a ``pool`` key, a pool; see the module docstring."""
+    """A spec or, when the mapping has a ``pool`` key, a pool (see the module docstring),
+    or with an ``episodes`` key an episode set (``rfdan/episode_set.py``)."""
+    if isinstance(data, dict) and "episodes" in data:
+        from rfdan.episode_set import set_from_dict
+        return set_from_dict(data, source, base)
     if not (isinstance(data, dict) and "pool" in data):
         return spec_from_dict(data, source=source, default_name=default_name)
     unknown = set(data) - {"name", "description", "pool"}
@@ -201,7 +205,7 @@ def load_source(ref: str | Path) -> Source:
     """Read a spec file or a pool file (a path, or the name of a shipped spec)."""
     path = resolve_spec_path(ref)
     data = parse_yaml(path)
-    if isinstance(data, dict) and "pool" in data:
+    if isinstance(data, dict) and ("pool" in data or "episodes" in data):
         return source_from_dict(data, str(path), path.stem, base=path.parent)
     return load_spec(path)
 
