@@ -373,6 +373,61 @@ def store_import_command(store: Path, npz: Path) -> None:
         click.echo(f"imported {add_export(s, export)} episodes into {store}")
 
 
+@cli.group("reconstruct")
+def reconstruct_group() -> None:
+    """The reconstructor: full spectra from partial looks (field state estimation)."""
+
+
+@reconstruct_group.command("train")
+@click.option("--architecture", type=click.Choice(["birnn", "unet"]), default="birnn",
+              show_default=True)
+@click.option("--iterations", default=400, show_default=True, type=click.IntRange(min=1))
+@click.option("--channels", default=16, show_default=True, type=click.IntRange(min=1))
+@click.option("--looks", multiple=True, default=("scan", "random"), show_default=True,
+              help="controllers whose looks the training episodes get (names or model.pt)")
+@click.option("--train-spec", "train_specs", multiple=True, default=("C1:0.5", "search-space:0.5"),
+              show_default=True, help="SPEC:WEIGHT; search-space is the estimator's broad space")
+@click.option("--seed", default=0, show_default=True, type=SEED)
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True)
+def reconstruct_train_command(architecture: str, iterations: int, channels: int,
+                              looks: tuple[str, ...], train_specs: tuple[str, ...], seed: int,
+                              out: Path) -> None:
+    """Train a reconstructor offline on simulated episodes (resumable: run it again)."""
+    from rfdan.reconstruction import train_reconstructor
+    from rfdan.reconstructor import ReconConfig
+    pairs = []
+    for item in train_specs:
+        ref, sep, weight = item.rpartition(":")
+        try:
+            pairs.append((ref, float(weight)))
+        except ValueError:
+            raise RfdanError(f"--train-spec: {item}: expected SPEC:WEIGHT") from None
+    config = ReconConfig(architecture=architecture, iterations=iterations, channels=channels,
+                         looks=tuple(looks), train_specs=tuple(pairs), seed=seed)
+    path = train_reconstructor(config, out, log=lambda line: click.echo(line, err=True))
+    click.echo(str(path))
+
+
+@reconstruct_group.command("score")
+@click.option("--model", type=click.Path(path_type=Path), required=True,
+              help="a reconstructor.pt")
+@click.option("--field", "field_ref", default="C2", show_default=True, help=SPEC_HELP)
+@click.option("--looks", default="scan", show_default=True,
+              help="the controller that looks (a name or a model.pt)")
+@click.option("--episodes", default=100, show_default=True, type=click.IntRange(min=1))
+@click.option("--seed", default=0, show_default=True, type=SEED)
+def reconstruct_score_command(model: Path, field_ref: str, looks: str, episodes: int,
+                              seed: int) -> None:
+    """Score a reconstructor beside the persistent state and the elimination estimator."""
+    from rfdan.reconstruction import score_against_baselines
+    scores = score_against_baselines(model, load_source(field_ref), looks, episodes, seed)
+    click.echo(f"{'estimate':<28} {'IoU all':>8} {'IoU unobs.':>10} {'Brier all':>9} "
+               f"{'Brier unobs.':>12}")
+    for name, s in scores.items():
+        click.echo(f"{name:<28} {s['iou_all']:>8.3f} {s['iou_unobserved']:>10.3f} "
+                   f"{s['brier_all']:>9.4f} {s['brier_unobserved']:>12.4f}")
+
+
 @cli.command("table")
 @click.argument("number", type=click.Choice(["2", "3"]), metavar="NUMBER")
 @click.option("--budget", default="default", show_default=True,
@@ -428,7 +483,7 @@ def _interrupted(exc: BaseException) -> bool:
 def _command_name(argv: list[str] | None) -> str:
     args = sys.argv[1:] if argv is None else argv
     words = [a for a in args[:2] if not a.startswith("-")]
-    if words[:1] in (["spec"], ["feedback"], ["table"], ["store"]):
+    if words[:1] in (["spec"], ["feedback"], ["table"], ["store"], ["reconstruct"]):
         return " ".join(["rfdan", *words])
     return " ".join(["rfdan", *words[:1]])
 

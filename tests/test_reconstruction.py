@@ -1,0 +1,83 @@
+"""The reconstructor (rfdan/reconstructor.py) and its training and scoring (rfdan/reconstruction.py)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from rfdan.errors import ConfigError
+from rfdan.reconstruction import (persistent_state, score_reconstruction, train_reconstructor)
+from rfdan.reconstructor import (BiConvLSTMReconstructor, ReconConfig, UNetReconstructor,
+                                 look_grid)
+
+
+def test_look_grid_by_hand():
+    actions = np.array([[0, 2, 1]])                      # one episode, 3 steps, 4 bands, k = 2
+    observed = np.array([[[1, 0], [0, 1], [0, 0]]], np.uint8)
+    grid = look_grid(actions, observed, 4)
+    assert grid[0, 0].tolist() == [[1, 1, 0, 0], [0, 0, 1, 1], [0, 1, 1, 0]]  # looked at
+    assert grid[0, 1].tolist() == [[1, 0, 0, 0], [0, 0, 0, 1], [0, 0, 0, 0]]  # detected
+
+
+def test_persistent_state_by_hand():
+    actions = np.array([[0, 1, 0, 2]])                   # k = 1, 3 bands
+    observed = np.array([[[1], [1], [0], [0]]], np.uint8)
+    p = persistent_state(actions, observed, 3)
+    assert p[0].tolist() == [[1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 1, 0]]
+
+
+def test_scores_by_hand():
+    truth = np.array([[[1, 0], [1, 1]]])                 # one episode, 2 steps, 2 bands
+    p = np.array([[[0.9, 0.6], [0.2, 0.8]]])
+    looked = np.array([[[1, 0], [0, 1]]])
+    s = score_reconstruction(p, truth, looked)
+    # on = [[1, 1], [0, 1]]: all cells inter 2 (cells 00, 11), union 4; unlooked (01, 10): 0 / 2
+    assert s["iou_all"] == pytest.approx(2 / 4) and s["iou_unobserved"] == pytest.approx(0.0)
+    errors = np.array([0.1, 0.6, 0.8, 0.2]) ** 2
+    assert s["brier_all"] == pytest.approx(errors.mean())
+    assert s["brier_unobserved"] == pytest.approx((0.6 ** 2 + 0.8 ** 2) / 2)
+
+
+@pytest.mark.parametrize("net", [BiConvLSTMReconstructor(4), UNetReconstructor(4)])
+def test_both_architectures_see_both_ways_in_time(net):
+    torch.manual_seed(0)
+    grid = torch.zeros(2, 2, 7, 5)                       # odd steps and bands
+    out = net(grid)
+    assert out.shape == (2, 7, 5)
+    later = grid.clone()
+    later[:, :, 6, 2] = 1.0                              # a look at the last step ...
+    assert not torch.allclose(net(later)[:, 0], out[:, 0])  # ... moves the first step's estimate
+
+
+def test_config_refuses_unknown_keys_and_bad_values():
+    with pytest.raises(ConfigError, match="colour: unknown key"):
+        ReconConfig.from_dict({"colour": "red"})
+    with pytest.raises(ConfigError, match="architecture: unknown 'transformer'"):
+        ReconConfig(architecture="transformer")
+    config = ReconConfig(iterations=7, looks=("scan",))
+    assert ReconConfig.from_dict(config.to_dict()) == config
+
+
+TINY_TRAIN = dict(iterations=60, batch_episodes=4, channels=4, looks=("scan", "random"),
+                  train_specs=(("A", 0.5), ("search-space", 0.5)))
+
+
+def test_training_repeats_and_resumes_byte_for_byte(tmp_path):
+    config = ReconConfig(architecture="unet", **TINY_TRAIN)
+    a = train_reconstructor(config, tmp_path / "a", log=lambda line: None)
+    b = train_reconstructor(config, tmp_path / "b", log=lambda line: None)
+
+    def stop_at_50(line):
+        if line.startswith("iteration 50/"):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train_reconstructor(config, tmp_path / "cut", log=stop_at_50)
+    lines = []
+    c = train_reconstructor(config, tmp_path / "cut", log=lines.append)
+    assert lines[0] == "resumed at iteration 50"
+    weights = [torch.load(p, weights_only=True) for p in (a, b, c)]
+    for w in weights[1:]:
+        assert w["losses"] == weights[0]["losses"]
+        assert all(torch.equal(w["state_dict"][k], weights[0]["state_dict"][k])
+                   for k in w["state_dict"])
