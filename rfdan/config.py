@@ -21,6 +21,7 @@ CONFIG_DIR = Path(__file__).parent / "configs"
 AGENTS = ("convlstm", "predictive", "infomax", "dense-separate", "dense-shared")
 REWARDS = ("db_iou", "in_iou")
 DEVICES = ("auto", "cpu", "cuda")
+SUPERVISION = ("full", "looked")
 
 
 @dataclass(frozen=True)
@@ -57,6 +58,8 @@ class TrainConfig:
     seed: int = 0
     stream: int = 0                  # generator stream: 0 from scratch, parent's + 1 fine-tuning
     parent: str = ""                 # model.pt to start from (fine-tuning); "" = from scratch
+    supervision: str = "full"        # full: M and Q see the whole state; looked: only the
+                                     # bands looked at (field fine-tuning, Table 4 row 6)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -86,6 +89,11 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
         ("agent", config.agent in AGENTS, f"must be one of {', '.join(AGENTS)}"),
         ("reward", config.reward in REWARDS, f"must be one of {', '.join(REWARDS)}"),
         ("q_targets", config.q_targets in ("all", "taken"), "must be all or taken"),
+        ("supervision", config.supervision in SUPERVISION, f"must be one of {', '.join(SUPERVISION)}"),
+        ("supervision", config.supervision == "full" or (
+            config.q_targets == "taken" and config.agent not in ("infomax",)),
+         "looked needs q_targets: taken and an RL agent (the all-action targets and "
+         "InfoMax need the state in bands not looked at)"),
         ("device", config.device in DEVICES, f"must be one of {', '.join(DEVICES)}"),
         ("gamma", 0 <= config.gamma < 1, "must be in [0, 1)"),
         ("epsilon_end", 0 <= config.epsilon_end <= config.epsilon_start <= 1,

@@ -34,26 +34,29 @@ def td_targets(reward: torch.Tensor, q_next: torch.Tensor, gamma: float) -> torc
 
 
 def dqn_losses(online, target, inputs: torch.Tensor, truth: torch.Tensor,
-               actions: torch.Tensor, config, classes: torch.Tensor | None = None
-               ) -> dict[str, torch.Tensor]:
+               actions: torch.Tensor, config, classes: torch.Tensor | None = None,
+               looked: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
     """M's WBCE, Q's one-step TD loss (and P's WBCE for Predictive-DAN; the class loss in
     the multi-class world) on whole episodes.
 
     ``inputs`` (B, T+1, C, F) as built by ``rfdan.encoding.episode_inputs``: position ``t``
-    holds what was seen up to step ``t-1``, so its Q values the action of step ``t``."""
+    holds what was seen up to step ``t-1``, so its Q values the action of step ``t``.
+    ``looked`` (B, T, F), for ``supervision: looked``: 1 at the bands looked at; M's and P's
+    losses and the reward then cover those bands only (``truth`` is what was seen there)."""
     out, _ = unroll(online, inputs)                     # m, q, p: (B, T+1, ...)
     m_logits = out.m[:, 1:]                             # (B, T, F): M after observing step t
-    losses = {"loss_m": rewards.wbce(m_logits, truth, config.empty_weight)}
+    losses = {"loss_m": rewards.wbce(m_logits, truth, config.empty_weight, looked)}
     correct = None
     if out.c is not None:
         losses["loss_c"] = rewards.class_loss(out.c[:, 1:], classes)
         correct = rewards.class_correct(out.c[:, 1:].detach(), classes, config.soft_reward)
     prob = torch.sigmoid(m_logits).detach()
-    reward = rewards.step_reward(config.reward, truth, prob, config.block, config.soft_reward,
-                                 correct)
+    scored = prob if looked is None else prob * looked  # outside the looks: neither on nor off
+    reward = rewards.step_reward(config.reward, truth if looked is None else truth * looked,
+                                 scored, config.block, config.soft_reward, correct)
     if out.p is not None:
         p_logits = out.p[:, :-1]                        # (B, T, F): P of step t, before seeing it
-        losses["loss_p"] = rewards.wbce(p_logits, truth, config.empty_weight)
+        losses["loss_p"] = rewards.wbce(p_logits, truth, config.empty_weight, looked)
         reward = reward + config.infogain_weight * rewards.information_gain(
             torch.sigmoid(p_logits).detach(), prob)
     q_taken = out.q[:, :-1].gather(2, actions[..., None]).squeeze(2)   # (B, T)

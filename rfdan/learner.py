@@ -113,6 +113,12 @@ class Replay:
         return cls(*(d.get(k, empty).numpy().copy() for k in cls.KEYS), d["size"], d["cursor"])
 
 
+def looked_mask(actions: torch.Tensor, k: int, bands: int) -> torch.Tensor:
+    """``(B, T, F)`` uint8: 1 at the ``k`` bands of each step's window."""
+    offsets = torch.arange(bands, device=actions.device) - actions[..., None]  # (B, T, F)
+    return ((offsets >= 0) & (offsets < k)).to(torch.uint8)
+
+
 class DANLearner:
     """The networks, optimizer, replay and generators of one run; see the module docstring."""
 
@@ -120,6 +126,9 @@ class DANLearner:
         self.source, self.config = source, config
         self.spec = spec = cover_of(source)  # the shape: bands, steps, receiver_bands
         self.device = resolve_device(config.device)
+        if config.supervision == "looked" and spec.n_classes:
+            raise RfdanError("supervision: looked is for the binary world; "
+                             f"{spec.name} has signal classes")
         torch.manual_seed(config.seed)  # seeds CUDA too; CUDA kernels may still not be exact
         self.net = build_network(net_config_for(config, spec))
         if config.parent:  # fine-tuning: start from the parent run's weights
@@ -152,9 +161,13 @@ class DANLearner:
         c, k = self.config, self.spec.receiver_bands
         def tensor(array: np.ndarray) -> torch.Tensor:
             return torch.from_numpy(array).to(self.device)
-        truth = tensor(self.replay.state[index])
         detections = tensor(self.replay.detections[index])
         actions = tensor(self.replay.actions[index])
+        if c.supervision == "looked":  # the field: what was seen where it looked, nothing else
+            looked = looked_mask(actions, k, self.spec.bands)
+            return dqn_losses(self.net, self.target, episode_inputs(detections, actions, k),
+                              detections * looked, actions, c, looked=looked.float())
+        truth = tensor(self.replay.state[index])
         classes = scores = None
         if self.score_table is not None:
             classes = tensor(self.replay.classes[index])

@@ -14,12 +14,18 @@ import torch.nn.functional as F_
 THRESHOLD = 0.5
 
 
-def wbce(logits: torch.Tensor, truth: torch.Tensor, empty_weight: float = 0.1) -> torch.Tensor:
+def wbce(logits: torch.Tensor, truth: torch.Tensor, empty_weight: float = 0.1,
+         mask: torch.Tensor | None = None) -> torch.Tensor:
     """Weighted BCE: positions with no signal weigh ``empty_weight`` (the expected signal
-    density), positions with a signal weigh 1, tilting BCE towards IoU. Mean over positions."""
+    density), positions with a signal weigh 1, tilting BCE towards IoU. Mean over positions
+    (over the positions where ``mask`` is 1, when given: the bands looked at)."""
     truth = truth.float()
     weight = truth + (1 - truth) * empty_weight
-    return F_.binary_cross_entropy_with_logits(logits, truth, weight=weight)
+    if mask is None:
+        return F_.binary_cross_entropy_with_logits(logits, truth, weight=weight)
+    each = F_.binary_cross_entropy_with_logits(logits, truth, weight=weight * mask,
+                                               reduction="none")
+    return each.sum() / mask.sum().clamp_min(1.0)
 
 
 def intersection_union(truth: torch.Tensor, prob: torch.Tensor, soft: bool = False,
