@@ -429,7 +429,7 @@ def reconstruct_score_command(model: Path, field_ref: str, looks: str, episodes:
 
 
 @cli.command("table")
-@click.argument("number", type=click.Choice(["2", "3"]), metavar="NUMBER")
+@click.argument("number", type=click.Choice(["2", "3", "4"]), metavar="NUMBER")
 @click.option("--budget", default="default", show_default=True,
               help="quick (a smoke test), default (the documented figures) or long")
 @grid_options
@@ -438,11 +438,13 @@ def reconstruct_score_command(model: Path, field_ref: str, looks: str, episodes:
 def table_command(number: str, budget: str, backend: str, address: str | None,
                   jobs: int | None, threads: int, out: Path | None) -> None:
     """Reproduce a table of the paper (2: dense vs ConvLSTM DANs; 3: four DAN
-    configurations x three environments). Resumable."""
+    configurations x three environments; 4: field state estimation). Resumable."""
     if number == "2":
         from rfdan.table2 import run_table2 as run
-    else:
+    elif number == "3":
         from rfdan.table3 import run_table3 as run
+    else:
+        from rfdan.table4 import run_table4 as run
     with make_grid(backend, address, jobs, threads) as grid:
         path = run(budget, out, grid, log=lambda line: click.echo(line, err=True))
     click.echo(path.read_text())

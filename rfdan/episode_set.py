@@ -14,6 +14,7 @@ them). A set file is YAML::
       store: field.sqlite                 # relative to this file
       collections: [recon-C2, lab-C1]     # one or more; their union is the set
       spec: C2                            # the geometry (a shipped name, a file, a mapping)
+      first: 100                          # optional: the first N of each collection
 
 Wherever rfdan takes a spec it takes a set file (``load_source`` in ``rfdan/pool.py``):
 
@@ -48,6 +49,7 @@ class EpisodeSet:
     store: str
     collections: tuple[str, ...]
     state: np.ndarray = field(repr=False, compare=False)  # (n, steps, bands) uint8
+    first: int | None = None  # the first N of each collection, or all of them
 
     @property
     def cover(self) -> Spec:
@@ -82,23 +84,32 @@ class EpisodeSet:
         return EpisodeBatch(self.geometry, state, detections, params, origin=np.asarray(rows))
 
     def to_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "episodes": {"store": self.store,
-                                                "collections": list(self.collections),
-                                                "spec": self.geometry.to_dict()}}
+        body = {"store": self.store, "collections": list(self.collections),
+                "spec": self.geometry.to_dict()}
+        if self.first is not None:
+            body["first"] = self.first
+        return {"name": self.name, "episodes": body}
 
     def to_yaml(self) -> str:
         return yaml.safe_dump(self.to_dict(), sort_keys=False, default_flow_style=None)
 
     def describe(self) -> str:
-        return (f"episode set {self.name}: {self.n} episodes of {', '.join(self.collections)} "
+        first = f"the first {self.first} of each of " if self.first else ""
+        return (f"episode set {self.name}: {self.n} episodes: {first}{', '.join(self.collections)} "
                 f"in {self.store}\n  played as: " + self.geometry.describe().replace("\n", "\n  "))
 
 
 @functools.lru_cache(maxsize=8)
-def _read_states(store: str, collections: tuple[str, ...], mtime: float) -> np.ndarray:
+def _read_states(store: str, collections: tuple[str, ...], first: int | None,
+                 mtime: float) -> np.ndarray:
     from rfdan.store import EpisodeStore
     with EpisodeStore(store) as s:
-        return np.concatenate([s.states(c) for c in collections])
+        parts = [s.states(c) for c in collections]
+    if first is not None:
+        short = [c for c, p in zip(collections, parts) if len(p) < first]
+        if short:
+            raise SpecError(f"{store}: collection {short[0]!r} holds fewer than {first} episodes")
+    return np.concatenate([p[:first] for p in parts])
 
 
 def set_from_dict(data: Any, source: str = "<dict>", base: Path | None = None) -> EpisodeSet:
@@ -109,9 +120,14 @@ def set_from_dict(data: Any, source: str = "<dict>", base: Path | None = None) -
         raise SpecError(f"{source}: {sorted(unknown)[0]}: unknown key in an episode set file "
                         "(allowed: name, description, episodes)")
     body = data["episodes"]
-    if not isinstance(body, dict) or set(body) != {"store", "collections", "spec"}:
-        raise SpecError(f"{source}: episodes: needs exactly the keys store, collections and "
-                        f"spec, got {body!r}")
+    if not isinstance(body, dict) or not {"store", "collections", "spec"} <= set(body) or \
+            not set(body) <= {"store", "collections", "spec", "first"}:
+        raise SpecError(f"{source}: episodes: needs the keys store, collections and spec "
+                        f"(and optionally first), got {body!r}")
+    first = body.get("first")
+    if first is not None and (not isinstance(first, int) or isinstance(first, bool) or first < 1):
+        raise SpecError(f"{source}: episodes.first: must be a whole number of at least 1, "
+                        f"got {first!r}")
     collections = body["collections"]
     if isinstance(collections, str):
         collections = [collections]
@@ -130,13 +146,13 @@ def set_from_dict(data: Any, source: str = "<dict>", base: Path | None = None) -
     store = store.resolve()
     if not store.is_file():
         raise SpecError(f"{source}: episodes.store: {store}: no such episode store")
-    state = _read_states(str(store), tuple(collections), store.stat().st_mtime)
+    state = _read_states(str(store), tuple(collections), first, store.stat().st_mtime)
     if state.shape[1:] != (geometry.steps, geometry.bands):
         raise SpecError(f"{source}: episodes: the stored episodes are {state.shape[1]} steps x "
                         f"{state.shape[2]} bands; spec {geometry.name} has {geometry.steps} x "
                         f"{geometry.bands}")
     name = str(data.get("name") or "+".join(collections))
-    return EpisodeSet(name, geometry, str(store), tuple(collections), state)
+    return EpisodeSet(name, geometry, str(store), tuple(collections), state, first)
 
 
 def store_spec_episodes(store_path: str | Path, collection: str, spec: Spec, n: int,

@@ -1,14 +1,14 @@
 """Every table and figure of the paper in one command: ``rfdan reproduce``.
 
 Not a paper concept but the paper's results section as one run: Table 2
-(``rfdan/table2.py``), Table 3 (``rfdan/table3.py``), Figure 6 (``rfdan/figure6.py``),
+(``rfdan/table2.py``), Table 3 (``rfdan/table3.py``), Table 4 (``rfdan/table4.py``),
+Figure 6 (``rfdan/figure6.py``),
 Figures 7a and 7b and Figure 8 (``rfdan/feedback_experiments.py``), each through the same
 grid runner (``rfdan/grid.py``: a local process pool or a Dask cluster), each in its own
 folder under ``--out``. Then one markdown report (``report.md``: for every number the
 paper's beside ours, mean ± sd over seeds, and the PNG curves) and one JSON of everything
 (``results.json``). Resumable like its parts: run it again and finished cells are read
-back. Table 4 (field state estimation, paper 4.4) is not in rfdan yet; ``all`` says so in
-the report and ``table4`` is refused in one line.
+back. Table 4 (field state estimation, paper 4.4) is ``rfdan/table4.py``.
 """
 from __future__ import annotations
 
@@ -22,8 +22,7 @@ from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.errors import RfdanError
 from rfdan.grid import Grid
 
-TARGETS = ("table2", "table3", "fig6", "fig7", "fig8")
-NOT_YET = {"table4": "Table 4 (field state estimation, paper 4.4) is not in rfdan yet"}
+TARGETS = ("table2", "table3", "table4", "fig6", "fig7", "fig8")
 # What the paper says of its figures, which print curves and no numbers (by folder).
 PAPER_CLAIMS = {
     "figure6": "Expert and Scan-and-Dwell (given A) correctly predict from t ~ 35 on A; on B1 "
@@ -49,6 +48,9 @@ def _run_target(target: str, targets: list[str], budget: str, out: Path, grid: G
     if target == "table3":
         from rfdan.table3 import run_table3
         return [run_table3(budget, out / "table3", grid, log)]
+    if target == "table4":
+        from rfdan.table4 import run_table4
+        return [run_table4(budget, out / "table4", grid, log)]
     if target == "fig6":
         from rfdan.figure6 import run_figure6
         return [run_figure6(budget, out / "figure6", grid, log)]
@@ -75,8 +77,6 @@ def check_targets(targets: list[str]) -> list[str]:
     """The targets named (``all`` or none: every one), or a one-line error."""
     targets = list(TARGETS) if "all" in targets or not targets else targets
     for target in targets:
-        if target in NOT_YET:
-            raise RfdanError(f"{target}: {NOT_YET[target]}")
         if target not in TARGETS:
             raise RfdanError(f"unknown target {target!r} (choose from all, "
                              f"{', '.join(TARGETS)})")
@@ -115,8 +115,6 @@ def reproduce(targets: list[str], budget: str = "default", out: str | Path | Non
             f"invocation: {time.perf_counter() - start:.0f} s ("
             + ", ".join(f"{t} {s:.0f} s" for t, s in times.items())
             + "; cells finished by an earlier invocation are read back, not rerun).\n")
-    if targets == list(TARGETS):
-        head += f"\nNot here: {NOT_YET['table4']}.\n"
     atomic_write_text(out / "report.md", "\n".join([head, *sections]))
     atomic_write_json(out / "results.json", {"budget": budget, "targets": targets,
                                              "seconds": times, "results": everything})

@@ -171,6 +171,14 @@ class EpisodeStore:
                  None if p16 is None else p16[e].tobytes()) for e in range(n)]
         return self._insert(rows, provenance)
 
+    def delete(self, collections: list[str]) -> int:
+        """Remove every episode of ``collections`` in one transaction; returns the count."""
+        with self.transaction():
+            cursor = self.db.execute(
+                f"DELETE FROM episodes WHERE collection IN ({','.join('?' * len(collections))})",
+                collections)
+        return cursor.rowcount
+
     def _insert(self, rows: list[tuple], provenance: dict | list[dict]) -> list[int]:
         each = provenance if isinstance(provenance, list) else [provenance] * len(rows)
         if len(each) != len(rows):

@@ -5,7 +5,8 @@ algorithm is ``rfdan/learner.py`` (with its Q rules in ``rfdan/dqn.py`` and
 ``rfdan/counterfactual.py``); the files are ``rfdan/rundir.py``. This loop only decides
 *when*: every ``eval_every`` iterations it validates the online network on
 ``eval_episodes`` episodes of their own stream (never the training episodes, never the
-test episodes of ``rfdan eval``) and saves; at the end it saves and validates once more.
+test episodes of ``rfdan eval``; on an episode set, which has no others, up to all of its
+own, ``rfdan/episode_set.py``) and saves; at the end it saves and validates once more.
 
 Budgets are in episodes, so a run is deterministic. ``wall_s`` in ``timing.csv`` counts
 the whole loop, validation and checkpoints included; ``train_s`` the iteration alone.
@@ -39,7 +40,11 @@ COLLAPSE = 3.0  # throughput under a third of the run's best: say that the cores
 def validate(learner: DANLearner) -> tuple[float, float]:
     """Cumulative and late block IoU of the online network on the validation episodes."""
     c = learner.config
-    r = evaluate(DANController(learner.net), learner.source, episodes=c.eval_episodes,
+    # An episode set has no episodes apart from its own: validate on (up to) all of them.
+    from rfdan.episode_set import EpisodeSet
+    fixed = isinstance(learner.source, EpisodeSet)
+    episodes = min(c.eval_episodes, learner.source.n) if fixed else c.eval_episodes
+    r = evaluate(DANController(learner.net), learner.source, episodes=episodes,
                  seed=VALIDATION_TAG + c.seed)
     return round(r.cumulative_iou, 6), round(r.block_iou_late, 6)
 

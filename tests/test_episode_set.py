@@ -43,6 +43,12 @@ def test_training_draws_stored_episodes_with_replacement(tmp_path):
     store_spec_episodes(tmp_path / "s.sqlite", "b", spec, 7, seed=1)
     source = load_source(write_set(tmp_path / "set.yaml", "s.sqlite", ["a", "b"], "A"))
     assert source.n == 12  # the union of the two collections
+    from rfdan.pool import source_from_dict
+    firsts = source_from_dict({"episodes": {"store": str(tmp_path / "s.sqlite"),
+                                            "collections": ["a", "b"], "spec": "A", "first": 4}})
+    assert firsts.n == 8 and np.array_equal(firsts.state[:4], source.state[:4])
+    assert np.array_equal(firsts.state[4:], source.state[5:9])  # the first 4 of each
+    assert source_from_dict(firsts.to_dict()).n == 8
     batch = source.sample(64, np.random.default_rng(0))
     stored = {row.tobytes() for row in source.state}
     assert {row.tobytes() for row in batch.state} <= stored

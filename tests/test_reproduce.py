@@ -6,7 +6,7 @@ import time
 
 import pytest
 
-TABLES = ["table2", "table3", "figure6", "feedback/estimate", "feedback/retrain",
+TABLES = ["table2", "table3", "table4", "figure6", "feedback/estimate", "feedback/retrain",
           "feedback/bootstrap"]
 
 
@@ -29,8 +29,8 @@ def test_reproduce_quick_on_the_local_pool_and_a_local_cluster_agree(run_cli, tm
     r = run_cli("reproduce", "all", "--budget", "quick", "--jobs", "2", "--out", local)
     assert r.code == 0, r.err
     report = (local / "report.md").read_text()
-    for heading in ("## Table 2", "## Table 3", "## Figure 6", "(Figure 7a)", "(Figure 7b)",
-                    "## Bootstrapping (Figure 8)", "Not here: Table 4"):
+    for heading in ("## Table 2", "## Table 3", "## Table 4", "## Figure 6", "(Figure 7a)",
+                    "(Figure 7b)", "## Bootstrapping (Figure 8)"):
         assert heading in report
     assert "(paper 0.75)" in report and "| 0.35 |" in report  # the paper's beside ours
     for png in ("figure6/figure6a.png", "figure6/figure6b.png", "feedback/estimate/curves.png"):
@@ -52,8 +52,7 @@ def test_reproduce_quick_on_the_local_pool_and_a_local_cluster_agree(run_cli, tm
 
 
 def test_reproduce_refusals_are_one_line(run_cli, tmp_path):
-    cases = [(("reproduce", "table4"), "table4: Table 4 (field state estimation"),
-             (("reproduce", "figure9"), "unknown target 'figure9'"),
+    cases = [(("reproduce", "figure9"), "unknown target 'figure9'"),
              (("reproduce", "table2", "--budget", "huge"), "--budget: unknown budget 'huge'"),
              (("reproduce", "table2", "--address", "tcp://127.0.0.1:1"),
               "--address: only with --backend dask"),

@@ -51,6 +51,7 @@ def test_episodes_round_trip_with_their_provenance(tmp_path):
         assert [(r["collection"], r["kind"], r["episodes"]) for r in summary] == [
             ("field-C2", "partial", 5), ("recon-C2", "reconstructed", 5)]
         assert store.db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+        assert store.delete(["recon-C2", "nothing"]) == 5 and store.count() == 5
 
 
 def test_export_and_import_give_the_same_episodes(tmp_path):

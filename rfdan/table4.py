@@ -1,0 +1,290 @@
+"""The paper's Table 4: field state estimation against its alternatives (section 4.4).
+
+Lab spec C1, field spec C2, Predictive-DAN in every row, every row scored on the same
+held-out field episodes by block IoU (block 5) over the last 33 steps. The pipeline of
+section 3.3.2 / Figure 4, with rfdan's pieces:
+
+1. *Lab only*: Predictive-DAN trained on ``unique`` stored episodes of C1 (the paper's
+   "1,000 unique episodes"; ``rfdan/episode_set.py``).
+2-4. The lab model is deployed in the field (100 episodes, its own looks); the partial
+   episodes go to the store (``rfdan/store.py``); the reconstructor
+   (``rfdan/reconstructor.py``, trained offline on simulated C1 and search-space episodes
+   with scan and random looks, never on the field) turns each into a full state,
+   binarised at 0.5, also stored; the lab model is retrained on the first N = 25 / 50 /
+   100 reconstructed episodes, each set mixed with the first N stored lab episodes.
+5. *Field, ground truth*: trained on ``unique`` stored episodes of C2 with their truth.
+6. *Partial-observation fine-tuning*: the lab model fine-tuned in the field on 100
+   episodes with ``supervision: looked`` (M's loss and Q's reward on the band looked at
+   only; the taken-action DQN, as those need no truth elsewhere; ``rfdan/learner.py``).
+G. rfdan's extra row, the paper's step (iv): a generator (``rfdan/generator.py``) trained
+   on the 100 reconstructed episodes, primed with each for 10 steps, emits ``generated``
+   episodes (sampled binarisation); the lab model is retrained on them mixed with as many
+   lab episodes.
+
+Scan and the expert assuming C2 are references. Rows 1-5 and G use rfdan's all-action Q
+targets; row 6 the taken-action DQN (the table says so). The reconstruction table scores
+the reconstructor on the deployed episodes (the truth used for scoring only) beside the
+persistent state and the elimination estimator under the broad search space. Cells run
+through the grid runner (``rfdan/grid.py``) and are resumable.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from rfdan.atomic import atomic_write_json, atomic_write_text
+from rfdan.config import TrainConfig, load_config
+from rfdan.experiment import (Workspace, budget_settings, claim_workspace, fmt,
+                              markdown_table, pick_budget, summarise)
+from rfdan.grid import Cell, Grid, cell_log
+from rfdan.spec_file import load_spec
+
+LAB, FIELD = "C1", "C2"
+LAST = 33                     # block IoU over the last 33 steps
+TEST_SEED = 0x74657374        # the held-out field episodes: one set for every row and seed
+DEPLOY_TAG = 0x6465706C
+PAPER = {"1 Lab spec only": 0.58, "2 Lab + 25 estimated field": 0.53,
+         "3 Lab + 50 estimated field": 0.70, "4 Lab + 100 estimated field": 0.72,
+         "5 Field spec, ground truth": 0.75, "6 Fine-tuned on partial field observations": 0.43}
+ROWS = list(PAPER)
+EXTRA = "G Lab + generated field"
+SLUG = dict(zip([*ROWS, EXTRA], ["lab-only", "est-25", "est-50", "est-100", "field-truth",
+                                 "partial-finetune", "generated"]))
+
+
+@dataclass(frozen=True)
+class Table4Budget:
+    unique: int                    # stored lab / field episodes of rows 1 and 5
+    train_episodes: int            # training episodes of rows 1 and 5
+    retrain_episodes: int          # fine-tuning episodes of rows 2-4 and G
+    finetune_episodes: int         # row 6: partially observed field episodes
+    estimated: tuple[int, ...]     # rows 2-4: N reconstructed (+ N lab) episodes
+    generated: int                 # row G: generated episodes
+    test_episodes: int
+    recon_iterations: int
+    generator_iterations: int
+    seeds: tuple[int, ...]
+    config: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def deployed(self) -> int:     # field episodes the lab model is deployed on
+        return max(self.estimated)
+
+
+SHORT = (("batch_episodes", 16), ("learn_batch", 16), ("eval_every", 25),
+         ("epsilon_decay_episodes", 1000))
+BUDGETS = {
+    "quick": Table4Budget(16, 32, 16, 16, (4, 8, 16), 16, 8, 4, 4, (0,),
+                          (("batch_episodes", 8), ("learn_batch", 8), ("replay_episodes", 64),
+                           ("channels", 8), ("layers", 1), ("eval_every", 2),
+                           ("eval_episodes", 8))),
+    "default": Table4Budget(1000, 2000, 800, 100, (25, 50, 100), 1000, 100, 1500, 600,
+                            (0, 1, 2), SHORT),
+    "long": Table4Budget(1000, 40_000, 10_000, 100, (25, 50, 100), 1000, 100, 4000, 1500,
+                         (0, 1, 2)),
+}
+
+
+def _set(root: str, collections: list[str], spec: str, first: int | None = None):
+    from rfdan.pool import source_from_dict
+    body = {"store": str(Path(root) / "episodes.sqlite"), "collections": collections,
+            "spec": spec, **({"first": first} if first else {})}
+    return source_from_dict({"name": "+".join(collections) + (f"-first{first}" if first else ""),
+                             "episodes": body})
+
+
+def config(b: Table4Budget, seed: int, threads: int) -> TrainConfig:
+    return load_config(None, "predictive").replace(episodes=b.train_episodes, seed=seed,
+                                                   threads=threads, **dict(b.config))
+
+
+# -- cells --------------------------------------------------------------------------------
+def data_cell(root: str, budget: Table4Budget) -> dict[str, Any]:
+    """The stored sets every row shares: lab and field unique episodes, the test episodes."""
+    from rfdan.episode_set import store_spec_episodes
+    from rfdan.store import EpisodeStore
+    path = Path(root) / "episodes.sqlite"
+    with EpisodeStore(path, create=True) as store:  # a rerun after an interrupt starts clean
+        store.delete(["lab-C1", "field-C2", "test-C2"])
+    for collection, spec, n, seed in (("lab-C1", LAB, budget.unique, 1),
+                                      ("field-C2", FIELD, budget.unique, 2),
+                                      ("test-C2", FIELD, budget.test_episodes, TEST_SEED)):
+        store_spec_episodes(path, collection, load_spec(spec), n, seed)
+    return {"store": str(path)}
+
+
+def reconstructor_cell(root: str, budget: Table4Budget, threads: int) -> dict[str, Any]:
+    from rfdan.reconstruction import train_reconstructor
+    from rfdan.reconstructor import ReconConfig
+    recon = ReconConfig(architecture="birnn", iterations=budget.recon_iterations,
+                        train_specs=((LAB, 0.5), ("search-space", 0.5)), threads=threads)
+    return {"model": str(train_reconstructor(recon, Path(root) / "reconstructor", cell_log))}
+
+
+def lab_cell(root: str, seed: int, budget: Table4Budget, threads: int) -> dict[str, Any]:
+    ws = Workspace(root, 0, log=cell_log)
+    return {"model": str(ws.train(f"lab-C1-seed{seed}", _set(root, ["lab-C1"], LAB),
+                                  config(budget, seed, threads)))}
+
+
+def field_data_cell(root: str, seed: int, budget: Table4Budget, threads: int) -> dict[str, Any]:
+    """Deploy the lab model in the field; store, reconstruct, generate; score the reconstruction."""
+    from rfdan.agent import load_agent
+    from rfdan.generator import GeneratorConfig, emit, train_generator, load_generator
+    from rfdan.reconstruction import (elimination_state, load_reconstructor, looked_episodes,
+                                      persistent_state, reconstruct, score_reconstruction)
+    from rfdan.reconstructor import look_grid
+    from rfdan.sim import generators
+    from rfdan.store import EpisodeStore
+    field, n = load_spec(FIELD), budget.deployed
+    lab_model = Path(root) / "runs" / f"lab-C1-seed{seed}" / "best.pt"
+    env_rng, look_rng, emit_rng = generators(DEPLOY_TAG + seed, 3)
+    actions, observed, truth = looked_episodes(load_agent(lab_model), field, n, env_rng, look_rng)
+    net, _ = load_reconstructor(Path(root) / "reconstructor" / "reconstructor.pt")
+    p = reconstruct(net, actions, observed, field.bands)
+    with EpisodeStore(Path(root) / "episodes.sqlite", create=True) as store:
+        store.delete([f"{kind}-C2-seed{seed}" for kind in ("partial", "recon", "gen")])
+        ids = store.add_partial(f"partial-C2-seed{seed}", actions, observed, field.bands,
+                                [{"controller": str(lab_model), "field": FIELD, "seed": seed,
+                                  "episode": e} for e in range(n)])
+        store.add_states(f"recon-C2-seed{seed}", "reconstructed", (p >= 0.5).astype(np.uint8),
+                         [{"partial": i, "reconstructor": "reconstructor/reconstructor.pt",
+                           "threshold": 0.5} for i in ids], p)
+    gen_dir = Path(root) / f"generator-seed{seed}"
+    states = (p >= 0.5).astype(np.uint8)
+    train_generator(states, GeneratorConfig(iterations=budget.generator_iterations, seed=seed,
+                                            threads=threads), gen_dir, cell_log)
+    primes = states[np.arange(budget.generated) % n]
+    generated = emit(load_generator(gen_dir / "generator.pt"), primes, 10, field.steps, emit_rng)
+    with EpisodeStore(Path(root) / "episodes.sqlite") as store:
+        store.add_states(f"gen-C2-seed{seed}", "generated", generated,
+                         [{"primed_with": ids[e % n], "prime_steps": 10, "rule": "sample",
+                           "generator": f"{gen_dir.name}/generator.pt"}
+                          for e in range(budget.generated)])
+    looked = look_grid(actions, observed, field.bands)[:, 0]
+    return {"reconstruction": {
+        "reconstructor (birnn)": score_reconstruction(p, truth, looked),
+        "persistent state": score_reconstruction(persistent_state(actions, observed, field.bands),
+                                                 truth, looked),
+        "elimination (search space)": score_reconstruction(
+            elimination_state(actions, observed, field), truth, looked)}}
+
+
+def row_cell(root: str, row: str, seed: int, budget: Table4Budget, threads: int) -> dict[str, Any]:
+    """One row of one seed: its training, then its test on the held-out field episodes."""
+    from rfdan.agent import load_agent, read_checkpoint
+    from rfdan.feedback import retrain_config
+    ws = Workspace(root, 0, log=cell_log)
+    lab_model = Path(root) / "runs" / f"lab-C1-seed{seed}" / "best.pt"
+    name = f"{SLUG[row]}-seed{seed}"
+    if row == ROWS[0]:
+        model = lab_model
+    elif row == ROWS[4]:
+        model = ws.train(name, _set(root, ["field-C2"], FIELD), config(budget, seed, threads))
+    elif row == ROWS[5]:
+        parent = read_checkpoint(lab_model, "model")["train_config"]
+        tune = retrain_config(parent, lab_model, budget.finetune_episodes, seed, threads).replace(
+            supervision="looked", q_targets="taken")
+        # Its last weights, not the best validated: validation would use the field's truth.
+        model = ws.train(name, load_spec(FIELD), tune).parent / "model.pt"
+    else:
+        if row == EXTRA:
+            source = _set(root, [f"gen-C2-seed{seed}", "lab-C1"], FIELD, budget.generated)
+        else:
+            n = budget.estimated[ROWS.index(row) - 1]
+            source = _set(root, [f"recon-C2-seed{seed}", "lab-C1"], FIELD, n)
+        model = ws.retrain(name, lab_model, source, budget.retrain_episodes, seed)
+    return _test(ws, root, f"{name}-test", lambda: load_agent(model), row, budget, seed)
+
+
+def reference_cell(root: str, name: str, budget: Table4Budget) -> dict[str, Any]:
+    from rfdan.registry import make_controller
+    ws = Workspace(root, 0, log=cell_log)
+    return _test(ws, root, f"{name}-test", lambda: make_controller(name, load_spec(FIELD)),
+                 name, budget, 0)
+
+
+def _test(ws: Workspace, root: str, name: str, make: Callable, label: str, budget: Table4Budget,
+          seed: int) -> dict[str, Any]:
+    result = ws.evaluate(name, make, _set(root, ["test-C2"], FIELD), budget.test_episodes,
+                         seed, label)
+    curve = result["block_iou"]
+    return {**result, "block_iou_last33": float(np.mean(curve[-LAST:]))}
+
+
+# -- the table ----------------------------------------------------------------------------
+def run_table4(budget: str = "default", out: str | Path | None = None, grid: Grid | None = None,
+               log: Callable[[str], None] = print) -> Path:
+    """Every stage through ``grid``, then the table; returns the path of ``table.md``."""
+    b = pick_budget(BUDGETS, budget)
+    grid = grid or Grid(jobs=1, log=log)
+    root = Path(out or f"results/table4-{budget}")
+    claim_workspace(root, {"budget": budget, "table": 4, **budget_settings(b)})
+    start = time.perf_counter()
+    log(f"Table 4 ({budget} budget) in {root}")
+    t = grid.threads
+    grid.run(root, [Cell("data", data_cell, dict(budget=b)),
+                    Cell("reconstructor", reconstructor_cell, dict(budget=b, threads=t))])
+    grid.run(root, [Cell(f"lab-seed{s}", lab_cell, dict(seed=s, budget=b, threads=t))
+                    for s in b.seeds])
+    fields = grid.run(root, [Cell(f"field-data-seed{s}", field_data_cell,
+                                  dict(seed=s, budget=b, threads=t)) for s in b.seeds])
+    rows = [*ROWS, EXTRA]
+    done = grid.run(root, [Cell(f"{SLUG[r]}-seed{s}", row_cell,
+                                dict(row=r, seed=s, budget=b, threads=t))
+                           for r in rows for s in b.seeds]
+                    + [Cell(f"reference-{n}", reference_cell, dict(name=n, budget=b))
+                       for n in ("scan", "expert")])
+    path = write_table(root, b, budget, rows, done, fields, time.perf_counter() - start)
+    log(f"wrote {path}")
+    return path
+
+
+def write_table(root: Path, b: Table4Budget, budget: str, rows: list[str], done: dict,
+                fields: dict, seconds: float) -> Path:
+    lines, data = [], {}
+    for row in rows:
+        results = [done[f"{SLUG[row]}-seed{s}"] for s in b.seeds]
+        last = summarise([r["block_iou_last33"] for r in results])
+        data[row] = {"block_iou_last33": last,
+                     "cumulative_iou": summarise([r["cumulative_iou"] for r in results])}
+        rule = "taken-action DQN" if row == ROWS[5] else "all-action targets"
+        paper = f"{PAPER[row]:.2f}" if row in PAPER else "- (rfdan's extra row)"
+        lines.append([row, fmt(last), paper, rule])
+    for name in ("scan", "expert"):
+        r = done[f"reference-{name}"]
+        data[name] = {"block_iou_last33": r["block_iou_last33"]}
+        lines.append([f"{name} (reference{', assumes C2' if name == 'expert' else ''})",
+                      f"{r['block_iou_last33']:.3f}", "", ""])
+    recon_rows = []
+    methods = list(next(iter(fields.values()))["reconstruction"])
+    for method in methods:
+        per = [fields[f"field-data-seed{s}"]["reconstruction"][method] for s in b.seeds]
+        means = {k: float(np.mean([p[k] for p in per])) for k in per[0]}
+        data.setdefault("reconstruction", {})[method] = means
+        recon_rows.append([method] + [f"{means[k]:.3f}" for k in
+                                      ("iou_all", "iou_unobserved", "brier_all", "brier_unobserved")])
+    seeds = ", ".join(map(str, b.seeds))
+    text = (f"# Table 4: field state estimation (block IoU over the last {LAST} steps)\n\n"
+            f"Budget {budget}: lab C1, field C2, Predictive-DAN; rows 1 and 5 train on "
+            f"{b.train_episodes} episodes drawn from {b.unique} stored episodes; rows 2-4 and G "
+            f"retrain the lab model for {b.retrain_episodes} episodes, rows 2-4 on N = "
+            f"{' / '.join(map(str, b.estimated))} reconstructed + N lab episodes (the paper's "
+            f"25 / 50 / 100), row G on {b.generated} generated + {b.generated} lab episodes; "
+            f"row 6 fine-tunes it on "
+            f"{b.finetune_episodes} field episodes. Every row tested on the same "
+            f"{b.test_episodes} held-out field episodes; mean ± sd over seeds {seeds}. This "
+            f"invocation took {seconds:.0f} s.\n\n"
+            + markdown_table(["row", "block IoU, last 33 steps", "paper", "Q rule"], lines)
+            + f"\nReconstruction of the {b.deployed} deployed field episodes (the lab model's "
+              f"looks; mean over seeds; binarised at 0.5):\n\n"
+            + markdown_table(["estimate", "IoU, all cells", "IoU, unobserved cells",
+                              "Brier, all", "Brier, unobserved"], recon_rows))
+    atomic_write_text(root / "table.md", text)
+    atomic_write_json(root / "results.json", {"budget": budget, "seeds": list(b.seeds),
+                                              "rows": data, "paper": PAPER})
+    return root / "table.md"

@@ -1,0 +1,36 @@
+"""Table 4 (rfdan/table4.py): the whole field-state pipeline at the quick budget."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from rfdan.store import EpisodeStore
+
+
+@pytest.mark.slow
+def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
+    out = tmp_path / "t4"
+    r = run_cli("table", "4", "--budget", "quick", "--jobs", "1", "--out", out)
+    assert r.code == 0, r.err
+    for row in ("| 1 Lab spec only |", "| 4 Lab + 100 estimated field |",
+                "| 0.75 |", "| 6 Fine-tuned on partial field observations |", "taken-action DQN",
+                "| G Lab + generated field |", "| persistent state |", "| reconstructor (birnn) |"):
+        assert row in r.out, row
+    with EpisodeStore(out / "episodes.sqlite") as store:
+        counts = {(c["collection"], c["kind"]): c["episodes"] for c in store.collections()}
+        assert counts == {("lab-C1", "full"): 16, ("field-C2", "full"): 16, ("test-C2", "full"): 8,
+                          ("partial-C2-seed0", "partial"): 16,
+                          ("recon-C2-seed0", "reconstructed"): 16,
+                          ("gen-C2-seed0", "generated"): 16}
+        recon = next(store.episodes("recon-C2-seed0"))
+        assert recon.provenance["threshold"] == 0.5 and recon.probability is not None
+        assert store.episode(recon.provenance["partial"]).kind == "partial"
+    # Row 6 fine-tuned with the field's looks only, and its last weights were tested.
+    config = (out / "runs" / "partial-finetune-seed0" / "config.yaml").read_text()
+    assert "supervision: looked" in config and "q_targets: taken" in config
+    results = json.loads((out / "results.json").read_text())
+    assert set(results["rows"]["reconstruction"]) == {
+        "reconstructor (birnn)", "persistent state", "elimination (search space)"}
+    r = run_cli("table", "4", "--budget", "quick", "--jobs", "1", "--out", out)
+    assert r.code == 0 and "cells to run" not in r.err
