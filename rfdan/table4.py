@@ -166,6 +166,10 @@ def field_data_cell(root: str, seed: int, budget: Table4Budget, threads: int) ->
                            "generator": f"{gen_dir.name}/generator.pt"}
                           for e in range(budget.generated)])
     looked = look_grid(actions, observed, field.bands)[:, 0]
+    if seed == budget.seeds[0]:  # the figure's episode: its truth drawn for the picture only
+        np.savez_compressed(Path(root) / "example.npz", truth=truth[0], looked=looked[0],
+                            detected=look_grid(actions[:1], observed[:1], field.bands)[0, 1],
+                            reconstruction=p[0], generated=generated[0])
     return {"reconstruction": {
         "reconstructor (birnn)": score_reconstruction(p, truth, looked),
         "persistent state": score_reconstruction(persistent_state(actions, observed, field.bands),
@@ -284,7 +288,41 @@ def write_table(root: Path, b: Table4Budget, budget: str, rows: list[str], done:
               f"looks; mean over seeds; binarised at 0.5):\n\n"
             + markdown_table(["estimate", "IoU, all cells", "IoU, unobserved cells",
                               "Brier, all", "Brier, unobserved"], recon_rows))
+    if plot_example(root / "example.npz", root / "episode.png"):
+        text += ("\n![one field episode: truth, looks, reconstruction, generated](episode.png)\n")
     atomic_write_text(root / "table.md", text)
     atomic_write_json(root / "results.json", {"budget": budget, "seeds": list(b.seeds),
                                               "rows": data, "paper": PAPER})
     return root / "table.md"
+
+
+def plot_example(example: Path, png: Path) -> bool:
+    """Four panels of one field episode (bands across, time down): the truth, the looks
+    (detected / looked and nothing), the reconstruction P(signal), and a generated
+    episode primed with its first 10 steps. False without matplotlib."""
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    import io
+    from rfdan.atomic import atomic_write_bytes
+    with np.load(example) as data:
+        looks = data["looked"] * (1 + data["detected"])  # 0 unseen, 1 looked, 2 detected
+        panels = [("truth (for the picture only)", data["truth"], "Greys"),
+                  ("looks: grey looked, black detected", looks / 2, "Greys"),
+                  ("reconstruction P(signal)", data["reconstruction"], "viridis"),
+                  ("generated (primed with 10 steps)", data["generated"], "Greys")]
+    fig, axes = plt.subplots(1, 4, figsize=(10, 5), sharey=True)
+    for ax, (title, image, cmap) in zip(axes, panels):
+        ax.imshow(image, aspect="auto", cmap=cmap, vmin=0, vmax=1, interpolation="nearest")
+        ax.set_title(title, fontsize=8)
+        ax.set_xlabel("band")
+    axes[0].set_ylabel("time step")
+    fig.tight_layout()
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=100)
+    plt.close(fig)
+    atomic_write_bytes(png, buffer.getvalue())
+    return True

@@ -29,6 +29,7 @@ def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
     # Row 6 fine-tuned with the field's looks only, and its last weights were tested.
     config = (out / "runs" / "partial-finetune-seed0" / "config.yaml").read_text()
     assert "supervision: looked" in config and "q_targets: taken" in config
+    assert "](episode.png)" in r.out and (out / "episode.png").stat().st_size > 1000
     results = json.loads((out / "results.json").read_text())
     assert set(results["rows"]["reconstruction"]) == {
         "reconstructor (birnn)", "persistent state", "elimination (search space)"}
