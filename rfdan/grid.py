@@ -119,10 +119,6 @@ def _worker_init(threads: int) -> None:
         os.environ[var] = str(threads)
 
 
-def _worker_version() -> str:
-    return code_version()
-
-
 class Progress:
     """The grid's progress lines: done, running, failed, waiting."""
 
@@ -368,7 +364,7 @@ class Grid:
             raise RfdanError(f"--address: the scheduler at {self.address} has no workers "
                              f"(none joined within {self.connect_timeout:.0f} s)") from None
         ours = code_version()
-        wrong = {w: v for w, v in self._client.run(_worker_version).items() if v != ours}
+        wrong = {w: v for w, v in self._client.run(code_version).items() if v != ours}
         if wrong:
             worker, version = next(iter(wrong.items()))
             raise RfdanError(f"--address: {len(wrong)} worker(s) run another rfdan ({worker}: "
