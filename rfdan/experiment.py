@@ -190,7 +190,6 @@ def plot_curves(path: Path, title: str, curves: dict[str, list[float]], ylabel: 
         import matplotlib.pyplot as plt
     except ImportError:
         return False
-    import io
     fig, ax = plt.subplots(figsize=(7, 4))
     for label, ys in curves.items():
         ax.plot(np.arange(len(ys)), ys, label=label)
@@ -199,10 +198,18 @@ def plot_curves(path: Path, title: str, curves: dict[str, list[float]], ylabel: 
     ax.set_ylim(0, 1)
     ax.set_title(title)
     ax.legend(fontsize=8)
+    save_png(fig, path)
+    return True
+
+
+def save_png(fig: Any, path: Path) -> None:
+    """A matplotlib figure to a PNG, written atomically, and closed."""
+    import io
+
+    import matplotlib.pyplot as plt
+    from rfdan.atomic import atomic_write_bytes
     fig.tight_layout()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=100)
     plt.close(fig)
-    from rfdan.atomic import atomic_write_bytes
     atomic_write_bytes(path, buffer.getvalue())
-    return True

@@ -306,8 +306,7 @@ def plot_example(example: Path, png: Path) -> bool:
         import matplotlib.pyplot as plt
     except ImportError:
         return False
-    import io
-    from rfdan.atomic import atomic_write_bytes
+    from rfdan.experiment import save_png
     with np.load(example) as data:
         looks = data["looked"] * (1 + data["detected"])  # 0 unseen, 1 looked, 2 detected
         panels = [("truth (for the picture only)", data["truth"], "Greys"),
@@ -320,9 +319,5 @@ def plot_example(example: Path, png: Path) -> bool:
         ax.set_title(title, fontsize=8)
         ax.set_xlabel("band")
     axes[0].set_ylabel("time step")
-    fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=100)
-    plt.close(fig)
-    atomic_write_bytes(png, buffer.getvalue())
+    save_png(fig, png)
     return True
