@@ -28,7 +28,6 @@ collection: a finite "unique episodes" set of the lab or of the field.
 """
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -99,9 +98,7 @@ class EpisodeSet:
                 f"in {self.store}\n  played as: " + self.geometry.describe().replace("\n", "\n  "))
 
 
-@functools.lru_cache(maxsize=8)
-def _read_states(store: str, collections: tuple[str, ...], first: int | None,
-                 mtime: float) -> np.ndarray:
+def _read_states(store: str, collections: tuple[str, ...], first: int | None) -> np.ndarray:
     from rfdan.store import EpisodeStore
     with EpisodeStore(store) as s:
         parts = [s.states(c) for c in collections]
@@ -146,7 +143,7 @@ def set_from_dict(data: Any, source: str = "<dict>", base: Path | None = None) -
     store = store.resolve()
     if not store.is_file():
         raise SpecError(f"{source}: episodes.store: {store}: no such episode store")
-    state = _read_states(str(store), tuple(collections), first, store.stat().st_mtime)
+    state = _read_states(str(store), tuple(collections), first)
     if state.shape[1:] != (geometry.steps, geometry.bands):
         raise SpecError(f"{source}: episodes: the stored episodes are {state.shape[1]} steps x "
                         f"{state.shape[2]} bands; spec {geometry.name} has {geometry.steps} x "

@@ -103,7 +103,8 @@ class EpisodeStore:
                 for statement in SCHEMA.split(";"):
                     if statement.strip():
                         self.db.execute(statement)
-                self.db.execute("INSERT INTO meta VALUES ('format', ?), ('version', ?)",
+                # OR IGNORE: another process may have made the same new store just now.
+                self.db.execute("INSERT OR IGNORE INTO meta VALUES ('format', ?), ('version', ?)",
                                 (FORMAT, str(VERSION)))
         self._check()  # before anything else touches a file that may not be ours
         self.db.execute("PRAGMA synchronous=NORMAL")  # with WAL: durable if we are killed

@@ -167,3 +167,12 @@ def test_a_writer_killed_mid_insert_leaves_every_committed_batch(tmp_path):
         assert store.count() == 6000  # both committed batches, nothing of the third
         last = store.episode(6000)
         assert last.state.shape == (100, 20) and last.provenance == {"batch": 1}
+
+
+def test_writers_that_make_the_same_new_store_at_once_all_succeed(tmp_path):
+    path = tmp_path / "s.sqlite"
+    writers = [subprocess.Popen([sys.executable, "-c", WRITER, str(path), "3", "10"],
+                                stdout=subprocess.DEVNULL) for _ in range(4)]
+    assert [w.wait() for w in writers] == [0, 0, 0, 0]
+    with EpisodeStore(path) as store:
+        assert store.count() == 4 * 3 * 10
