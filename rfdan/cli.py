@@ -451,7 +451,7 @@ def table_command(number: str, budget: str, backend: str, address: str | None,
 
 
 @cli.command("reproduce")
-@click.argument("targets", nargs=-1, metavar="[all|table2|table3|fig6|fig7|fig8]...")
+@click.argument("targets", nargs=-1, metavar="[all|table2|table3|table4|fig6|fig7|fig8]...")
 @click.option("--budget", default="default", show_default=True,
               help="quick (a smoke test, minutes), default (the documented figures) or long")
 @grid_options
