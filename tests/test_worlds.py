@@ -238,5 +238,5 @@ def test_table2_models_match_the_papers_counts_and_order(tmp_path):
 
 
 def test_table_cli_refuses_unknown_tables(run_cli):
-    r = run_cli("table", "4")
-    assert r.code == 2 and "'4' is not one of '2', '3'" in r.err
+    r = run_cli("table", "5")
+    assert r.code == 2 and "'5' is not one of '2', '3', '4'" in r.err
