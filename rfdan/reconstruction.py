@@ -84,7 +84,7 @@ def train_reconstructor(config: ReconConfig, out: str | Path,
     env_rng, look_rng = generators(config.seed, 2)
     start, losses = 0, []
     if (out / "checkpoint.pt").is_file():
-        state = torch.load(out / "checkpoint.pt", weights_only=False)
+        state = _read(out / "checkpoint.pt", "reconstructor checkpoint")
         if state["config"] != config.to_dict():
             raise RfdanError(f"--out: {out} holds a reconstructor trained with "
                              f"{state['config']}; choose another --out")
@@ -125,16 +125,22 @@ def _save(path: Path, data: dict[str, Any]) -> None:
     atomic_write_bytes(path, buffer.getvalue())
 
 
-def load_reconstructor(path: str | Path) -> tuple[torch.nn.Module, ReconConfig]:
-    path = Path(path)
+def _read(path: Path, what: str) -> dict[str, Any]:
+    """A file this module wrote; any problem is one :class:`RfdanError` line."""
     if not path.is_file():
-        raise RfdanError(f"{path}: no such reconstructor")
+        raise RfdanError(f"{path}: no such {what}")
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:
-        raise RfdanError(f"{path}: not a readable reconstructor ({str(exc)[:100]})") from None
+    except Exception as exc:  # torch raises many types for a damaged file
+        raise RfdanError(f"{path}: not a readable {what} ({str(exc)[:100]})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise RfdanError(f"{path}: not an rfdan reconstructor (format {FORMAT} expected)")
+        raise RfdanError(f"{path}: not an rfdan {what} (format {FORMAT} expected)")
+    return data
+
+
+def load_reconstructor(path: str | Path) -> tuple[torch.nn.Module, ReconConfig]:
+    path = Path(path)
+    data = _read(path, "reconstructor")
     config = ReconConfig.from_dict(data["config"], str(path))
     net = build_reconstructor(config)
     net.load_state_dict(data["state_dict"])

@@ -81,3 +81,11 @@ def test_training_repeats_and_resumes_byte_for_byte(tmp_path):
         assert w["losses"] == weights[0]["losses"]
         assert all(torch.equal(w["state_dict"][k], weights[0]["state_dict"][k])
                    for k in w["state_dict"])
+
+
+def test_bad_reconstructor_files_are_one_line(run_cli, tmp_path):
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    for path, message in ((tmp_path / "missing.pt", "no such reconstructor"),
+                          (tmp_path / "junk.pt", "not a readable reconstructor")):
+        r = run_cli("reconstruct", "score", "--model", path)
+        assert r.code == 2 and message in r.err and len(r.err.strip().splitlines()) == 1
