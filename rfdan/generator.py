@@ -98,7 +98,10 @@ def load_generator(path: str | Path) -> StateGenerator:
     path = Path(path)
     if not path.is_file():
         raise RfdanError(f"{path}: no such generator")
-    data = torch.load(path, map_location="cpu", weights_only=True)
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as exc:  # torch raises many types for a damaged file
+        raise RfdanError(f"{path}: not a readable generator ({str(exc)[:100]})") from None
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise RfdanError(f"{path}: not an rfdan generator (format {FORMAT} expected)")
     net = StateGenerator(GeneratorConfig(**data["config"]).channels)

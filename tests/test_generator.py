@@ -66,3 +66,6 @@ def test_same_seed_same_emission_and_refusals(tmp_path):
         emit(net, stored, 13, 20, np.random.default_rng(5))
     with pytest.raises(RfdanError, match="no such generator"):
         load_generator(tmp_path / "missing.pt")
+    (tmp_path / "junk.pt").write_bytes(b"junk")
+    with pytest.raises(RfdanError, match="not a readable generator"):
+        load_generator(tmp_path / "junk.pt")
