@@ -463,8 +463,8 @@ def reproduce_command(targets: tuple[str, ...], budget: str, backend: str, addre
 
     Every cell runs through one grid runner, on this machine or a Dask cluster; resumable.
     """
-    from rfdan.reproduce import check_targets, reproduce
-    targets = tuple(check_targets(list(targets)))
+    from rfdan.reproduce import check_request, reproduce
+    targets = tuple(check_request(list(targets), budget))
     with make_grid(backend, address, jobs, threads) as grid:
         path = reproduce(list(targets) or ["all"], budget, out, grid,
                          log=lambda line: click.echo(line, err=True))

@@ -20,6 +20,7 @@ from typing import Callable
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.errors import RfdanError
+from rfdan.experiment import BUDGET_NAMES
 from rfdan.grid import Grid
 
 TARGETS = ("table2", "table3", "table4", "fig6", "fig7", "fig8")
@@ -73,8 +74,12 @@ def _section(table: Path, out: Path) -> str:
     return text
 
 
-def check_targets(targets: list[str]) -> list[str]:
-    """The targets named (``all`` or none: every one), or a one-line error."""
+def check_request(targets: list[str], budget: str) -> list[str]:
+    """The targets named (``all`` or none: every one), or a one-line error for an unknown
+    target or budget (before any grid is started)."""
+    if budget not in BUDGET_NAMES:
+        raise RfdanError(f"--budget: unknown budget {budget!r} (choose from "
+                         f"{', '.join(BUDGET_NAMES)})")
     targets = list(TARGETS) if "all" in targets or not targets else targets
     for target in targets:
         if target not in TARGETS:
@@ -86,11 +91,7 @@ def check_targets(targets: list[str]) -> list[str]:
 def reproduce(targets: list[str], budget: str = "default", out: str | Path | None = None,
               grid: Grid | None = None, log: Callable[[str], None] = print) -> Path:
     """Run ``targets`` (or ``["all"]``) and write the report; returns ``report.md``'s path."""
-    targets = check_targets(targets)
-    from rfdan.experiment import BUDGET_NAMES
-    if budget not in BUDGET_NAMES:
-        raise RfdanError(f"--budget: unknown budget {budget!r} (choose from "
-                         f"{', '.join(BUDGET_NAMES)})")
+    targets = check_request(targets, budget)
     grid = grid or Grid(log=log)
     out = Path(out or f"results/reproduce-{budget}")
     sections, everything, times = [], {}, {}
