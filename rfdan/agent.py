@@ -118,8 +118,10 @@ def save_model(path: str | Path, net: torch.nn.Module, train_config: dict[str, A
     return atomic_write_bytes(path, buffer.getvalue())
 
 
-def read_checkpoint(path: str | Path, what: str = "checkpoint") -> dict[str, Any]:
-    """Load a file written by rfdan; any problem is one clear :class:`RfdanError`."""
+def read_checkpoint(path: str | Path, what: str = "checkpoint",
+                    expected: str = FORMAT) -> dict[str, Any]:
+    """Load a file written by rfdan (a torch file whose ``format`` is ``expected``); any
+    problem is one clear :class:`RfdanError`."""
     path = Path(path)
     if not path.is_file():
         raise RfdanError(f"{path}: no such {what}")
@@ -128,8 +130,8 @@ def read_checkpoint(path: str | Path, what: str = "checkpoint") -> dict[str, Any
     except Exception as exc:  # torch raises many types for a damaged file
         reason = str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__
         raise RfdanError(f"{path}: not a readable rfdan {what} ({reason})") from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise RfdanError(f"{path}: not an rfdan {what} (format {FORMAT} expected)")
+    if not isinstance(data, dict) or data.get("format") != expected:
+        raise RfdanError(f"{path}: not an rfdan {what} (format {expected} expected)")
     return data
 
 

@@ -95,15 +95,8 @@ def train_generator(states: np.ndarray, config: GeneratorConfig, out: str | Path
 
 
 def load_generator(path: str | Path) -> StateGenerator:
-    path = Path(path)
-    if not path.is_file():
-        raise RfdanError(f"{path}: no such generator")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many types for a damaged file
-        raise RfdanError(f"{path}: not a readable generator ({str(exc)[:100]})") from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise RfdanError(f"{path}: not an rfdan generator (format {FORMAT} expected)")
+    from rfdan.agent import read_checkpoint  # the one reader of rfdan's torch files
+    data = read_checkpoint(path, "generator", FORMAT)
     net = StateGenerator(GeneratorConfig(**data["config"]).channels)
     net.load_state_dict(data["state_dict"])
     return net.eval()

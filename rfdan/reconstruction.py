@@ -126,16 +126,8 @@ def _save(path: Path, data: dict[str, Any]) -> None:
 
 
 def _read(path: Path, what: str) -> dict[str, Any]:
-    """A file this module wrote; any problem is one :class:`RfdanError` line."""
-    if not path.is_file():
-        raise RfdanError(f"{path}: no such {what}")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # torch raises many types for a damaged file
-        raise RfdanError(f"{path}: not a readable {what} ({str(exc)[:100]})") from None
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise RfdanError(f"{path}: not an rfdan {what} (format {FORMAT} expected)")
-    return data
+    from rfdan.agent import read_checkpoint  # the one reader of rfdan's torch files
+    return read_checkpoint(path, what, FORMAT)
 
 
 def load_reconstructor(path: str | Path) -> tuple[torch.nn.Module, ReconConfig]:

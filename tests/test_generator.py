@@ -67,5 +67,5 @@ def test_same_seed_same_emission_and_refusals(tmp_path):
     with pytest.raises(RfdanError, match="no such generator"):
         load_generator(tmp_path / "missing.pt")
     (tmp_path / "junk.pt").write_bytes(b"junk")
-    with pytest.raises(RfdanError, match="not a readable generator"):
+    with pytest.raises(RfdanError, match="not a readable rfdan generator"):
         load_generator(tmp_path / "junk.pt")

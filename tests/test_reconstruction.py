@@ -86,6 +86,6 @@ def test_training_repeats_and_resumes_byte_for_byte(tmp_path):
 def test_bad_reconstructor_files_are_one_line(run_cli, tmp_path):
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
     for path, message in ((tmp_path / "missing.pt", "no such reconstructor"),
-                          (tmp_path / "junk.pt", "not a readable reconstructor")):
+                          (tmp_path / "junk.pt", "not a readable rfdan reconstructor")):
         r = run_cli("reconstruct", "score", "--model", path)
         assert r.code == 2 and message in r.err and len(r.err.strip().splitlines()) == 1
