@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from rfdan.errors import ConfigError
+from rfdan.generator import StateGenerator
 from rfdan.reconstruction import (persistent_state, score_reconstruction, train_reconstructor)
 from rfdan.reconstructor import (BiConvLSTMReconstructor, ReconConfig, UNetReconstructor,
                                  look_grid)
@@ -38,15 +39,20 @@ def test_scores_by_hand():
     assert s["brier_unobserved"] == pytest.approx((0.6 ** 2 + 0.8 ** 2) / 2)
 
 
-@pytest.mark.parametrize("net", [BiConvLSTMReconstructor(4), UNetReconstructor(4)])
-def test_both_architectures_see_both_ways_in_time(net):
-    torch.manual_seed(0)
-    grid = torch.zeros(2, 2, 7, 5)                       # odd steps and bands
+@pytest.mark.parametrize("architecture", [BiConvLSTMReconstructor, UNetReconstructor])
+def test_both_architectures_see_both_ways_in_time(architecture):
+    torch.manual_seed(0)  # before the weights are drawn: the test may not depend on luck
+    net = architecture(4)
+    grid = torch.rand(2, 2, 7, 5, requires_grad=True)    # odd steps and bands
     out = net(grid)
     assert out.shape == (2, 7, 5)
-    later = grid.clone()
-    later[:, :, 6, 2] = 1.0                              # a look at the last step ...
-    assert not torch.allclose(net(later)[:, 0], out[:, 0])  # ... moves the first step's estimate
+    out[:, 0].sum().backward()                          # the first step's estimate ...
+    assert grid.grad[:, :, 6].abs().sum() > 0           # ... depends on the last step's looks
+    torch.manual_seed(0)
+    causal = StateGenerator(4)                          # (the generator, by contrast, is causal)
+    states = torch.rand(2, 7, 5, requires_grad=True)
+    causal(states)[0][:, 0].sum().backward()
+    assert states.grad[:, 1:].abs().sum() == 0
 
 
 def test_config_refuses_unknown_keys_and_bad_values():
