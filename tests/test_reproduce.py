@@ -65,15 +65,11 @@ def test_reproduce_refusals_are_one_line(run_cli, tmp_path):
     assert not (tmp_path / "never").exists()
 
 
-@pytest.mark.slow
-def test_an_unreachable_scheduler_is_refused_within_30_s(run_cli, tmp_path):
-    start = time.perf_counter()
-    r = run_cli("reproduce", "table2", "--budget", "quick", "--backend", "dask",
-                "--address", "tcp://127.0.0.1:1", "--out", tmp_path / "never")
-    assert r.code == 2 and len(r.err.strip().splitlines()) == 1
-    assert "--address: no Dask scheduler answered at tcp://127.0.0.1:1 within 30 s" in r.err
-    assert time.perf_counter() - start < 40
-    assert not (tmp_path / "never").exists()  # refused before any work
+def test_the_cli_waits_30_s_for_a_scheduler(tmp_path):
+    # The refusal itself is tested with a 2 s timeout in test_grid.py; the CLI's is 30 s.
+    from rfdan.cli import make_grid
+    grid = make_grid("dask", "tcp://127.0.0.1:1", None, 1)
+    assert grid.connect_timeout == 30
 
 
 @pytest.mark.slow
