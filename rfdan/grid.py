@@ -114,8 +114,11 @@ def _timed_cell(root: str, cell: Cell, threads: int,
 
 
 def _worker_init(threads: int) -> None:
-    # Before torch or numba is imported in the worker, so their pools start this size.
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    # Before torch is imported in the worker (if it is not yet), so its pools start this
+    # size. Not NUMBA_NUM_THREADS: the worker's main module (the `rfdan` script) may have
+    # imported numba already, and numba refuses, at its next compile, a pool size changed
+    # after its threads started; `set_threads` limits numba at run time instead.
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(threads)
 
 

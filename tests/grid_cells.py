@@ -51,3 +51,16 @@ def interrupted_once(root: str, name: str) -> dict:
         marker.write_text("half")
         raise Interrupted("interrupted after 1 of 2 steps; saved a resumable checkpoint")
     return {"name": name, "resumed_from": marker.read_text()}
+
+
+def compiles(root: str) -> dict:
+    """Compiles a numba function in the worker (uncached), as a fresh checkout does for
+    every kernel: numba re-reads its NUMBA_* settings then, and refuses a thread count
+    that changed after its threads started."""
+    import numba
+
+    @numba.njit
+    def twice(x):
+        return 2 * x
+
+    return {"twice": int(twice(21))}

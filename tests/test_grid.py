@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
+import sys
 import time
 
 import pytest
@@ -55,6 +57,27 @@ def test_local_pool_gathers_as_cells_complete(tmp_path):
     finished = [line.split("finished ")[1].split()[0] for line in lines if "finished" in line]
     assert finished[-1] == "slow" and len(finished) == 4  # submitted first, done last
     assert all("running" in line and "waiting" in line for line in lines[1:])
+
+
+def test_local_workers_compile_numba_when_the_main_module_imported_it(tmp_path):
+    # A fresh checkout compiles every kernel in the workers; numba then re-reads NUMBA_*
+    # and refuses a thread count changed after its threads started. The worker's main
+    # module (the `rfdan` script) has imported numba before the pool's initializer runs.
+    script = tmp_path / "main.py"
+    script.write_text(
+        "import numba, sys\n"
+        "from rfdan.grid import Cell, Grid\n"
+        "import grid_cells\n"
+        "if __name__ == '__main__':\n"
+        "    result = Grid(jobs=2).run(sys.argv[1], [Cell('c', grid_cells.compiles, {})])\n"
+        "    print(result['c']['twice'])\n")
+    env = {**os.environ, "NUMBA_NUM_THREADS": "2",
+           "PYTHONPATH": os.pathsep.join([os.path.dirname(__file__),
+                                         os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run([sys.executable, str(script), str(tmp_path / "grid")], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split()[-1] == "42"
 
 
 @pytest.mark.slow
