@@ -6,8 +6,10 @@ stationary, non-stationary and multi-class environments (``specs/stationary.yaml
 ``specs/nonstationary.yaml``, ``specs/multiclass.yaml``). A cell is trained for each seed
 and scored by cumulative IoU on fresh test episodes (in the multi-class world a detection
 counts only with the right class, ``rfdan/multiclass.py``); the table gives the mean and
-standard deviation over seeds. Every row uses rfdan's all-action Q targets
-(``q_targets: all``; the paper trains Q by DQN on the taken action, ``rfdan/dqn.py``).
+standard deviation over seeds. Each RL row is run twice, once per Q rule: rfdan's
+all-action targets (``q_targets: all``, ``rfdan/counterfactual.py``, the presets' default)
+and the paper's one-step DQN on the taken action (``q_targets: taken``, ``rfdan/dqn.py``);
+InfoMax-DAN has no RL, its Q is supervised. The ``Q rule`` column says which each row used.
 The 20-band cells use the agent's preset (``configs/``) and the multi-class cells
 ``configs/multiclass.yaml`` with the row's agent and reward; a budget may override named
 keys, and the table says which.
@@ -34,14 +36,29 @@ from rfdan.spec_file import load_spec
 
 ENVIRONMENTS = {"Stationary": "stationary", "Non-stationary": "nonstationary",
                 "Multi": "multiclass"}
-AGENTS = {  # row label -> (agent, reward)
-    "ConvLSTM-DAN w/ db_iou": ("convlstm", "db_iou"),
-    "ConvLSTM-DAN w/ in_iou": ("convlstm", "in_iou"),
-    "Predictive-DAN": ("predictive", "in_iou"),
-    "InfoMax-DAN": ("infomax", "in_iou"),
+TAKEN = " (paper's DQN)"  # the label's suffix of a row trained by the paper's Q rule
+AGENTS = {  # row label -> (agent, reward, q_targets)
+    "ConvLSTM-DAN w/ db_iou": ("convlstm", "db_iou", "all"),
+    "ConvLSTM-DAN w/ in_iou": ("convlstm", "in_iou", "all"),
+    "Predictive-DAN": ("predictive", "in_iou", "all"),
+    "InfoMax-DAN": ("infomax", "in_iou", "all"),  # supervised: q_targets does not apply
+    "ConvLSTM-DAN w/ db_iou" + TAKEN: ("convlstm", "db_iou", "taken"),
+    "ConvLSTM-DAN w/ in_iou" + TAKEN: ("convlstm", "in_iou", "taken"),
+    "Predictive-DAN" + TAKEN: ("predictive", "in_iou", "taken"),
 }
 PAPER = {"ConvLSTM-DAN w/ db_iou": (0.62, 0.37, 0.50), "ConvLSTM-DAN w/ in_iou": (0.63, 0.38, 0.48),
          "Predictive-DAN": (0.68, 0.45, 0.44), "InfoMax-DAN": (0.75, 0.39, 0.52)}
+RULE = {"all": "all-action (rfdan)", "taken": "taken-action DQN (paper)"}
+
+
+def paper_figure(row: str) -> tuple[float, ...] | None:
+    """The paper's number for a row: both Q rules' rows stand beside the same figure."""
+    return PAPER.get(row.removesuffix(TAKEN))
+
+
+def rule(row: str) -> str:
+    agent, _, q_targets = AGENTS[row]
+    return "supervised (no RL)" if agent == "infomax" else RULE[q_targets]
 BASELINES = ("scan", "expert")
 # At budgets this short, 16-episode batches learn more per CPU second than 64.
 SHORT_BUDGET = (("batch_episodes", 16), ("learn_batch", 16), ("eval_every", 25),
@@ -72,20 +89,21 @@ BUDGETS = {
 
 def cell_config(budget: TableBudget, row: str, env: str, seed: int,
                 threads: int | None = None) -> TrainConfig:
-    agent, reward = AGENTS[row]
+    agent, reward, q_targets = AGENTS[row]
     if env == "multiclass":
         base, episodes, changes = load_config("multiclass"), budget.multiclass_episodes, \
             budget.multiclass_config
     else:
         base, episodes, changes = load_config(None, agent), budget.episodes, budget.config
-    config = base.replace(agent=agent, reward=reward, episodes=episodes, seed=seed,
-                          **dict(changes))
+    config = base.replace(agent=agent, reward=reward, q_targets=q_targets, episodes=episodes,
+                          seed=seed, **dict(changes))
     return config.replace(threads=threads) if threads else config
 
 
 def cell_name(row: str, env: str, seed: int) -> str:
-    agent, reward = AGENTS[row]
-    return f"{env}-{agent}-{reward}-seed{seed}"
+    agent, reward, q_targets = AGENTS[row]
+    rule_part = "-taken" if q_targets == "taken" else ""  # rfdan's rule keeps its old names
+    return f"{env}-{agent}-{reward}{rule_part}-seed{seed}"
 
 
 
@@ -147,7 +165,7 @@ def write_table(root: Path, b: TableBudget, budget: str, results: dict, seconds:
     rows, data = [], {}
     envs = list(ENVIRONMENTS.values())
     for row in [*AGENTS, *BASELINES]:
-        cells, data[row] = [row], {}
+        cells, data[row] = [row, rule(row) if row in AGENTS else "-"], {}
         for env in envs:
             values = [results[row, env, s] for s in b.seeds]
             cum = summarise([r["cumulative_iou"] for r in values])
@@ -160,14 +178,15 @@ def write_table(root: Path, b: TableBudget, budget: str, results: dict, seconds:
                 entry["learning_curves"] = {s: read_curve(root / "runs" / cell_name(row, env, s))
                                             for s in b.seeds}
             data[row][env] = entry
-            paper = f" (paper {PAPER[row][envs.index(env)]:.2f})" if row in PAPER else ""
+            figure = paper_figure(row)
+            paper = f" (paper {figure[envs.index(env)]:.2f})" if figure else ""
             cells.append(fmt(cum) + paper)
         rows.append(cells)
-    header = ["agent", *ENVIRONMENTS]
+    header = ["agent", "Q rule", *ENVIRONMENTS]
     seeds = ", ".join(map(str, b.seeds))
     progress_rows = []
     for row in AGENTS:
-        cells = [row]
+        cells = [row, rule(row)]
         for env in envs:
             curves = list(data[row][env]["learning_curves"].values())
             marks = []
@@ -185,7 +204,8 @@ def write_table(root: Path, b: TableBudget, budget: str, results: dict, seconds:
             f"in the 100-band multi-class world); mean ± standard deviation over seeds "
             f"{seeds}, {b.test_episodes} test episodes per seed; the paper's single numbers "
             f"in brackets. Multi: a detection counts only with the right class. "
-            f"Q rule of every row: rfdan's all-action targets (q_targets: all). Config "
+            f"Q rule: the column says which each row used; the paper's figure stands beside "
+            f"both rules' rows. Config "
             f"overrides of this budget: {overrides}. "
             f"This invocation took {seconds:.0f} s (cells already finished are not rerun).\n\n"
             + markdown_table(header, rows)

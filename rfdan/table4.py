@@ -231,18 +231,21 @@ def run_table4(budget: str = "default", out: str | Path | None = None, grid: Gri
     start = time.perf_counter()
     log(f"Table 4 ({budget} budget) in {root}")
     t = grid.threads
-    grid.run(root, [Cell("data", data_cell, dict(budget=b)),
-                    Cell("reconstructor", reconstructor_cell, dict(budget=b, threads=t))])
-    grid.run(root, [Cell(f"lab-seed{s}", lab_cell, dict(seed=s, budget=b, threads=t))
-                    for s in b.seeds])
+    rows = [*ROWS, EXTRA]
+    row_cells = {r: [Cell(f"{SLUG[r]}-seed{s}", row_cell, dict(row=r, seed=s, budget=b, threads=t))
+                     for s in b.seeds] for r in rows}
+    references = [Cell(f"reference-{n}", reference_cell, dict(name=n, budget=b))
+                  for n in ("scan", "expert")]
+    # Four stages, each waiting only for what it reads: the stored episodes; then what needs
+    # only them (the reconstructor, the lab models, row 5, the references), longest first;
+    # then the field records of each lab model; then the rows that retrain on them.
+    grid.run(root, [Cell("data", data_cell, dict(budget=b))])
+    grid.run(root, [Cell("reconstructor", reconstructor_cell, dict(budget=b, threads=t)),
+                    *[Cell(f"lab-seed{s}", lab_cell, dict(seed=s, budget=b, threads=t))
+                      for s in b.seeds], *row_cells[ROWS[4]], *references])
     fields = grid.run(root, [Cell(f"field-data-seed{s}", field_data_cell,
                                   dict(seed=s, budget=b, threads=t)) for s in b.seeds])
-    rows = [*ROWS, EXTRA]
-    done = grid.run(root, [Cell(f"{SLUG[r]}-seed{s}", row_cell,
-                                dict(row=r, seed=s, budget=b, threads=t))
-                           for r in rows for s in b.seeds]
-                    + [Cell(f"reference-{n}", reference_cell, dict(name=n, budget=b))
-                       for n in ("scan", "expert")])
+    done = grid.run(root, [cell for r in rows for cell in row_cells[r]] + references)
     path = write_table(root, b, budget, rows, done, fields, time.perf_counter() - start)
     log(f"wrote {path}")
     return path

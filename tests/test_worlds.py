@@ -198,7 +198,9 @@ def test_table3_quick_runs_and_resumes(tmp_path):
     path = run_table3("quick", tmp_path / "t3", log=lines.append)
     table = path.read_text()
     assert table.startswith("# Table 3")
-    for row in ("ConvLSTM-DAN w/ db_iou", "InfoMax-DAN", "scan", "expert", "q_targets: all"):
+    for row in ("ConvLSTM-DAN w/ db_iou", "InfoMax-DAN", "scan", "expert",
+                "| Predictive-DAN (paper's DQN) | taken-action DQN (paper) |",
+                "| Predictive-DAN | all-action (rfdan) |", "| InfoMax-DAN | supervised (no RL) |"):
         assert row in table
     lines.clear()
     run_table3("quick", tmp_path / "t3", log=lines.append)
@@ -214,6 +216,21 @@ def test_table3_multiclass_cells_take_the_multiclass_preset():
     for key in ("counterfactual_actions", "batch_episodes", "learn_batch", "eval_episodes"):
         assert getattr(cell, key) == getattr(preset, key)
     assert (cell.epsilon_decay_episodes, cell.eval_every) == (600, 25)  # the budget's, stated
+
+
+def test_table3_rows_of_both_q_rules_train_with_their_rule():
+    from rfdan.table3 import AGENTS, BUDGETS, TAKEN, cell_config, cell_name, paper_figure
+    b = BUDGETS["default"]
+    for row, (agent, reward, q_targets) in AGENTS.items():
+        for env in ("stationary", "multiclass"):
+            config = cell_config(b, row, env, 0)
+            assert (config.agent, config.reward, config.q_targets) == (agent, reward, q_targets)
+        assert paper_figure(row) is not None
+    assert cell_name("Predictive-DAN", "stationary", 2) == "stationary-predictive-in_iou-seed2"
+    assert cell_name("Predictive-DAN" + TAKEN, "stationary", 2) == \
+        "stationary-predictive-in_iou-taken-seed2"
+    assert sum(q == "taken" for _, _, q in AGENTS.values()) == 3  # every RL row, not InfoMax
+    assert len({cell_name(row, "stationary", 0) for row in AGENTS}) == len(AGENTS)
 
 
 def test_table2_models_match_the_papers_counts_and_order(tmp_path):
