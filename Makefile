@@ -15,9 +15,7 @@ $(STAMP): setup.cfg pyproject.toml constraints.txt
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/rfdan eval --controller random --spec A
-	$(BIN)/rfdan eval --controller scan --spec A
-	$(BIN)/rfdan eval --controller expert --spec A
+	$(BIN)/rfdan demo --out results/demo
 
 train: $(STAMP)
 	$(BIN)/rfdan train --spec specs/A.yaml

@@ -450,6 +450,21 @@ def table_command(number: str, budget: str, backend: str, address: str | None,
     click.echo(path.read_text())
 
 
+@cli.command("demo")
+@click.option("--episodes", type=click.IntRange(min=1), default=None,
+              help="DAN training episodes [default: 9600, about 2.5 minutes here]")
+@click.option("--threads", type=click.IntRange(min=1), default=2, show_default=True,
+              help="torch threads of the training (the demo runs alone)")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("results/demo"), show_default=True, help="results folder")
+def demo_command(episodes: int | None, threads: int, out: Path) -> None:
+    """Train a ConvLSTM-DAN on A and test it beside random, scan and expert (Figure 6a)."""
+    from rfdan.demo import EPISODES, run_demo
+    path = run_demo(out, episodes or EPISODES, threads,
+                    log=lambda line: click.echo(line, err=True))
+    click.echo(path.read_text())
+
+
 @cli.command("reproduce")
 @click.argument("targets", nargs=-1, metavar="[all|table2|table3|table4|fig6|fig7|fig8]...")
 @click.option("--budget", default="default", show_default=True,

@@ -58,6 +58,8 @@ class TrainConfig:
     seed: int = 0
     stream: int = 0                  # generator stream: 0 from scratch, parent's + 1 fine-tuning
     parent: str = ""                 # model.pt to start from (fine-tuning); "" = from scratch
+    relabel_looks: float = 0.0       # fraction of each learning batch's episodes replayed
+                                     # with random looks instead of the taken ones
     supervision: str = "full"        # full: M and Q see the whole state; looked: only the
                                      # bands looked at (field fine-tuning, Table 4 row 6)
 
@@ -94,6 +96,9 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
             config.q_targets == "taken" and config.agent not in ("infomax",)),
          "looked needs q_targets: taken and an RL agent (the all-action targets and "
          "InfoMax need the state in bands not looked at)"),
+        ("relabel_looks", 0 <= config.relabel_looks <= 1, "must be in [0, 1]"),
+        ("relabel_looks", config.relabel_looks == 0 or config.supervision == "full",
+         "needs supervision: full (a field record holds detections only where it looked)"),
         ("device", config.device in DEVICES, f"must be one of {', '.join(DEVICES)}"),
         ("gamma", 0 <= config.gamma < 1, "must be in [0, 1)"),
         ("epsilon_end", 0 <= config.epsilon_end <= config.epsilon_start <= 1,

@@ -167,6 +167,8 @@ class DANLearner:
             looked = looked_mask(actions, k, self.spec.bands)
             return dqn_losses(self.net, self.target, episode_inputs(detections, actions, k),
                               detections * looked, actions, c, looked=looked.float())
+        if c.relabel_looks > 0:
+            actions = tensor(self.relabelled(self.replay.actions[index]))
         truth = tensor(self.replay.state[index])
         classes = scores = None
         if self.score_table is not None:
@@ -178,6 +180,19 @@ class DANLearner:
             return counterfactual_losses(self.net, self.target, inputs, truth, detections,
                                          actions, c, k, offset, classes, scores, self.replay_rng)
         return dqn_losses(self.net, self.target, inputs, truth, actions, c, classes)
+
+    def relabelled(self, actions: np.ndarray) -> np.ndarray:
+        """``actions`` (B, T) with a ``relabel_looks`` fraction of the episodes given
+        uniformly random looks. The environment does not depend on the actions and the
+        replay holds every band's detections, so a replayed episode can be looked at
+        anew: M then learns from looks anywhere, not only where an early, untrained Q
+        keeps looking (a greedy Q that stares at one band starves M, and M's rewards then
+        teach Q nothing). Both draws are made every time, so the stream does not depend on
+        how many episodes were picked."""
+        n_actions = self.spec.bands - self.spec.receiver_bands + 1
+        pick = self.replay_rng.random(len(actions)) < self.config.relabel_looks   # (B,)
+        random = self.replay_rng.integers(0, n_actions, size=actions.shape)        # (B, T)
+        return np.where(pick[:, None], random, actions).astype(actions.dtype)
 
     def learn(self) -> dict[str, float]:
         """One gradient step on ``learn_batch`` replayed episodes."""

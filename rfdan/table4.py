@@ -7,9 +7,10 @@ section 3.3.2 / Figure 4, with rfdan's pieces:
 1. *Lab only*: Predictive-DAN trained on ``unique`` stored episodes of C1 (the paper's
    "1,000 unique episodes"; ``rfdan/episode_set.py``).
 2-4. The lab model is deployed in the field (100 episodes, its own looks); the partial
-   episodes go to the store (``rfdan/store.py``); the reconstructor
+   episodes go to the store (``rfdan/store.py``); the seed's reconstructor
    (``rfdan/reconstructor.py``, trained offline on simulated C1 and search-space episodes
-   with scan and random looks, never on the field) turns each into a full state,
+   looked at by that lab model, scan and random in turn, never on the field: the issue's
+   "looks made the way field looks are made") turns each into a full state,
    binarised at 0.5, also stored; the lab model is retrained on the first N = 25 / 50 /
    100 reconstructed episodes, each set mixed with the first N stored lab episodes.
 5. *Field, ground truth*: trained on ``unique`` stored episodes of C2 with their truth.
@@ -117,12 +118,17 @@ def data_cell(root: str, budget: Table4Budget) -> dict[str, Any]:
     return {"store": str(path)}
 
 
-def reconstructor_cell(root: str, budget: Table4Budget, threads: int) -> dict[str, Any]:
+def train_seed_reconstructor(root: str, seed: int, lab_model: Path, budget: Table4Budget,
+                             threads: int) -> Path:
+    """The reconstructor of one seed, trained offline before its field records are read:
+    simulated C1 and search-space episodes looked at, in turn, by the deployed lab model
+    (as the field's looks are made), scan and random (for variety); never the field."""
     from rfdan.reconstruction import train_reconstructor
     from rfdan.reconstructor import ReconConfig
-    recon = ReconConfig(architecture="birnn", iterations=budget.recon_iterations,
-                        train_specs=((LAB, 0.5), ("search-space", 0.5)), threads=threads)
-    return {"model": str(train_reconstructor(recon, Path(root) / "reconstructor", cell_log))}
+    recon = ReconConfig(architecture="birnn", iterations=budget.recon_iterations, seed=seed,
+                        train_specs=((LAB, 0.5), ("search-space", 0.5)), threads=threads,
+                        looks=(str(lab_model), "scan", "random"))
+    return train_reconstructor(recon, Path(root) / f"reconstructor-seed{seed}", cell_log)
 
 
 def lab_cell(root: str, seed: int, budget: Table4Budget, threads: int) -> dict[str, Any]:
@@ -144,7 +150,8 @@ def field_data_cell(root: str, seed: int, budget: Table4Budget, threads: int) ->
     lab_model = Path(root) / "runs" / f"lab-C1-seed{seed}" / "best.pt"
     env_rng, look_rng, emit_rng = generators(DEPLOY_TAG + seed, 3)
     actions, observed, truth = looked_episodes(load_agent(lab_model), field, n, env_rng, look_rng)
-    net, _ = load_reconstructor(Path(root) / "reconstructor" / "reconstructor.pt")
+    recon_path = train_seed_reconstructor(root, seed, lab_model, budget, threads)
+    net, _ = load_reconstructor(recon_path)
     p = reconstruct(net, actions, observed, field.bands)
     with EpisodeStore(Path(root) / "episodes.sqlite", create=True) as store:
         store.delete([f"{kind}-C2-seed{seed}" for kind in ("partial", "recon", "gen")])
@@ -152,7 +159,8 @@ def field_data_cell(root: str, seed: int, budget: Table4Budget, threads: int) ->
                                 [{"controller": str(lab_model), "field": FIELD, "seed": seed,
                                   "episode": e} for e in range(n)])
         store.add_states(f"recon-C2-seed{seed}", "reconstructed", (p >= 0.5).astype(np.uint8),
-                         [{"partial": i, "reconstructor": "reconstructor/reconstructor.pt",
+                         [{"partial": i,
+                           "reconstructor": f"{recon_path.parent.name}/{recon_path.name}",
                            "threshold": 0.5} for i in ids], p)
     gen_dir = Path(root) / f"generator-seed{seed}"
     states = (p >= 0.5).astype(np.uint8)
@@ -237,11 +245,10 @@ def run_table4(budget: str = "default", out: str | Path | None = None, grid: Gri
     references = [Cell(f"reference-{n}", reference_cell, dict(name=n, budget=b))
                   for n in ("scan", "expert")]
     # Four stages, each waiting only for what it reads: the stored episodes; then what needs
-    # only them (the reconstructor, the lab models, row 5, the references), longest first;
-    # then the field records of each lab model; then the rows that retrain on them.
+    # only them (the lab models, row 5, the references); then each lab model's
+    # reconstructor (trained on its looks) and field records; then the rows that retrain.
     grid.run(root, [Cell("data", data_cell, dict(budget=b))])
-    grid.run(root, [Cell("reconstructor", reconstructor_cell, dict(budget=b, threads=t)),
-                    *[Cell(f"lab-seed{s}", lab_cell, dict(seed=s, budget=b, threads=t))
+    grid.run(root, [*[Cell(f"lab-seed{s}", lab_cell, dict(seed=s, budget=b, threads=t))
                       for s in b.seeds], *row_cells[ROWS[4]], *references])
     fields = grid.run(root, [Cell(f"field-data-seed{s}", field_data_cell,
                                   dict(seed=s, budget=b, threads=t)) for s in b.seeds])

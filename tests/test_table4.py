@@ -25,7 +25,13 @@ def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
                           ("gen-C2-seed0", "generated"): 16}
         recon = next(store.episodes("recon-C2-seed0"))
         assert recon.provenance["threshold"] == 0.5 and recon.probability is not None
+        assert recon.provenance["reconstructor"] == "reconstructor-seed0/reconstructor.pt"
         assert store.episode(recon.provenance["partial"]).kind == "partial"
+    # The seed's reconstructor learned from its deployed lab model's looks, scan and random.
+    from rfdan.reconstruction import load_reconstructor
+    _, recon_config = load_reconstructor(out / "reconstructor-seed0" / "reconstructor.pt")
+    assert recon_config.looks[0].endswith("lab-C1-seed0/best.pt")
+    assert recon_config.looks[1:] == ("scan", "random")
     # Row 6 fine-tuned with the field's looks only, and its last weights were tested.
     config = (out / "runs" / "partial-finetune-seed0" / "config.yaml").read_text()
     assert "supervision: looked" in config and "q_targets: taken" in config

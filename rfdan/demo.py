@@ -1,0 +1,82 @@
+"""The demo: a ConvLSTM-DAN trained on spec A beside random, scan and the expert (paper 4.1-4.2, Figure 6a).
+
+``rfdan demo`` (and ``make demo``) trains ``configs/convlstm.yaml`` on A for a budget of
+minutes, then tests it and the three hand-coded controllers on the same 100 fresh
+episodes of A (``rfdan eval``'s seed 0, a stream no training or validation draws from).
+It prints one table (cumulative IoU and the late block IoU, steps 40-99) and writes
+``figure6a.png``: block IoU (block 5) against time for all four, the paper's Figure 6a.
+The expert is tuned to A, so it is the ceiling here; scan is the floor a learned agent
+must clear.
+
+The run folder is a :class:`~rfdan.experiment.Workspace`: run it again and it reads back
+what finished (an interrupted training resumes from its checkpoint). The demo runs alone,
+so its training takes two torch threads by default. ``docs/results.md`` gives its measured
+time and figures; at this budget the DAN is far from the trainer's default (40,000
+episodes), which is what issue 12's faster learner is for.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+from rfdan.atomic import atomic_write_json, atomic_write_text
+from rfdan.config import load_config
+from rfdan.experiment import Workspace, claim_workspace, markdown_table, plot_curves, read_curve
+from rfdan.spec_file import load_spec
+
+SPEC = "A"
+BASELINES = ("random", "scan", "expert")
+DAN = "ConvLSTM-DAN"
+EPISODES = 9_600        # ~2.5 minutes of training here with 2 threads (docs/results.md)
+TEST_EPISODES = 100
+
+
+def run_demo(out: str | Path = "results/demo", episodes: int = EPISODES, threads: int = 2,
+             test_episodes: int = TEST_EPISODES, log: Callable[[str], None] = print) -> Path:
+    """Train the DAN, test it beside the baselines, write ``table.md``, ``results.json`` and
+    ``figure6a.png`` under ``out``; returns the path of ``table.md``."""
+    from rfdan.agent import load_agent
+    from rfdan.registry import make_controller
+    root = Path(out)
+    claim_workspace(root, {"demo": 1, "episodes": episodes, "test_episodes": test_episodes})
+    spec = load_spec(SPEC)
+    ws = Workspace(root, 2 + len(BASELINES), log=log)
+    start = time.perf_counter()
+    config = load_config(None, "convlstm").replace(episodes=episodes, threads=threads, seed=0)
+    model = ws.train(f"{DAN}-{SPEC}", spec, config)
+    trained = time.perf_counter() - start
+    results: dict[str, dict[str, Any]] = {}
+    for name in BASELINES:
+        results[name] = ws.evaluate(name, lambda: make_controller(name, spec), spec,
+                                    test_episodes, 0, name)
+    results[DAN] = ws.evaluate(DAN, lambda: load_agent(model), spec, test_episodes, 0, DAN)
+    return write_demo(root, results, episodes, trained, time.perf_counter() - start, log)
+
+
+def write_demo(root: Path, results: dict[str, dict[str, Any]], episodes: int,
+               trained: float, seconds: float, log: Callable[[str], None]) -> Path:
+    scan = results["scan"]["block_iou_late"]
+    rows = [[name + (f" ({episodes} training episodes)" if name == DAN else ""),
+             f"{r['cumulative_iou']:.3f}", f"{r['block_iou_late']:.3f}",
+             f"{r['block_iou_late'] / scan:.2f}x" if scan > 0 else "-"]
+            for name, r in results.items()]
+    table = markdown_table(["controller", "cumulative IoU", "late block IoU",
+                            "late block IoU / scan's"], rows)
+    png = root / "figure6a.png"
+    plotted = plot_curves(png, f"Figure 6a: spec A, {len(results)} controllers",
+                          {name: r["block_iou"] for name, r in results.items()},
+                          "block IoU (block 5)")
+    curve = read_curve(root / "runs" / f"{DAN}-{SPEC}")
+    text = (f"# rfdan demo: ConvLSTM-DAN on spec A beside random, scan and expert\n\n"
+            f"The DAN: configs/convlstm.yaml (rfdan's all-action Q targets), {episodes} "
+            f"training episodes of A. Every controller tested on the same "
+            f"{results[DAN]['episodes']} fresh episodes of A (seed 0); late = steps 40-99. "
+            f"This invocation took {seconds:.0f} s ({trained:.0f} s of it training; "
+            f"steps already finished are read back).\n\n" + table
+            + (f"\n![Figure 6a]({png.name})\n" if plotted else ""))
+    atomic_write_text(root / "table.md", text)
+    atomic_write_json(root / "results.json", {"episodes": episodes, "rows": results,
+                                              "learning_curve": curve})
+    log(f"wrote {root / 'table.md'}" + (f" and {png}" if plotted else ""))
+    return root / "table.md"

@@ -1,0 +1,33 @@
+"""The demo (rfdan/demo.py): a DAN beside random, scan and expert, one table and Figure 6a."""
+from __future__ import annotations
+
+import json
+
+
+def test_demo_tables_four_controllers_on_the_same_episodes_and_reads_back(run_cli, tmp_path):
+    out = tmp_path / "demo"
+    r = run_cli("demo", "--episodes", "64", "--threads", "1", "--out", out)
+    assert r.code == 0, r.err
+    rows = [line for line in r.out.splitlines() if line.startswith("| ") and "---" not in line]
+    names = [row.split("|")[1].strip() for row in rows[1:]]
+    assert names == ["random", "scan", "expert", "ConvLSTM-DAN (64 training episodes)"]
+    results = json.loads((out / "results.json").read_text())["rows"]
+    assert {r["episodes"] for r in results.values()} == {100}
+    assert {r["seed"] for r in results.values()} == {0}
+    # The ratio column is each late block IoU over scan's: computed, not copied.
+    ratio = float(rows[3].split("|")[4].strip().rstrip("x"))
+    assert abs(ratio - results["expert"]["block_iou_late"] / results["scan"]["block_iou_late"]) < 0.006
+    assert rows[2].split("|")[4].strip() == "1.00x"
+    assert results["expert"]["block_iou_late"] > results["scan"]["block_iou_late"]
+    assert (out / "figure6a.png").stat().st_size > 1000
+    again = run_cli("demo", "--episodes", "64", "--threads", "1", "--out", out)
+    assert again.code == 0 and "train ConvLSTM-DAN" not in again.err
+    assert again.out.split("This invocation")[1].split("\n", 1)[1] == \
+        r.out.split("This invocation")[1].split("\n", 1)[1]  # the same table, read back
+
+
+def test_demo_refuses_another_budget_in_the_same_folder(run_cli, tmp_path):
+    out = tmp_path / "demo"
+    assert run_cli("demo", "--episodes", "64", "--threads", "1", "--out", out).code == 0
+    r = run_cli("demo", "--episodes", "128", "--out", out)
+    assert r.code == 2 and "--out" in r.err and len(r.err.strip().splitlines()) == 1
