@@ -135,6 +135,11 @@ class Workspace:
 
 BUDGET_NAMES = ("quick", "default", "long")  # every experiment command has these three
 
+# The trainer's overrides at the experiments' default budgets (2,000 episodes a cell): at
+# budgets this short, 16-episode batches learn more per CPU second than 64 (results.md).
+SHORT_BUDGET = (("batch_episodes", 16), ("learn_batch", 16), ("eval_every", 25),
+                ("epsilon_decay_episodes", 1000))
+
 
 def pick_budget(budgets: dict[str, Any], name: str) -> Any:
     """A named budget of an experiment command; an unknown name is a one-line error."""

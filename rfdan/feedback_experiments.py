@@ -32,9 +32,9 @@ from typing import Any, Callable
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.config import TrainConfig, load_config
-from rfdan.experiment import (Workspace, budget_settings, claim_workspace, fmt,
-                              markdown_table, mean_curve, pick_budget, plot_curves, read_curve,
-                              summarise)
+from rfdan.experiment import (SHORT_BUDGET, Workspace, budget_settings, claim_workspace,
+                              fmt, markdown_table, mean_curve, pick_budget, plot_curves,
+                              read_curve, summarise)
 from rfdan.grid import Cell, Grid, cell_log
 from rfdan.feedback import SearchSpace
 from rfdan.pool import Source, cover_spec, load_source, make_pool
@@ -56,8 +56,6 @@ class FeedbackBudget:
     config: tuple[tuple[str, Any], ...] = ()  # overrides of the agent's preset
 
 
-SHORT_BUDGET = (("batch_episodes", 16), ("learn_batch", 16), ("eval_every", 25),
-                ("epsilon_decay_episodes", 1000))
 BUDGETS = {
     # A smoke test (CI): tiny networks, a few episodes, one seed.
     "quick": FeedbackBudget(64, 32, 8, 16, (0,), (("batch_episodes", 16), ("learn_batch", 8),

@@ -21,9 +21,9 @@ from typing import Any, Callable
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.config import TrainConfig, load_config
-from rfdan.experiment import (Workspace, budget_settings, claim_workspace, fmt,
-                              markdown_table, mean_curve, pick_budget, plot_curves, read_curve,
-                              summarise)
+from rfdan.experiment import (SHORT_BUDGET, Workspace, budget_settings, claim_workspace,
+                              fmt, markdown_table, mean_curve, pick_budget, plot_curves,
+                              read_curve, summarise)
 from rfdan.grid import Cell, Grid, cell_log
 from rfdan.spec_file import load_spec
 
@@ -40,8 +40,6 @@ class FigureBudget:
     config: tuple[tuple[str, Any], ...] = ()  # overrides of configs/convlstm.yaml
 
 
-SHORT_BUDGET = (("batch_episodes", 16), ("learn_batch", 16), ("eval_every", 25),
-                ("epsilon_decay_episodes", 1000))
 BUDGETS = {
     "quick": FigureBudget(32, 16, (0,), (("batch_episodes", 16), ("learn_batch", 8),
                           ("replay_episodes", 64), ("channels", 8), ("layers", 1),

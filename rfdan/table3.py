@@ -29,8 +29,8 @@ from typing import Any, Callable
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.config import TrainConfig, load_config
-from rfdan.experiment import (Workspace, budget_settings, claim_workspace, fmt,
-                              markdown_table, pick_budget, read_curve, summarise)
+from rfdan.experiment import (SHORT_BUDGET, Workspace, budget_settings, claim_workspace,
+                              fmt, markdown_table, pick_budget, read_curve, summarise)
 from rfdan.grid import Cell, Grid, cell_log
 from rfdan.spec_file import load_spec
 
@@ -60,9 +60,6 @@ def rule(row: str) -> str:
     agent, _, q_targets = AGENTS[row]
     return "supervised (no RL)" if agent == "infomax" else RULE[q_targets]
 BASELINES = ("scan", "expert")
-# At budgets this short, 16-episode batches learn more per CPU second than 64.
-SHORT_BUDGET = (("batch_episodes", 16), ("learn_batch", 16), ("eval_every", 25),
-                ("epsilon_decay_episodes", 1000))
 
 
 @dataclass(frozen=True)
