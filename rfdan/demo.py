@@ -30,6 +30,7 @@ BASELINES = ("random", "scan", "expert")
 DAN = "ConvLSTM-DAN"
 EPISODES = 9_600        # ~2.5 minutes of training here with 2 threads (docs/results.md)
 TEST_EPISODES = 100
+LR = 0.005              # learns more in minutes than the trainer's 0.002 (results.md)
 
 
 def run_demo(out: str | Path = "results/demo", episodes: int = EPISODES, threads: int = 2,
@@ -43,7 +44,8 @@ def run_demo(out: str | Path = "results/demo", episodes: int = EPISODES, threads
     spec = load_spec(SPEC)
     ws = Workspace(root, 2 + len(BASELINES), log=log)
     start = time.perf_counter()
-    config = load_config(None, "convlstm").replace(episodes=episodes, threads=threads, seed=0)
+    config = load_config(None, "convlstm").replace(episodes=episodes, threads=threads, seed=0,
+                                                   lr=LR)
     model = ws.train(f"{DAN}-{SPEC}", spec, config)
     trained = time.perf_counter() - start
     results: dict[str, dict[str, Any]] = {}
@@ -69,8 +71,8 @@ def write_demo(root: Path, results: dict[str, dict[str, Any]], episodes: int,
                           "block IoU (block 5)")
     curve = read_curve(root / "runs" / f"{DAN}-{SPEC}")
     text = (f"# rfdan demo: ConvLSTM-DAN on spec A beside random, scan and expert\n\n"
-            f"The DAN: configs/convlstm.yaml (rfdan's all-action Q targets), {episodes} "
-            f"training episodes of A. Every controller tested on the same "
+            f"The DAN: configs/convlstm.yaml (rfdan's all-action Q targets) with lr {LR}, "
+            f"{episodes} training episodes of A. Every controller tested on the same "
             f"{results[DAN]['episodes']} fresh episodes of A (seed 0); late = steps 40-99. "
             f"This invocation took {seconds:.0f} s ({trained:.0f} s of it training; "
             f"steps already finished are read back).\n\n" + table

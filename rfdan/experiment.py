@@ -136,9 +136,16 @@ class Workspace:
 BUDGET_NAMES = ("quick", "default", "long")  # every experiment command has these three
 
 # The trainer's overrides at the experiments' default budgets (2,000 episodes a cell): at
-# budgets this short, 16-episode batches learn more per CPU second than 64 (results.md).
+# budgets this short, 16-episode batches learn more per CPU second than 64, and lr 0.005
+# lets M leave the all-off prior within the budget's 125 gradient steps, where 0.002 left
+# 2 of 3 seeds staring at one band (results.md, "learning rate").
 SHORT_BUDGET = (("batch_episodes", 16), ("learn_batch", 16), ("eval_every", 25),
-                ("epsilon_decay_episodes", 1000))
+                ("epsilon_decay_episodes", 1000), ("lr", 0.005))
+
+
+def overrides_text(config: tuple[tuple[str, Any], ...]) -> str:
+    """A budget's trainer overrides as a table header says them: ``batch_episodes 16, ...``."""
+    return ", ".join(f"{key} {value}" for key, value in config) or "none"
 
 
 def pick_budget(budgets: dict[str, Any], name: str) -> Any:

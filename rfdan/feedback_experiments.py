@@ -32,8 +32,8 @@ from typing import Any, Callable
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.config import TrainConfig, load_config
-from rfdan.experiment import (SHORT_BUDGET, Workspace, budget_settings, claim_workspace,
-                              fmt, markdown_table, mean_curve, pick_budget, plot_curves,
+from rfdan.experiment import (SHORT_BUDGET, Workspace, budget_settings, claim_workspace, fmt,
+                              markdown_table, mean_curve, overrides_text, pick_budget, plot_curves,
                               read_curve, summarise)
 from rfdan.grid import Cell, Grid, cell_log
 from rfdan.feedback import SearchSpace
@@ -137,7 +137,8 @@ def _write(ctx: Context, name: str, title: str, table: str, data: dict, runs: li
     seeds = ", ".join(map(str, ctx.budget.seeds))
     text = (f"# {title}\n\n{note}\n\nMean ± standard deviation over seeds {seeds}; "
             f"{ctx.budget.test_episodes} test episodes per seed; late block IoU = mean block "
-            f"IoU (block 5) over steps 40..99.\n\n{table}")
+            f"IoU (block 5) over steps 40..99; trainer overrides: "
+            f"{overrides_text(ctx.budget.config)}.\n\n{table}")
     atomic_write_text(folder / "table.md", text)
     curves_of_runs = {r: read_curve(ctx.ws.root / "runs" / r) for r in runs}
     atomic_write_json(folder / "results.json", {"title": title, "budget": ctx.budget.__dict__,

@@ -21,8 +21,8 @@ from typing import Any, Callable
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.config import TrainConfig, load_config
-from rfdan.experiment import (SHORT_BUDGET, Workspace, budget_settings, claim_workspace,
-                              fmt, markdown_table, mean_curve, pick_budget, plot_curves,
+from rfdan.experiment import (SHORT_BUDGET, Workspace, budget_settings, claim_workspace, fmt,
+                              markdown_table, mean_curve, overrides_text, pick_budget, plot_curves,
                               read_curve, summarise)
 from rfdan.grid import Cell, Grid, cell_log
 from rfdan.spec_file import load_spec
@@ -122,7 +122,8 @@ def write_figure(root: Path, b: FigureBudget, budget: str, done: dict[str, Any],
     header = ["controller", *(f"{s}: cumulative IoU / late block IoU" for s in TESTS),
               "late block IoU kept on B1"]
     text = (f"# Figure 6: hand-coded controllers against ConvLSTM-DAN\n\n"
-            f"Budget {budget}: the DAN (configs/convlstm.yaml, rfdan's all-action Q targets) "
+            f"Budget {budget}: the DAN (configs/convlstm.yaml, rfdan's all-action Q targets; "
+            f"trainer overrides: {overrides_text(b.config)}) "
             f"trained on {b.episodes} episodes of A; mean ± standard deviation over seeds "
             f"{seeds}, {b.test_episodes} test episodes per spec and seed; late = mean block IoU "
             f"over steps 40..99. The paper's figure is curves only (no numbers). This "

@@ -22,8 +22,8 @@ from typing import Any, Callable
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.config import TrainConfig, load_config
-from rfdan.experiment import (Workspace, budget_settings, claim_workspace, fmt,
-                              markdown_table, pick_budget, read_curve, summarise)
+from rfdan.experiment import (Workspace, budget_settings, claim_workspace, fmt, markdown_table,
+                              overrides_text, pick_budget, read_curve, summarise)
 from rfdan.grid import Cell, Grid, cell_log
 from rfdan.spec_file import load_spec
 from rfdan.table3 import BUDGETS as TABLE3_BUDGETS, TableBudget
@@ -110,7 +110,8 @@ def write_table(root: Path, b: TableBudget, budget: str, results: dict, seconds:
             f"Spec {SPEC} (the paper does not name its spec), budget {budget}: {b.episodes} "
             f"training episodes per cell; cumulative IoU mean ± standard deviation over "
             f"seeds {seeds}, {b.test_episodes} test episodes per seed. Q rule of every row: "
-            f"rfdan's all-action targets (q_targets: all). Parameters on 20 bands. This "
+            f"rfdan's all-action targets (q_targets: all). Trainer overrides: "
+            f"{overrides_text(b.config)}. Parameters on 20 bands. This "
             f"invocation took {seconds:.0f} s (cells already finished are not rerun).\n\n"
             + markdown_table(header, rows))
     atomic_write_text(root / "table.md", text)

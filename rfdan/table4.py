@@ -39,8 +39,8 @@ import numpy as np
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.config import TrainConfig, load_config
-from rfdan.experiment import (SHORT_BUDGET, Workspace, budget_settings, claim_workspace,
-                              fmt, markdown_table, pick_budget, summarise)
+from rfdan.experiment import (SHORT_BUDGET, Workspace, budget_settings, claim_workspace, fmt,
+                              markdown_table, overrides_text, pick_budget, summarise)
 from rfdan.grid import Cell, Grid, cell_log
 from rfdan.spec_file import load_spec
 
@@ -76,10 +76,7 @@ class Table4Budget:
         return max(self.estimated)
 
 
-# The experiments' short-budget settings with lr 0.005: at 2,000 episodes in 16-episode
-# batches Adam's steps at 0.002 are too small for M to leave the all-off prior in most seeds
-# (Predictive-DAN on C2, 3 seeds: results.md, "learning rate").
-SHORT = (*SHORT_BUDGET, ("lr", 0.005))
+SHORT = SHORT_BUDGET
 BUDGETS = {
     "quick": Table4Budget(16, 32, 16, 16, (4, 8, 16), 16, 8, 4, 4, (0,),
                           (("batch_episodes", 8), ("learn_batch", 8), ("replay_episodes", 64),
@@ -295,7 +292,7 @@ def write_table(root: Path, b: Table4Budget, budget: str, rows: list[str], done:
             f"{b.finetune_episodes} field episodes. Every row tested on the same "
             f"{b.test_episodes} held-out field episodes; mean ± sd over seeds {seeds}. "
             f"Trainer overrides of configs/predictive.yaml: "
-            f"{', '.join(f'{k} {v}' for k, v in b.config) or 'none'}. This "
+            f"{overrides_text(b.config)}. This "
             f"invocation took {seconds:.0f} s.\n\n"
             + markdown_table(["row", "block IoU, last 33 steps", "paper", "Q rule"], lines)
             + f"\nReconstruction of the {b.deployed} deployed field episodes (the lab model's "
