@@ -251,6 +251,8 @@ class Grid:
         from concurrent.futures import FIRST_COMPLETED, wait
         from concurrent.futures.process import BrokenProcessPool
         runs = {cell.name: 0 for cell in todo}
+        deaths = {cell.name: 0 for cell in todo}  # pool breaks while a cell ran alone
+        alone: set[str] = set()  # lost with others: run alone until known innocent
         queue = deque(todo)
         try:
             while queue:
@@ -259,8 +261,12 @@ class Grid:
                 pool = self._local_pool()
                 running: dict[Any, Cell] = {}
                 while queue or running:
-                    # Submit no more than the pool runs, so "running" means running.
+                    # Submit no more than the pool runs, so "running" means running; a
+                    # suspect runs alone, so that a death is charged to the cell that died.
                     while queue and len(running) < self.jobs and not broken:
+                        if running and (queue[0].name in alone
+                                        or any(c.name in alone for c in running.values())):
+                            break
                         cell = queue.popleft()
                         try:
                             future = pool.submit(_timed_cell, root, cell, self.threads)
@@ -280,6 +286,7 @@ class Grid:
                         if exc is None:
                             results[cell.name], seconds = future.result()
                             progress.finish(cell.name, seconds)
+                            alone.discard(cell.name)
                         elif isinstance(exc, BrokenProcessPool):
                             lost.append(cell)  # the pool is lost with every cell it ran
                             broken = True
@@ -293,9 +300,15 @@ class Grid:
                             progress.fail(cell.name, failures[cell.name])  # a traceback whole
                 if broken:
                     self._close_pool()
+                # Which lost cell killed its worker is known only when it ran alone; a
+                # cell lost beside others is not charged, and runs alone next time.
                 for cell in lost:
-                    if runs[cell.name] > self.retries:
-                        failures[cell.name] = f"its worker died {runs[cell.name]} times"
+                    if len(lost) == 1:
+                        deaths[cell.name] += 1
+                    else:
+                        alone.add(cell.name)
+                    if deaths[cell.name] > self.retries:
+                        failures[cell.name] = f"its worker died {deaths[cell.name]} times"
                         progress.fail(cell.name, failures[cell.name])
                     else:
                         progress.requeue(cell.name, "a worker died; it resumes in a new pool")

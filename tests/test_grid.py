@@ -98,6 +98,15 @@ def test_local_pool_survives_a_killed_worker_and_resumes_its_cell(tmp_path):
         assert len(pids) == 2 and os.getpid() not in pids
 
 
+def test_a_cell_lost_beside_the_one_that_killed_the_pool_is_not_charged(tmp_path):
+    # Both start together; the pool breaks under both. Only a death alone is charged, so
+    # with no retries the innocent cell still finishes and only the killer fails.
+    cells = [Cell("doomed", grid_cells.always_killed), *squares(1, 0.5)]
+    with pytest.raises(RfdanError, match=r"1 of 2 cells failed \(doomed: its worker died 1 times\)"):
+        Grid(jobs=2, retries=0, log=lambda line: None).run(tmp_path, cells)
+    assert result_path(tmp_path, "square-0").is_file()
+
+
 @pytest.mark.slow
 def test_a_cell_killed_every_time_is_given_up_and_the_rest_finish(tmp_path):
     cells = [Cell("doomed", grid_cells.always_killed), *squares(2)]
