@@ -83,14 +83,16 @@ def test_local_workers_compile_numba_when_the_main_module_imported_it(tmp_path):
 @pytest.mark.slow
 def test_local_pool_survives_a_killed_worker_and_resumes_its_cell(tmp_path):
     lines: list[str] = []
-    cells = [Cell("killed", grid_cells.killed_once, {"name": "killed"}),
+    # Killed at step 5 (~0.2 s in), so that "stopped", interrupted at once, has reported
+    # before the pool breaks (else its result is lost with the pool, a race).
+    cells = [Cell("killed", grid_cells.killed_once, {"name": "killed", "kill_at": 5}),
              Cell("stopped", grid_cells.interrupted_once, {"name": "stopped"}), *squares(3, 0.2)]
     with Grid(jobs=2, log=lines.append) as grid:
         results = grid.run(tmp_path / "first", cells)
         assert set(results) == {"killed", "stopped", "square-0", "square-1", "square-2"}
         assert results["stopped"]["resumed_from"] == "half"
         assert any("stopped again: interrupted after 1 of 2 steps" in line for line in lines)
-        assert results["killed"]["runs"] == 2 and results["killed"]["resumed_at"] == 2
+        assert results["killed"]["runs"] == 2 and results["killed"]["resumed_at"] == 5
         assert any("killed again: a worker died" in line for line in lines)
         # The open grid keeps its (rebuilt) pool between runs: the same two workers.
         pids = {r["pid"] for run in ("second", "third")
