@@ -76,14 +76,13 @@ class Table4Budget:
         return max(self.estimated)
 
 
-SHORT = SHORT_BUDGET
 BUDGETS = {
     "quick": Table4Budget(16, 32, 16, 16, (4, 8, 16), 16, 8, 4, 4, (0,),
                           (("batch_episodes", 8), ("learn_batch", 8), ("replay_episodes", 64),
                            ("channels", 8), ("layers", 1), ("eval_every", 2),
                            ("eval_episodes", 8))),
     "default": Table4Budget(1000, 2000, 800, 100, (25, 50, 100), 1000, 100, 1500, 600,
-                            (0, 1, 2), SHORT),
+                            (0, 1, 2), SHORT_BUDGET),
     "long": Table4Budget(1000, 40_000, 10_000, 100, (25, 50, 100), 1000, 100, 4000, 1500,
                          (0, 1, 2)),
 }
