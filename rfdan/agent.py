@@ -45,7 +45,7 @@ class DANController(Controller):
                              f"was built for {config.bands}, {config.receiver_bands} and "
                              f"{config.classes}")
         self.net.eval()
-        self.encoder = StepEncoder(n, g.bands, config.classes)
+        self.encoder = StepEncoder(n, g.bands, config.classes, config.on_off_ages)
         self.scores = None
         self.class_logits = None
         with torch.no_grad():

@@ -74,7 +74,8 @@ def cli() -> None:
 @cli.command("eval")
 @click.option("--controller", "controller_name", default="scan", show_default=True,
               help="random, scan, scan-and-dwell, expert, a trained runs/NAME/model.pt, "
-                   "a stable-baselines3 MODEL.zip, or a MODULE:NAME policy")
+                   "zoo:NAME (shipped, see 'rfdan zoo'), a stable-baselines3 MODEL.zip, "
+                   "or a MODULE:NAME policy")
 @click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
 @click.option("--assume-spec", "assume_ref", default=None,
               help="the spec scan-and-dwell and expert assume [default: --spec]")
@@ -463,6 +464,18 @@ def demo_command(episodes: int | None, threads: int, out: Path) -> None:
     path = run_demo(out, episodes or EPISODES, threads,
                     log=lambda line: click.echo(line, err=True))
     click.echo(path.read_text())
+
+
+@cli.command("zoo")
+def zoo_command() -> None:
+    """List the trained agents shipped with rfdan (--controller zoo:NAME) and their commands."""
+    from rfdan.zoo import listing
+    rows = listing()
+    if not rows:
+        click.echo("no trained agents are shipped in this version")
+    for row in rows:
+        click.echo(f"{row['name']}  {row['about']}{'' if row['present'] == 'yes' else '  [file missing]'}\n"
+                   f"    made by: {row['command']}")
 
 
 @cli.command("reproduce")

@@ -62,6 +62,8 @@ class TrainConfig:
                                      # with random looks instead of the taken ones
     supervision: str = "full"        # full: M and Q see the whole state; looked: only the
                                      # bands looked at (field fine-tuning, Table 4 row 6)
+    on_off_ages: bool = False        # two more input channels: steps since each band was
+                                     # last seen on and last seen off (rfdan/encoding.py)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -47,25 +47,37 @@ def _repeat_state(state, times: int):
 
 def action_inputs(detections_t: torch.Tensor, previous: torch.Tensor, k: int,
                   scores_t: torch.Tensor | None = None,
-                  subset: torch.Tensor | None = None) -> torch.Tensor:
+                  subset: torch.Tensor | None = None, on_off: bool = False) -> torch.Tensor:
     """Inputs of every action (or of the actions in ``subset``) at one step
     (``rfdan/encoding.py``'s channels): detections of the step (B, F), the previous step's
-    input (B, 4 [+ C], F) and, multi-class, the step's score vectors (B, F, C)
-    -> (B*A, 4 [+ C], F)."""
+    input (B, 4 [+ C] [+ 2], F) and, multi-class, the step's score vectors (B, F, C)
+    -> (B*A, 4 [+ C] [+ 2], F); ``on_off``: the input carries the on and off ages."""
     batch, bands = detections_t.shape
     chosen = torch.arange(bands - k + 1, device=detections_t.device) if subset is None else subset
     actions = len(chosen)
     sampled = window_mask(chosen, bands, k).expand(batch, actions, bands)
     observed = sampled * detections_t[:, None].float()                     # (B, A, F)
     last = torch.where(sampled > 0, observed, previous[:, None, 2])
-    older = ((previous[:, None, 3] * AGE_CAP + 1).clamp_max(AGE_CAP) / AGE_CAP).expand_as(sampled)
-    age = torch.where(sampled > 0, torch.zeros(()), older)
+    age = _renewed(previous[:, None, 3], sampled)
     x = torch.stack([sampled, observed, last, age], dim=2)                # (B, A, 4, F)
     if scores_t is not None:
         now = scores_t.transpose(1, 2)[:, None]                           # (B, 1, C, F)
-        kept = torch.where(sampled[:, :, None] > 0, now, previous[:, None, CHANNELS:])
+        classes = scores_t.shape[2]
+        kept = torch.where(sampled[:, :, None] > 0, now,
+                           previous[:, None, CHANNELS:CHANNELS + classes])
         x = torch.cat([x, kept], dim=2)                                   # (B, A, 4 + C, F)
+    if on_off:
+        on_age = _renewed(previous[:, None, -2], observed)
+        off_age = _renewed(previous[:, None, -1], sampled * (1 - observed))
+        x = torch.cat([x, on_age[:, :, None], off_age[:, :, None]], dim=2)  # (B, A, .. + 2, F)
     return x.reshape(batch * actions, x.shape[2], bands)
+
+
+def _renewed(previous_age: torch.Tensor, now: torch.Tensor) -> torch.Tensor:
+    """An age channel one step on: 0 where ``now`` (B, A, F) holds, else one step older
+    (capped): previous (B, 1, F) -> (B, A, F)."""
+    older = ((previous_age * AGE_CAP + 1).clamp_max(AGE_CAP) / AGE_CAP).expand_as(now)
+    return torch.where(now > 0, torch.zeros(()), older)
 
 
 def _select(state, index: torch.Tensor):
@@ -85,7 +97,8 @@ def every_action(net, state, detections_t: torch.Tensor, previous: torch.Tensor,
     """
     batch, bands = detections_t.shape
     actions = bands - k + 1 if subset is None else len(subset)
-    x = action_inputs(detections_t, previous, k, scores_t, subset)
+    x = action_inputs(detections_t, previous, k, scores_t, subset,
+                      getattr(net.config, "on_off_ages", False))
     out, states = net.step(x, _repeat_state(state, actions))
     p = torch.sigmoid(out.p).reshape(batch, actions, bands) if out.p is not None else None
     c = out.c.reshape(batch, actions, bands, -1) if out.c is not None else None

@@ -9,7 +9,8 @@ Every network reads, at each step, what the receiver did and saw, and produces:
 - ``p`` (B, F) logits or ``None``: P (Predictive-DAN), the state at the next step.
 
 The input at a step is ``(B, 4, F)``, four channels per band (``rfdan/encoding.py``): what
-was sampled and detected at this step, and the last detection and its age at each band.
+was sampled and detected at this step, and the last detection and its age at each band
+(``on_off_ages``: two more, the ages of the last detection on and of the last look off).
 A sequence starts from a blank input (nothing seen yet), whose Q chooses the first action.
 
 - :class:`ConvLSTMDAN`: one shared trunk, a convolution and ConvLSTM layers over the band
@@ -33,7 +34,7 @@ import torch
 from torch import nn
 
 from rfdan.convlstm import ConvLSTM
-from rfdan.encoding import CHANNELS, channels
+from rfdan.encoding import channels
 
 KINDS = ("convlstm", "dense-shared", "dense-separate")
 
@@ -50,6 +51,7 @@ class NetConfig:
     kernel_size: int = 3
     predictive: bool = False
     classes: int = 0        # multi-class world: input and M output gain a channel per class
+    on_off_ages: bool = False  # input carries the on and off ages (rfdan/encoding.py)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -96,7 +98,7 @@ class ConvLSTMDAN(nn.Module):
 
     def __init__(self, config: NetConfig):
         super().__init__()
-        c, k, x = config.channels, config.kernel_size, channels(config.classes)
+        c, k, x = config.channels, config.kernel_size, channels(config.classes, config.on_off_ages)
         self.config = config
         self.encoder = nn.Conv1d(x, c, k, padding=k // 2)
         self.trunk = ConvLSTM(c, c, config.layers, k)
@@ -119,9 +121,9 @@ class ConvLSTMDAN(nn.Module):
 class DenseLSTM(nn.Module):
     """Dense layers over the flattened input, then an LSTM cell: (B, 4, F) -> (B, D)."""
 
-    def __init__(self, bands: int, units: int, layers: int):
+    def __init__(self, bands: int, units: int, layers: int, on_off: bool = False):
         super().__init__()
-        sizes = [CHANNELS * bands] + [units] * layers
+        sizes = [channels(0, on_off) * bands] + [units] * layers
         self.dense = nn.Sequential(*(m for a, b in zip(sizes, sizes[1:])
                                      for m in (nn.Linear(a, b), nn.ReLU())))
         self.lstm = nn.LSTMCell(units, units)
@@ -164,7 +166,7 @@ class SharedDenseDAN(nn.Module):
         super().__init__()
         d, bands = config.channels, config.bands
         self.config = config
-        self.trunk = DenseLSTM(bands, d, config.layers)
+        self.trunk = DenseLSTM(bands, d, config.layers, config.on_off_ages)
         self.m_head = HiddenHead(d, nn.Linear(d, bands))
         self.p_head = HiddenHead(d, nn.Linear(d, bands)) if config.predictive else None
         self.q_head = HiddenHead(d, DuelingDenseHead(d, bands - config.receiver_bands + 1))
@@ -185,8 +187,8 @@ class SeparateDenseDAN(nn.Module):
         super().__init__()
         d, bands = config.channels, config.bands
         self.config = config
-        self.m_trunk = DenseLSTM(bands, d, config.layers)
-        self.q_trunk = DenseLSTM(bands, d, config.layers)
+        self.m_trunk = DenseLSTM(bands, d, config.layers, config.on_off_ages)
+        self.q_trunk = DenseLSTM(bands, d, config.layers, config.on_off_ages)
         self.m_head = nn.Linear(d, bands)
         self.p_head = nn.Linear(d, bands) if config.predictive else None
         self.q_head = DuelingDenseHead(d, bands - config.receiver_bands + 1)

@@ -13,6 +13,18 @@ In the multi-class world (``rfdan/multiclass.py``) ``C`` more channels follow, `
 the last class score vector the classifier reported at the band (0 if none yet), the
 class counterpart of ``last``; the input is then ``(B, 4 + C, F)``.
 
+With ``on_off`` (the ``on_off_ages`` config key) two more channels close the input,
+``(B, 4 [+ C] + 2, F)``:
+
+- ``on_age``: steps since the band was last *detected* on, capped and scaled like ``age``
+  (1 if never);
+- ``off_age``: steps since the band was last looked at and found *off* (1 if never).
+
+One of them is always ``age``; the other says how long the band had been in its current
+state when it was last looked at, which bounds the phase of its last change: what M needs
+to say when a duty cycle will switch. A recurrent network can count that itself, but slowly
+(``docs/dan.md``, "the plateau").
+
 Channels 0 and 1 are the paper's action and observation. Channels 2 and 3 are functions of
 the history that a recurrent network could learn to keep itself; handing them over lets M
 start from the persistent-state predictor instead of from nothing, which is where most of
@@ -29,6 +41,7 @@ import numpy as np
 import torch
 
 CHANNELS = 4
+ON_OFF_CHANNELS = 2
 AGE_CAP = 32
 
 
@@ -38,43 +51,70 @@ def window_mask(actions: torch.Tensor, bands: int, k: int) -> torch.Tensor:
     return ((band >= actions[..., None]) & (band < actions[..., None] + k)).float()
 
 
-def channels(classes: int = 0) -> int:
-    """Input channels per band: 4, plus one per class in the multi-class world."""
-    return CHANNELS + classes
+def channels(classes: int = 0, on_off: bool = False) -> int:
+    """Input channels per band: 4, plus one per class in the multi-class world, plus 2
+    with the on/off ages."""
+    return CHANNELS + classes + (ON_OFF_CHANNELS if on_off else 0)
+
+
+def _ages(last_step: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """``min(t - last_step, AGE_CAP) / AGE_CAP`` where a step is known (>= 0), else 1."""
+    return torch.where(last_step >= 0, (t - last_step).clamp_max(AGE_CAP) / AGE_CAP,
+                       torch.ones(())).float()
+
+
+def _last_step(where: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+    """The latest step ``<= t`` at which ``where`` (B, T, F) held, -1 if none: (B, T, F)."""
+    return torch.where(where > 0, t, torch.full_like(t, -1)).cummax(dim=1).values
 
 
 def episode_inputs(detections: torch.Tensor, actions: torch.Tensor, k: int,
-                   scores: torch.Tensor | None = None) -> torch.Tensor:
+                   scores: torch.Tensor | None = None, on_off: bool = False) -> torch.Tensor:
     """Inputs of whole episodes: detections (B, T, F) uint8 and actions (B, T)
     -> (B, T+1, 4, F); position 0 is the blank step, position t+1 is step t.
     ``scores`` (B, T, F, C), the score vector of every position's report (multi-class
-    world), adds the C last-score channels: (B, T+1, 4 + C, F)."""
+    world), adds the C last-score channels: (B, T+1, 4 + C, F); ``on_off`` adds the on
+    and off ages: (B, T+1, 4 [+ C] + 2, F)."""
     batch, steps, bands = detections.shape
     sampled = window_mask(actions, bands, k)                                # (B, T, F)
     observed = sampled * detections.float()
     t = torch.arange(steps, device=detections.device).view(1, steps, 1)
-    last_step = torch.where(sampled > 0, t, torch.full_like(t, -1)).cummax(dim=1).values
+    last_step = _last_step(sampled, t)
     seen = last_step >= 0
     last = torch.where(seen, observed.gather(1, last_step.clamp_min(0)), torch.zeros(()))
-    age = torch.where(seen, (t - last_step).clamp_max(AGE_CAP) / AGE_CAP, torch.ones(()))
-    x = torch.stack([sampled, observed, last, age.float()], dim=2)          # (B, T, 4, F)
+    x = torch.stack([sampled, observed, last, _ages(last_step, t)], dim=2)  # (B, T, 4, F)
     if scores is not None:
         index = last_step.clamp_min(0)[..., None].expand(-1, -1, -1, scores.shape[3])
         last_scores = torch.where(seen[..., None], scores.gather(1, index), torch.zeros(()))
         x = torch.cat([x, last_scores.permute(0, 1, 3, 2)], dim=2)        # (B, T, 4 + C, F)
+    if on_off:
+        on_age = _ages(_last_step(observed, t), t)
+        off_age = _ages(_last_step(sampled * (1 - observed), t), t)
+        x = torch.cat([x, on_age[:, :, None], off_age[:, :, None]], dim=2)  # (B, T, .. + 2, F)
     blank = torch.zeros(batch, 1, x.shape[2], bands, device=x.device)
     blank[:, :, 3] = 1.0
+    if on_off:
+        blank[:, :, -ON_OFF_CHANNELS:] = 1.0
     return torch.cat([blank, x], dim=1)
 
 
 class StepEncoder:
     """The same encoding, built one step at a time for ``n`` episodes."""
 
-    def __init__(self, n: int, bands: int, classes: int = 0):
+    def __init__(self, n: int, bands: int, classes: int = 0, on_off: bool = False):
         self.t = 0
+        self.on_off = on_off
         self.last = np.zeros((n, bands), np.float32)
         self.last_step = np.full((n, bands), -1, np.int64)
+        self.last_on_step = np.full((n, bands), -1, np.int64)
+        self.last_off_step = np.full((n, bands), -1, np.int64)
         self.last_scores = np.zeros((n, bands, classes), np.float32)
+
+    def _channels(self) -> int:
+        return channels(self.last_scores.shape[2], self.on_off)
+
+    def _ages(self, last_step: np.ndarray) -> np.ndarray:
+        return np.where(last_step >= 0, np.minimum(self.t - last_step, AGE_CAP) / AGE_CAP, 1.0)
 
     def blank(self) -> torch.Tensor:
         return torch.from_numpy(self.blank_features())
@@ -89,8 +129,10 @@ class StepEncoder:
     def blank_features(self) -> np.ndarray:
         """The blank step's input, (n, 4 [+ C], F) float32."""
         n, bands = self.last.shape
-        x = np.zeros((n, channels(self.last_scores.shape[2]), bands), np.float32)
+        x = np.zeros((n, self._channels(), bands), np.float32)
         x[:, 3] = 1.0
+        if self.on_off:
+            x[:, -ON_OFF_CHANNELS:] = 1.0
         return x
 
     def features(self, sampled: np.ndarray, observed: np.ndarray,
@@ -98,13 +140,18 @@ class StepEncoder:
         """:meth:`step` as a numpy array, (n, 4 [+ C], F) float32."""
         self.last[sampled] = observed[sampled]
         self.last_step[sampled] = self.t
-        seen = self.last_step >= 0
-        age = np.where(seen, np.minimum(self.t - self.last_step, AGE_CAP) / AGE_CAP, 1.0)
-        self.t += 1
+        on = sampled & (observed > 0)
+        self.last_on_step[on] = self.t
+        self.last_off_step[sampled & ~on] = self.t
         n, bands = self.last.shape
-        x = np.empty((n, channels(self.last_scores.shape[2]), bands), np.float32)
-        x[:, 0], x[:, 1], x[:, 2], x[:, 3] = sampled, observed * sampled, self.last, age
-        if self.last_scores.shape[2]:
+        x = np.empty((n, self._channels(), bands), np.float32)
+        x[:, 0], x[:, 1], x[:, 2] = sampled, observed * sampled, self.last
+        x[:, 3] = self._ages(self.last_step)
+        classes = self.last_scores.shape[2]
+        if classes:
             np.copyto(self.last_scores, scores, where=sampled[..., None])
-            x[:, CHANNELS:] = self.last_scores.transpose(0, 2, 1)
+            x[:, CHANNELS:CHANNELS + classes] = self.last_scores.transpose(0, 2, 1)
+        if self.on_off:
+            x[:, -2], x[:, -1] = self._ages(self.last_on_step), self._ages(self.last_off_step)
+        self.t += 1
         return x

@@ -61,7 +61,7 @@ def net_config_for(config: TrainConfig, spec: Spec) -> NetConfig:
                      channels=config.channels, layers=config.layers,
                      kernel_size=config.kernel_size,
                      predictive=config.agent in ("predictive", "infomax"),
-                     classes=spec.n_classes)
+                     classes=spec.n_classes, on_off_ages=config.on_off_ages)
 
 
 def training_generators(config: TrainConfig) -> list[np.random.Generator]:
@@ -165,8 +165,9 @@ class DANLearner:
         actions = tensor(self.replay.actions[index])
         if c.supervision == "looked":  # the field: what was seen where it looked, nothing else
             looked = looked_mask(actions, k, self.spec.bands)
-            return dqn_losses(self.net, self.target, episode_inputs(detections, actions, k),
-                              detections * looked, actions, c, looked=looked.float())
+            inputs = episode_inputs(detections, actions, k, on_off=c.on_off_ages)
+            return dqn_losses(self.net, self.target, inputs, detections * looked, actions, c,
+                              looked=looked.float())
         if c.relabel_looks > 0:
             actions = tensor(self.relabelled(self.replay.actions[index]))
         truth = tensor(self.replay.state[index])
@@ -174,7 +175,7 @@ class DANLearner:
         if self.score_table is not None:
             classes = tensor(self.replay.classes[index])
             scores = self.score_table[tensor(self.replay.reports[index]).long()]
-        inputs = episode_inputs(detections, actions, k, scores)
+        inputs = episode_inputs(detections, actions, k, scores, c.on_off_ages)
         if c.agent == "infomax" or c.q_targets == "all":
             offset = int(self.replay_rng.integers(0, c.counterfactual_stride))
             return counterfactual_losses(self.net, self.target, inputs, truth, detections,

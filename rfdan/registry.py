@@ -1,7 +1,8 @@
 """Controllers by name: what ``--controller`` and ``--looks`` accept.
 
 Not a paper concept: the one place that maps a name (``random``, ``scan``,
-``scan-and-dwell``, ``expert``), a trained ``model.pt`` or an outside policy (an SB3
+``scan-and-dwell``, ``expert``), a trained ``model.pt``, an agent of rfdan's zoo
+(``zoo:NAME``) or an outside policy (an SB3
 ``MODEL.zip``, a ``MODULE:NAME`` callable) to a controller, so the CLI, the
 experiment commands and the benchmarks build controllers the same way. The estimating
 controllers (section 4.1) are built with the spec they *assume*; no controller is ever
@@ -30,7 +31,7 @@ def make_controller(name: str, assume_spec: Spec | None = None, looks: str | Non
 
     ``assume_spec`` is the spec the estimating controllers (Scan-and-Dwell, Expert) assume;
     they need one (the CLI passes ``--assume-spec``, or ``--spec`` when it is not given). A
-    path to a ``model.pt`` loads a trained DAN agent, a ``MODEL.zip`` a stable-baselines3
+    path to a ``model.pt`` loads a trained DAN agent, ``zoo:NAME`` one shipped with rfdan, a ``MODEL.zip`` a stable-baselines3
     model and ``MODULE:NAME`` a callable policy (``rfdan/external.py``). ``looks`` names a second controller
     whose looks replace the first one's (:class:`~rfdan.controllers.BorrowedLooks`, a
     diagnostic). ``backend`` picks the estimators' numba kernels or their numpy twins.
@@ -45,6 +46,10 @@ def make_controller(name: str, assume_spec: Spec | None = None, looks: str | Non
             raise RfdanError(f"{option}: {name} estimates the signals' parameters and needs "
                              "the spec it assumes (--assume-spec)")
         return ESTIMATING[name](assume_spec, backend)
+    if name.startswith("zoo:"):  # a trained agent shipped with rfdan (rfdan/zoo.py)
+        from rfdan.agent import load_agent
+        from rfdan.zoo import zoo_path
+        return load_agent(zoo_path(name))
     if name.endswith(".zip"):
         from rfdan.external import load_sb3
         return load_sb3(name)
@@ -55,5 +60,5 @@ def make_controller(name: str, assume_spec: Spec | None = None, looks: str | Non
         from rfdan.agent import load_agent  # torch loads only when a trained agent is asked for
         return load_agent(name)
     raise RfdanError(f"{option}: unknown controller {name!r} "
-                     f"(choose from {', '.join(controller_names())}, a trained model.pt, "
+                     f"(choose from {', '.join(controller_names())}, a trained model.pt, zoo:NAME, "
                      "a stable-baselines3 MODEL.zip or a MODULE:NAME policy)")

@@ -8,7 +8,7 @@ import torch
 from rfdan import metrics, rewards
 from rfdan.convlstm import ConvLSTM, ConvLSTMCell
 from rfdan.counterfactual import action_inputs, every_action
-from rfdan.dan import NetConfig, build_network, dueling, parameter_count, unroll
+from rfdan.dan import KINDS, NetConfig, build_network, dueling, parameter_count, unroll
 from rfdan.encoding import AGE_CAP, StepEncoder, episode_inputs
 
 
@@ -134,3 +134,48 @@ def test_counterfactual_step_matches_taken_action():
         torch.testing.assert_close(action_inputs(det[:, 4], x[:, 4], 1).reshape(2, 6, 4, 6)[:, a], x[:, 5])
         torch.testing.assert_close(m_after[:, a], torch.sigmoid(real.m))
         torch.testing.assert_close(q_after[:, a], real.q)
+
+
+def test_on_off_ages_count_steps_since_each_band_was_seen_on_and_off():
+    # One band (F = 1), looked at steps 0, 1, 2, 4: on, on, off, on; not looked at step 3.
+    det = torch.tensor([[[1], [1], [0], [1], [1]]], dtype=torch.uint8)
+    actions = torch.tensor([[0, 0, 0, 1, 0]])                          # action 1: off the band
+    x = episode_inputs(det, actions, k=1, on_off=True)[0, :, :, 0]      # (T+1, 6)
+    assert x.shape == (6, 6)
+    assert x[0, 4:].tolist() == [1.0, 1.0]                              # blank: never seen
+    on_age, off_age = (x[1:, 4] * AGE_CAP).tolist(), (x[1:, 5] * AGE_CAP).tolist()
+    assert on_age == [0, 0, 1, 2, 0]
+    assert off_age[2:] == [0, 1, 2] and x[1:3, 5].tolist() == [1.0, 1.0]  # off never before step 2
+    torch.testing.assert_close(x[:, :4], episode_inputs(det, actions, k=1)[0, :, :, 0])
+
+
+def test_on_off_step_encoder_and_counterfactual_inputs_equal_episode_inputs():
+    rng = np.random.default_rng(3)
+    det = (rng.random((3, 40, 9)) < 0.3).astype(np.uint8)
+    actions = rng.integers(0, 8, size=(3, 40))
+    whole = episode_inputs(torch.from_numpy(det), torch.from_numpy(actions), k=2, on_off=True)
+    assert whole.shape == (3, 41, 6, 9)
+    enc = StepEncoder(3, 9, on_off=True)
+    torch.testing.assert_close(enc.blank(), whole[:, 0])
+    band = np.arange(9)
+    rows = torch.arange(3)
+    for t in range(40):
+        sampled = (band >= actions[:, t, None]) & (band < actions[:, t, None] + 2)
+        torch.testing.assert_close(enc.step(sampled, det[:, t] * sampled), whole[:, t + 1])
+        every = action_inputs(torch.from_numpy(det[:, t]), whole[:, t], 2, on_off=True)
+        taken = every.reshape(3, 8, 6, 9)[rows, torch.from_numpy(actions[:, t])]
+        torch.testing.assert_close(taken, whole[:, t + 1])
+
+
+def test_on_off_networks_take_six_channels_and_their_counterfactual_step_matches():
+    torch.manual_seed(0)
+    for kind in KINDS:
+        net = build_network(NetConfig(kind=kind, bands=6, channels=4, on_off_ages=True))
+        rng = np.random.default_rng(1)
+        det = torch.from_numpy((rng.random((2, 5, 6)) < 0.4).astype(np.uint8))
+        actions = torch.from_numpy(rng.integers(0, 6, size=(2, 5)))
+        x = episode_inputs(det, actions, 1, on_off=True)
+        out, state = unroll(net, x[:, :5])
+        m_after, _, _, _, _ = every_action(net, state, det[:, 4], x[:, 4], k=1)
+        real, _ = net.step(x[:, 5], state)
+        torch.testing.assert_close(m_after[torch.arange(2), actions[:, 4]], torch.sigmoid(real.m))

@@ -1,0 +1,70 @@
+"""The model zoo (rfdan/zoo.py): shipped agents load by name, match their recorded weights,
+and their commands reproduce the start of the runs that made them."""
+from __future__ import annotations
+
+import pytest
+import torch
+
+from rfdan import zoo
+from rfdan.agent import save_model
+from rfdan.dan import NetConfig, build_network
+from rfdan.spec_file import load_spec
+
+ENTRIES = [pytest.param(e, id=e.name) for e in zoo.ENTRIES]
+
+
+def test_the_zoo_ships_convlstm_predictive_and_infomax_for_spec_a():
+    configs = {e.config for e in zoo.ENTRIES if e.spec == "A"}
+    assert {"convlstm", "predictive", "infomax"} <= configs
+
+
+@pytest.mark.parametrize("e", ENTRIES)
+def test_a_shipped_agent_is_the_one_recorded(e):
+    assert e.path.is_file() and e.metrics_path.is_file()
+    assert zoo.weights_digest(e.path) == e.digest
+    assert e.path.stat().st_size < 400_000  # small enough to ship in the repository
+
+
+@pytest.mark.parametrize("e", ENTRIES)
+def test_the_command_reproduces_the_start_of_the_shipped_run(e, run_cli, tmp_path):
+    """Two iterations of the entry's own command write the shipped metrics.csv's first rows
+    (losses to every printed digit): the run that made the agent is the one stated."""
+    args = e.command(out=str(tmp_path / "run")).split()[2:]
+    at = args.index("--episodes")
+    args[at + 1] = "128"
+    result = run_cli("train", *args)
+    assert result.code == 0, result.err
+    ours = (tmp_path / "run" / "metrics.csv").read_text().splitlines()
+    shipped = e.metrics_path.read_text().splitlines()
+    assert len(ours) == 3 and ours == shipped[:3]
+
+
+@pytest.mark.parametrize("e", ENTRIES[:1])
+def test_eval_and_show_load_a_zoo_agent_by_name(e, run_cli):
+    result = run_cli("eval", "--controller", f"zoo:{e.name}", "--spec", e.spec, "--episodes", "4")
+    assert result.code == 0, result.err
+    assert "cumulative" in result.out.lower()
+    result = run_cli("show", "--controller", f"zoo:{e.name}", "--spec", e.spec)
+    assert result.code == 0, result.err
+    listed = run_cli("zoo")
+    assert listed.code == 0 and f"zoo:{e.name}" in listed.out and e.command() in listed.out
+
+
+def test_an_unknown_zoo_name_is_one_line_and_exit_2(run_cli):
+    result = run_cli("eval", "--controller", "zoo:no-such-agent", "--episodes", "2")
+    assert result.code == 2
+    assert len(result.err.strip().splitlines()) == 1
+    assert "no-such-agent" in result.err and "zoo" in result.err
+
+
+def test_weights_digest_depends_on_the_weights_only(tmp_path):
+    spec = load_spec("A")
+    torch.manual_seed(0)
+    net = build_network(NetConfig(bands=spec.bands, channels=4))
+    a = save_model(tmp_path / "a.pt", net, {"agent": "convlstm"}, spec)
+    b = save_model(tmp_path / "b.pt", net, {"agent": "convlstm", "note": "other"}, spec)
+    assert zoo.weights_digest(a) == zoo.weights_digest(b)
+    with torch.no_grad():
+        next(net.parameters()).view(-1)[0] += 1e-6
+    c = save_model(tmp_path / "c.pt", net, {"agent": "convlstm"}, spec)
+    assert zoo.weights_digest(c) != zoo.weights_digest(a)
