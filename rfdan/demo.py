@@ -6,7 +6,8 @@ episodes of A (``rfdan eval``'s seed 0, a stream no training or validation draws
 It prints one table (cumulative IoU and the late block IoU, steps 40-99) and writes
 ``figure6a.png``: block IoU (block 5) against time for all four, the paper's Figure 6a.
 The expert is tuned to A, so it is the ceiling here; scan is the floor a learned agent
-must clear.
+must clear. A fifth row tests the ConvLSTM-DAN shipped with rfdan (``zoo:A-convlstm``,
+``rfdan/zoo.py``), trained for the trainer's default budget: what more minutes buy.
 
 The run folder is a :class:`~rfdan.experiment.Workspace`: run it again and it reads back
 what finished (an interrupted training resumes from its checkpoint). The demo runs alone,
@@ -28,6 +29,7 @@ from rfdan.spec_file import load_spec
 SPEC = "A"
 BASELINES = ("random", "scan", "expert")
 DAN = "ConvLSTM-DAN"
+SHIPPED = "zoo:A-convlstm"
 EPISODES = 9_600        # ~2.5 minutes of training here with 2 threads (docs/results.md)
 TEST_EPISODES = 100
 LR = 0.005              # learns more in minutes than the trainer's 0.002 (results.md)
@@ -42,7 +44,7 @@ def run_demo(out: str | Path = "results/demo", episodes: int = EPISODES, threads
     root = Path(out)
     claim_workspace(root, {"demo": 1, "episodes": episodes, "test_episodes": test_episodes})
     spec = load_spec(SPEC)
-    ws = Workspace(root, 2 + len(BASELINES), log=log)
+    ws = Workspace(root, 3 + len(BASELINES), log=log)
     start = time.perf_counter()
     config = load_config(None, "convlstm").replace(episodes=episodes, threads=threads, seed=0,
                                                    lr=LR)
@@ -53,7 +55,15 @@ def run_demo(out: str | Path = "results/demo", episodes: int = EPISODES, threads
         results[name] = ws.evaluate(name, lambda: make_controller(name, spec), spec,
                                     test_episodes, 0, name)
     results[DAN] = ws.evaluate(DAN, lambda: load_agent(model), spec, test_episodes, 0, DAN)
+    shipped = shipped_label()
+    results[shipped] = ws.evaluate("shipped", lambda: make_controller(SHIPPED, spec), spec,
+                                   test_episodes, 0, shipped)
     return write_demo(root, results, episodes, trained, time.perf_counter() - start, log)
+
+
+def shipped_label() -> str:
+    from rfdan.zoo import entry
+    return f"{DAN}, shipped ({SHIPPED}, {entry(SHIPPED).episodes:,} episodes)"
 
 
 def write_demo(root: Path, results: dict[str, dict[str, Any]], episodes: int,
@@ -72,7 +82,8 @@ def write_demo(root: Path, results: dict[str, dict[str, Any]], episodes: int,
     curve = read_curve(root / "runs" / f"{DAN}-{SPEC}")
     text = (f"# rfdan demo: ConvLSTM-DAN on spec A beside random, scan and expert\n\n"
             f"The DAN: configs/convlstm.yaml (rfdan's all-action Q targets) with lr {LR}, "
-            f"{episodes} training episodes of A. Every controller tested on the same "
+            f"{episodes} training episodes of A; the shipped one is the same config "
+            f"trained by the command `rfdan zoo` prints. Every controller tested on the same "
             f"{results[DAN]['episodes']} fresh episodes of A (seed 0); late = steps 40-99. "
             f"This invocation took {seconds:.0f} s ({trained:.0f} s of it training; "
             f"steps already finished are read back).\n\n" + table

@@ -10,7 +10,8 @@ def test_demo_tables_four_controllers_on_the_same_episodes_and_reads_back(run_cl
     assert r.code == 0, r.err
     rows = [line for line in r.out.splitlines() if line.startswith("| ") and "---" not in line]
     names = [row.split("|")[1].strip() for row in rows[1:]]
-    assert names == ["random", "scan", "expert", "ConvLSTM-DAN (64 training episodes)"]
+    assert names == ["random", "scan", "expert", "ConvLSTM-DAN (64 training episodes)",
+                     "ConvLSTM-DAN, shipped (zoo:A-convlstm, 40,000 episodes)"]
     results = json.loads((out / "results.json").read_text())["rows"]
     assert {r["episodes"] for r in results.values()} == {100}
     assert {r["seed"] for r in results.values()} == {0}
@@ -19,6 +20,8 @@ def test_demo_tables_four_controllers_on_the_same_episodes_and_reads_back(run_cl
     assert abs(ratio - results["expert"]["block_iou_late"] / results["scan"]["block_iou_late"]) < 0.006
     assert rows[2].split("|")[4].strip() == "1.00x"
     assert results["expert"]["block_iou_late"] > results["scan"]["block_iou_late"]
+    shipped = results["ConvLSTM-DAN, shipped (zoo:A-convlstm, 40,000 episodes)"]
+    assert shipped["block_iou_late"] > results["scan"]["block_iou_late"]  # it learned
     assert (out / "figure6a.png").stat().st_size > 1000
     again = run_cli("demo", "--episodes", "64", "--threads", "1", "--out", out)
     assert again.code == 0 and "train ConvLSTM-DAN" not in again.err
