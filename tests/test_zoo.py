@@ -68,3 +68,13 @@ def test_weights_digest_depends_on_the_weights_only(tmp_path):
         next(net.parameters()).view(-1)[0] += 1e-6
     c = save_model(tmp_path / "c.pt", net, {"agent": "convlstm"}, spec)
     assert zoo.weights_digest(c) != zoo.weights_digest(a)
+
+
+def test_a_missing_zoo_file_is_one_line_naming_the_command_that_remakes_it(run_cli, tmp_path,
+                                                                           monkeypatch):
+    monkeypatch.setattr(zoo, "ZOO_DIR", tmp_path)  # an installation without the files
+    result = run_cli("eval", "--controller", "zoo:A-convlstm", "--episodes", "2")
+    assert result.code == 2 and len(result.err.strip().splitlines()) == 1
+    assert "missing" in result.err and zoo.entry("A-convlstm").command() in result.err
+    listed = run_cli("zoo")
+    assert listed.code == 0 and "[file missing]" in listed.out
