@@ -474,7 +474,7 @@ def zoo_command() -> None:
     if not rows:
         click.echo("no trained agents are shipped in this version")
     for row in rows:
-        click.echo(f"{row['name']}  {row['about']}{'' if row['present'] == 'yes' else '  [file missing]'}\n"
+        click.echo(f"{row['name']}  {row['about']}{'' if row['present'] else '  [file missing]'}\n"
                    f"    made by: {row['command']}")
 
 

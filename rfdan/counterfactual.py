@@ -97,8 +97,7 @@ def every_action(net, state, detections_t: torch.Tensor, previous: torch.Tensor,
     """
     batch, bands = detections_t.shape
     actions = bands - k + 1 if subset is None else len(subset)
-    x = action_inputs(detections_t, previous, k, scores_t, subset,
-                      getattr(net.config, "on_off_ages", False))
+    x = action_inputs(detections_t, previous, k, scores_t, subset, net.config.on_off_ages)
     out, states = net.step(x, _repeat_state(state, actions))
     p = torch.sigmoid(out.p).reshape(batch, actions, bands) if out.p is not None else None
     c = out.c.reshape(batch, actions, bands, -1) if out.c is not None else None

@@ -140,9 +140,10 @@ class StepEncoder:
         """:meth:`step` as a numpy array, (n, 4 [+ C], F) float32."""
         self.last[sampled] = observed[sampled]
         self.last_step[sampled] = self.t
-        on = sampled & (observed > 0)
-        self.last_on_step[on] = self.t
-        self.last_off_step[sampled & ~on] = self.t
+        if self.on_off:  # kept only when asked for: this runs at every collected step
+            on = sampled & (observed > 0)
+            self.last_on_step[on] = self.t
+            self.last_off_step[sampled & ~on] = self.t
         n, bands = self.last.shape
         x = np.empty((n, self._channels(), bands), np.float32)
         x[:, 0], x[:, 1], x[:, 2] = sampled, observed * sampled, self.last

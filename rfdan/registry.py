@@ -46,9 +46,9 @@ def make_controller(name: str, assume_spec: Spec | None = None, looks: str | Non
             raise RfdanError(f"{option}: {name} estimates the signals' parameters and needs "
                              "the spec it assumes (--assume-spec)")
         return ESTIMATING[name](assume_spec, backend)
-    if name.startswith("zoo:"):  # a trained agent shipped with rfdan (rfdan/zoo.py)
+    from rfdan.zoo import PREFIX, zoo_path  # no torch: the zoo's index only
+    if name.startswith(PREFIX):  # a trained agent shipped with rfdan
         from rfdan.agent import load_agent
-        from rfdan.zoo import zoo_path
         return load_agent(zoo_path(name))
     if name.endswith(".zip"):
         from rfdan.external import load_sb3

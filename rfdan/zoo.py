@@ -101,7 +101,7 @@ def weights_digest(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def listing() -> list[dict[str, str]]:
+def listing() -> list[dict[str, str | bool]]:
     """What ``rfdan zoo`` prints: one row per entry."""
     return [{"name": PREFIX + e.name, "about": e.about, "command": e.command(),
-             "present": "yes" if e.path.is_file() else "missing"} for e in ENTRIES]
+             "present": e.path.is_file()} for e in ENTRIES]
