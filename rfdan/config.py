@@ -64,6 +64,8 @@ class TrainConfig:
                                      # bands looked at (field fine-tuning, Table 4 row 6)
     on_off_ages: bool = False        # two more input channels: steps since each band was
                                      # last seen on and last seen off (rfdan/encoding.py)
+    expert_looks: float = 0.0        # share of each collected batch looked at by the expert
+                                     # (a behaviour policy; rfdan/learner.py), not the agent
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -101,6 +103,7 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
         ("relabel_looks", 0 <= config.relabel_looks <= 1, "must be in [0, 1]"),
         ("relabel_looks", config.relabel_looks == 0 or config.supervision == "full",
          "needs supervision: full (a field record holds detections only where it looked)"),
+        ("expert_looks", 0 <= config.expert_looks < 1, "must be in [0, 1)"),
         ("device", config.device in DEVICES, f"must be one of {', '.join(DEVICES)}"),
         ("gamma", 0 <= config.gamma < 1, "must be in [0, 1)"),
         ("epsilon_end", 0 <= config.epsilon_end <= config.epsilon_start <= 1,

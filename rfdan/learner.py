@@ -6,7 +6,11 @@ Paper section 3.2 (DAN: M supervised on the full state, Q rewarded when M predic
 1. draw ``batch_episodes`` episodes; the environment does not depend on the actions, so
    they are rendered up front (``rfdan/sim.py``);
 2. run the online network over them side by side, epsilon-greedy on Q, through the
-   act-observe-predict loop every controller uses (``rfdan/rollout.py``);
+   act-observe-predict loop every controller uses (``rfdan/rollout.py``); with
+   ``expert_looks`` (opt-in, not the paper's) that share of them is looked at by the
+   expert controller instead (``rfdan/expert.py``, assuming the training spec): a
+   behaviour policy whose informative looks M learns to read. Q's targets do not depend
+   on who chose the actions, so they stay valid;
 3. store the episodes (full state, detections, actions) in a replay of whole episodes;
 4. for each of ``updates_per_iteration`` gradient steps, replay ``learn_batch`` episodes,
    unroll the network over each whole episode (back-propagation through time) and add
@@ -149,6 +153,13 @@ class DANLearner:
         if spec.n_classes:
             from rfdan.multiclass import score_table
             self.score_table = torch.from_numpy(score_table(spec)).to(self.device)  # (C + 1, C)
+        self.expert = None
+        if config.expert_looks > 0:
+            if spec.n_classes:
+                raise RfdanError(f"expert_looks: the expert is for the binary world; "
+                                 f"{spec.name} has signal classes")
+            from rfdan.expert import ExpertController
+            self.expert = ExpertController(spec)  # assumes the training spec (its cover)
         self.iteration = self.episodes = self.updates = 0
 
     def epsilon(self) -> float:
@@ -215,7 +226,12 @@ class DANLearner:
         c = self.config
         n = c.batch_episodes if episodes is None else episodes
         epsilon = self.epsilon()
-        batch = sample_source(self.source, n, self.env_rng)
+        shown = min(round(c.expert_looks * n), n - 1)  # the agent keeps one at least
+        if shown:  # behaviour episodes: M learns to read informative looks, not only its Q's
+            expert_batch = sample_source(self.source, shown, self.env_rng)
+            looks = rollout(self.expert, expert_batch, self.act_rng)
+            self.replay.add(expert_batch, looks.actions)
+        batch = sample_source(self.source, n - shown, self.env_rng)
         self.net.eval()
         result = rollout(EpsilonGreedy(DANController(self.net), epsilon), batch, self.act_rng)
         self.replay.add(batch, result.actions)
