@@ -140,7 +140,9 @@ def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = Fal
     With ``resume``, continue the run there from its checkpoint, with the config and spec
     it saved; ``expect`` holds the options the user gave (``spec``, ``agent``, ``reward``,
     ``seed``), refused where they differ from the run's. ``extend_to`` raises its episode
-    budget, so a finished run trains on as if given the larger budget from the start;
+    budget, so a finished run trains on as if given the larger budget from the start
+    (exactly so when its old budget was a whole number of ``batch_episodes``: otherwise
+    its last iteration was a short batch, which a run given the larger budget never has);
     ``threads`` and ``device`` set the resumed run's torch threads and device (how it
     computes, not what; ``timing.csv`` records each iteration's device).
     """
