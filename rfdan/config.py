@@ -37,7 +37,7 @@ class TrainConfig:
     learn_batch: int = 32            # episodes per gradient step (replayed whole)
     updates_per_iteration: int = 1
     replay_episodes: int = 4096      # replay capacity, whole episodes
-    lr: float = 0.002
+    lr: float = 0.005                # Adam; 0.005 learned more than 0.002 (docs/dan.md)
     gamma: float = 0.9
     epsilon_start: float = 1.0
     epsilon_end: float = 0.05

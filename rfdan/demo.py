@@ -32,7 +32,6 @@ DAN = "ConvLSTM-DAN"
 SHIPPED = "zoo:A-convlstm"
 EPISODES = 9_600        # ~2.5 minutes of training here with 2 threads (docs/results.md)
 TEST_EPISODES = 100
-LR = 0.005              # learns more in minutes than the trainer's 0.002 (results.md)
 
 
 def run_demo(out: str | Path = "results/demo", episodes: int = EPISODES, threads: int = 2,
@@ -46,8 +45,7 @@ def run_demo(out: str | Path = "results/demo", episodes: int = EPISODES, threads
     spec = load_spec(SPEC)
     ws = Workspace(root, 3 + len(BASELINES), log=log)
     start = time.perf_counter()
-    config = load_config(None, "convlstm").replace(episodes=episodes, threads=threads, seed=0,
-                                                   lr=LR)
+    config = load_config(None, "convlstm").replace(episodes=episodes, threads=threads, seed=0)
     model = ws.train(f"{DAN}-{SPEC}", spec, config)
     trained = time.perf_counter() - start
     results: dict[str, dict[str, Any]] = {}
@@ -81,7 +79,7 @@ def write_demo(root: Path, results: dict[str, dict[str, Any]], episodes: int,
                           "block IoU (block 5)")
     curve = read_curve(root / "runs" / f"{DAN}-{SPEC}")
     text = (f"# rfdan demo: ConvLSTM-DAN on spec A beside random, scan and expert\n\n"
-            f"The DAN: configs/convlstm.yaml (rfdan's all-action Q targets) with lr {LR}, "
+            f"The DAN: configs/convlstm.yaml (rfdan's all-action Q targets), "
             f"{episodes} training episodes of A; the shipped one is the same config "
             f"trained by the command `rfdan zoo` prints. Every controller tested on the same "
             f"{results[DAN]['episodes']} fresh episodes of A (seed 0); late = steps 40-99. "

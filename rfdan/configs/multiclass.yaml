@@ -10,3 +10,6 @@ learn_batch: 8
 eval_every: 40
 eval_episodes: 50
 epsilon_decay_episodes: 2000
+# Every figure of this world was measured at lr 0.002 (the trainer's earlier default);
+# the default's 0.005 was measured on A, not here, so this preset keeps 0.002.
+lr: 0.002
