@@ -53,17 +53,18 @@ class ZooEntry:
                 f"--device cpu --out {out or 'runs/zoo-' + self.name}")
 
 
-# Trained with commit 34f33f6's code, three runs side by side on this project's 2-core
-# machine (about 26 minutes each); figures: docs/results.md, "The model zoo".
+# Trained with commit d534dda's code (the trainer's default lr 0.005), three runs side by
+# side on this project's 2-core machine, beside other jobs; figures: docs/results.md,
+# "The model zoo".
 ENTRIES: tuple[ZooEntry, ...] = (
     ZooEntry("A-convlstm", "A", "convlstm", 40_000, 0, 1,
-             "02b70245be60ec36ede73f146c7ad7849f84b167262a4d0208318c2b1ddf7419",
+             "70a934c9bd8c9294cbbc13662e2abe2549cb26b2695b85560861150f4bb80c26",
              "ConvLSTM-DAN on spec A, the trainer's default budget (40,000 episodes)"),
     ZooEntry("A-predictive", "A", "predictive", 40_000, 0, 1,
-             "15049f059eff80908939e7e012b8bb91ea06ab92cb764bb38b07b1f9fbbda427",
+             "7ffadfc6cf4dd7db31327f72055e6e43d415402f0c7e050f65b25ea7c67a0a51",
              "Predictive-DAN on spec A, the trainer's default budget (40,000 episodes)"),
     ZooEntry("A-infomax", "A", "infomax", 40_000, 0, 1,
-             "b773c33c3e4d002727dfb2c6ea4b4b3ed7dab3e826a0744b874c1d8db2b456db",
+             "508db0c1df67084163f5cc47f9f3024a50350af4196a3a687da406b7d9331473",
              "InfoMax-DAN on spec A, the trainer's default budget (40,000 episodes)"),
 )
 
