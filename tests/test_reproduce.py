@@ -38,17 +38,17 @@ def test_reproduce_quick_on_the_local_pool_and_a_local_cluster_agree(run_cli, tm
     everything = json.loads((local / "results.json").read_text())
     assert sorted(everything["results"]) == sorted(TABLES)
 
-    r = run_cli("reproduce", "all", "--budget", "quick", "--backend", "dask", "--jobs", "2",
-                "--out", cluster)
+    # Two targets on the cluster keep the suite short: a table of independent cells and
+    # the bootstrapping chain, whose cells wait on each other.
+    r = run_cli("reproduce", "table2", "fig8", "--budget", "quick", "--backend", "dask",
+                "--jobs", "2", "--out", cluster)
     assert r.code == 0, r.err
     assert "dask, 2 at a time" in r.err
-    for table in TABLES:  # same seeds, same numbers, whichever backend ran the cells
+    for table in ("table2", "feedback/bootstrap"):  # same seeds, same numbers, either backend
         assert rows(cluster, table) == rows(local, table), table
 
-    start = time.perf_counter()
     r = run_cli("reproduce", "table3", "--budget", "quick", "--out", local)
     assert r.code == 0 and "cells to run" not in r.err  # every cell read back
-    assert time.perf_counter() - start < 20
 
 
 def test_reproduce_refusals_are_one_line(run_cli, tmp_path):

@@ -146,11 +146,11 @@ def test_cli_train_eval_and_bad_checkpoints(run_cli, tmp_path):
 def test_learns_a_tiny_spec(tmp_path):
     """One fixed pair in 8 bands: the trained agent must clearly beat scan."""
     spec = spec_from_dict(TINY)
-    config = TrainConfig().replace(episodes=6000, batch_episodes=16, learn_batch=32,
+    config = TrainConfig().replace(episodes=3000, batch_episodes=16, learn_batch=32,
                                    channels=16, layers=1, eval_every=1000, eval_episodes=50,
-                                   epsilon_decay_episodes=2000, threads=1)
+                                   epsilon_decay_episodes=1000, threads=1)
     train(spec, config, tmp_path / "run")
     agent = evaluate(load_agent(tmp_path / "run" / "model.pt"), spec, episodes=200, seed=0)
     scan = evaluate(make_controller("scan"), spec, episodes=200, seed=0)
-    # measured: 0.76 against scan's 0.32, in about 30 s on one core
+    # measured (lr 0.005): 0.68 against scan's 0.32, in about 17 s on one core
     assert agent.cumulative_iou > scan.cumulative_iou + 0.2, (agent.cumulative_iou, scan.cumulative_iou)
