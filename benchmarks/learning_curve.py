@@ -58,7 +58,7 @@ def curve(config_ref: str, source, seed: int, threads: int, episodes: int | None
 
     while learner.episodes < config.episodes:
         start = time.perf_counter()
-        learner.iterate(min(config.batch_episodes, config.episodes - learner.episodes))
+        learner.iterate(learner.next_batch(config.episodes - learner.episodes))
         train_s += time.perf_counter() - start
         crossed = False
         while pending and train_s >= pending[0]:

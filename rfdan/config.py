@@ -66,6 +66,8 @@ class TrainConfig:
                                      # last seen on and last seen off (rfdan/encoding.py)
     expert_looks: float = 0.0        # share of each collected batch looked at by the expert
                                      # (a behaviour policy; rfdan/learner.py), not the agent
+    m_warmup_episodes: int = 0       # first episodes: the expert looks and only M (and P)
+                                     # learn, before Q does (a curriculum; rfdan/learner.py)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -104,6 +106,9 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
         ("relabel_looks", config.relabel_looks == 0 or config.supervision == "full",
          "needs supervision: full (a field record holds detections only where it looked)"),
         ("expert_looks", 0 <= config.expert_looks < 1, "must be in [0, 1)"),
+        ("m_warmup_episodes", config.m_warmup_episodes >= 0, "must be at least 0"),
+        ("m_warmup_episodes", config.m_warmup_episodes == 0 or config.supervision == "full",
+         "needs supervision: full (M learns from the whole state)"),
         ("device", config.device in DEVICES, f"must be one of {', '.join(DEVICES)}"),
         ("gamma", 0 <= config.gamma < 1, "must be in [0, 1)"),
         ("epsilon_end", 0 <= config.epsilon_end <= config.epsilon_start <= 1,

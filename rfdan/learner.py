@@ -10,7 +10,12 @@ Paper section 3.2 (DAN: M supervised on the full state, Q rewarded when M predic
    ``expert_looks`` (opt-in, not the paper's) that share of them is looked at by the
    expert controller instead (``rfdan/expert.py``, assuming the training spec): a
    behaviour policy whose informative looks M learns to read. Q's targets do not depend
-   on who chose the actions, so they stay valid;
+   on who chose the actions, so they stay valid. With ``m_warmup_episodes`` (opt-in, not
+   the paper's) the run opens with a curriculum: its first episodes are all looked at by
+   the expert, ``learn_batch`` of them an iteration, and only M (and P) learn from them,
+   so that M has learned to read informative looks, and so gives Q rewards worth
+   chasing, before Q learns at all (the M-only steps skip Q's targets, the costliest part
+   of a step). Epsilon's schedule starts when the warm-up ends;
 3. store the episodes (full state, detections, actions) in a replay of whole episodes;
 4. for each of ``updates_per_iteration`` gradient steps, replay ``learn_batch`` episodes,
    unroll the network over each whole episode (back-propagation through time) and add
@@ -34,11 +39,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from rfdan import metrics
+from rfdan import metrics, rewards
 from rfdan.agent import DANController, EpsilonGreedy, load_network
 from rfdan.config import TrainConfig
 from rfdan.counterfactual import counterfactual_losses
-from rfdan.dan import NetConfig, build_network
+from rfdan.dan import NetConfig, build_network, unroll
 from rfdan.dqn import dqn_losses
 from rfdan.encoding import episode_inputs
 from rfdan.errors import RfdanError
@@ -154,9 +159,10 @@ class DANLearner:
             from rfdan.multiclass import score_table
             self.score_table = torch.from_numpy(score_table(spec)).to(self.device)  # (C + 1, C)
         self.expert = None
-        if config.expert_looks > 0:
+        if config.expert_looks > 0 or config.m_warmup_episodes > 0:
             if spec.n_classes:
-                raise RfdanError(f"expert_looks: the expert is for the binary world; "
+                key = "expert_looks" if config.expert_looks > 0 else "m_warmup_episodes"
+                raise RfdanError(f"{key}: the expert is for the binary world; "
                                  f"{spec.name} has signal classes")
             from rfdan.expert import ExpertController
             self.expert = ExpertController(spec)  # assumes the training spec (its cover)
@@ -164,8 +170,33 @@ class DANLearner:
 
     def epsilon(self) -> float:
         c = self.config
-        frac = min(1.0, self.episodes / c.epsilon_decay_episodes)
+        after = max(0, self.episodes - c.m_warmup_episodes)  # the schedule starts after warm-up
+        frac = min(1.0, after / c.epsilon_decay_episodes)
         return c.epsilon_start + frac * (c.epsilon_end - c.epsilon_start)
+
+    def warming_up(self) -> bool:
+        return self.episodes < self.config.m_warmup_episodes
+
+    def next_batch(self, limit: int) -> int:
+        """How many episodes the next iteration collects, at most ``limit``: a warm-up
+        iteration collects ``learn_batch`` (one M step's worth) and ends on the warm-up's
+        last episode; the others ``batch_episodes``."""
+        c = self.config
+        if self.warming_up():
+            return min(limit, c.learn_batch, c.m_warmup_episodes - self.episodes)
+        return min(limit, c.batch_episodes)
+
+    def m_losses(self, index: np.ndarray) -> dict[str, torch.Tensor]:
+        """M's (and P's) WBCE alone on the replayed episodes ``index``: a warm-up step."""
+        c, k = self.config, self.spec.receiver_bands
+        detections, actions, truth = (torch.from_numpy(a[index]).to(self.device) for a in
+                                      (self.replay.detections, self.replay.actions,
+                                       self.replay.state))
+        out, _ = unroll(self.net, episode_inputs(detections, actions, k, on_off=c.on_off_ages))
+        losses = {"loss_m": rewards.wbce(out.m[:, 1:], truth, c.empty_weight)}  # (B, T, F)
+        if out.p is not None:
+            losses["loss_p"] = rewards.wbce(out.p[:, :-1], truth, c.empty_weight)
+        return losses
 
     def losses(self, index: np.ndarray) -> dict[str, torch.Tensor]:
         """The losses on the replayed episodes ``index``, by the config's Q rule."""
@@ -206,12 +237,13 @@ class DANLearner:
         random = self.replay_rng.integers(0, n_actions, size=actions.shape)        # (B, T)
         return np.where(pick[:, None], random, actions).astype(actions.dtype)
 
-    def learn(self) -> dict[str, float]:
-        """One gradient step on ``learn_batch`` replayed episodes."""
+    def learn(self, m_only: bool = False) -> dict[str, float]:
+        """One gradient step on ``learn_batch`` replayed episodes (``m_only``: M's and P's
+        losses alone, a warm-up step)."""
         c = self.config
         index = self.replay_rng.integers(0, self.replay.size, size=c.learn_batch)
         self.net.train()
-        losses = self.losses(index)
+        losses = self.m_losses(index) if m_only else self.losses(index)
         self.optimizer.zero_grad()
         sum(losses.values()).backward()
         torch.nn.utils.clip_grad_norm_(self.net.parameters(), c.grad_clip)
@@ -225,6 +257,8 @@ class DANLearner:
         """Collect ``episodes`` (default ``batch_episodes``) and learn from the replay."""
         c = self.config
         n = c.batch_episodes if episodes is None else episodes
+        if self.warming_up():
+            return self.warm_up(self.next_batch(n))
         epsilon = self.epsilon()
         shown = min(round(c.expert_looks * n), n - 1)  # the agent keeps one at least
         if shown:  # behaviour episodes: M learns to read informative looks, not only its Q's
@@ -244,6 +278,24 @@ class DANLearner:
         self.episodes += n
         row = {"iteration": self.iteration, "episodes": self.episodes,
                "epsilon": round(epsilon, 6), "train_iou": round(train_iou, 6)}
+        row.update({k: round(float(np.mean(v)), 6) for k, v in losses.items()})
+        return row
+
+    def warm_up(self, n: int) -> dict[str, Any]:
+        """A warm-up iteration: ``n`` episodes looked at by the expert, M-only steps."""
+        batch = sample_source(self.source, n, self.env_rng)
+        looks = rollout(self.expert, batch, self.act_rng)
+        self.replay.add(batch, looks.actions)
+        losses: dict[str, list[float]] = {}
+        for _ in range(self.config.updates_per_iteration):
+            for k, v in self.learn(m_only=True).items():
+                losses.setdefault(k, []).append(v)
+        self.iteration += 1
+        self.episodes += n
+        if not self.warming_up():  # Q's first targets and rewards come from the warmed M
+            self.target.load_state_dict(self.net.state_dict())
+        row = {"iteration": self.iteration, "episodes": self.episodes,
+               "epsilon": round(self.config.epsilon_start, 6)}
         row.update({k: round(float(np.mean(v)), 6) for k, v in losses.items()})
         return row
 

@@ -79,7 +79,7 @@ def _loop(learner: DANLearner, run: RunDirectory,
     with deferred_interrupts() as stop:
         while learner.episodes < c.episodes:
             start = time.perf_counter()
-            n = min(c.batch_episodes, c.episodes - learner.episodes)  # train what was asked
+            n = learner.next_batch(c.episodes - learner.episodes)  # train what was asked
             row = learner.iterate(n)
             train_s = time.perf_counter() - start
             rate = n * learner.spec.steps / train_s
