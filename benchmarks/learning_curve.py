@@ -3,6 +3,7 @@ for two configs side by side in one run.
 
 Run: .venv/bin/python benchmarks/learning_curve.py [--config convlstm] [--against CONFIG]
          [--spec A] [--seeds 0 1 2] [--threads 2] [--episodes N] [--max-seconds S]
+         [--looks CONTROLLER]
 
 Each (config, seed) trains with ``rfdan/learner.py`` exactly as ``rfdan train`` does (same
 config, same generators; budgets in episodes, so a run is deterministic) and is evaluated on
@@ -18,6 +19,11 @@ It prints every curve, then per config and mark the median and the worst seed, a
 training time at which each seed first reached 0.5 / 0.62 / 0.8 cumulative IoU. Runs are
 sequential (the two configs take turns, seed by seed), so both see the same machine; do not
 run anything else beside it.
+
+``--looks expert`` (a diagnostic, like ``rfdan eval --looks``) evaluates each model's M on
+another controller's looks instead of its own Q's: with a config whose
+``m_warmup_episodes`` covers the whole budget it measures how fast M alone learns to read
+the expert's looks.
 """
 from __future__ import annotations
 
@@ -32,16 +38,19 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from rfdan.agent import DANController  # noqa: E402
+from rfdan.controllers import BorrowedLooks  # noqa: E402
 from rfdan.config import resolve_train_config  # noqa: E402
 from rfdan.evaluate import evaluate  # noqa: E402
 from rfdan.learner import DANLearner  # noqa: E402
-from rfdan.pool import load_source  # noqa: E402
+from rfdan.pool import cover_of, load_source  # noqa: E402
+from rfdan.registry import make_controller  # noqa: E402
 
 LEVELS = (0.5, 0.62, 0.8)
 
 
 def curve(config_ref: str, source, seed: int, threads: int, episodes: int | None,
-          max_seconds: float | None, marks: list[float], test_episodes: int) -> list[dict]:
+          max_seconds: float | None, marks: list[float], test_episodes: int,
+          looks: str | None = None) -> list[dict]:
     """Evaluation points of one training run: train_s, episodes, cumulative and late IoU."""
     config = resolve_train_config(config_ref, None, None, "default", episodes, seed, threads)
     torch.set_num_threads(threads)
@@ -50,7 +59,10 @@ def curve(config_ref: str, source, seed: int, threads: int, episodes: int | None
     points, train_s = [], 0.0
 
     def point() -> None:
-        r = evaluate(DANController(learner.net), source, episodes=test_episodes, seed=0)
+        controller = DANController(learner.net)
+        if looks is not None:  # M predicts from another controller's looks
+            controller = BorrowedLooks(make_controller(looks, cover_of(source)), controller)
+        r = evaluate(controller, source, episodes=test_episodes, seed=0)
         points.append({"train_s": train_s, "episodes": learner.episodes,
                        "cum": r.cumulative_iou, "late": r.block_iou_late})
         print(f"  {Path(config_ref).stem:>14} seed {seed}: {train_s:>7.0f} s {learner.episodes:>7,} eps"
@@ -105,16 +117,20 @@ def main() -> None:
     parser.add_argument("--max-seconds", type=float, default=None)
     parser.add_argument("--marks", type=float, nargs="+", default=[60, 120, 180, 300, 600])
     parser.add_argument("--test-episodes", type=int, default=100)
+    parser.add_argument("--looks", default=None,
+                        help="diagnostic: evaluate M on this controller's looks")
     args = parser.parse_args()
     source = load_source(args.spec)
     configs = [args.config] + ([args.against] if args.against else [])
     print(f"spec {args.spec}, seeds {args.seeds}, {args.threads} torch threads, "
-          f"{args.test_episodes} test episodes (rfdan eval seed 0)")
+          f"{args.test_episodes} test episodes (rfdan eval seed 0)"
+          + (f", M on {args.looks}'s looks" if args.looks else ""))
     runs: dict[str, dict[int, list[dict]]] = {c: {} for c in configs}
     for seed in args.seeds:
         for c in configs:
             runs[c][seed] = curve(c, source, seed, args.threads, args.episodes,
-                                  args.max_seconds, args.marks, args.test_episodes)
+                                  args.max_seconds, args.marks, args.test_episodes,
+                                  args.looks)
     for c in configs:
         summary(Path(c).stem, runs[c], args.marks)
 

@@ -1,0 +1,89 @@
+"""The M warm-up (``m_warmup_episodes``): the expert looks and only M (and P) learn, then Q."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from rfdan.config import TrainConfig
+from rfdan.errors import ConfigError, RfdanError
+from rfdan.expert import ExpertController
+from rfdan.learner import DANLearner, training_generators
+from rfdan.pool import sample_source
+from rfdan.rollout import rollout
+from rfdan.spec_file import load_spec, spec_from_dict
+from rfdan.train import train
+from test_train import QUICK, TINY, assert_same_run, quick
+
+WARM = dict(m_warmup_episodes=20, learn_batch=8)  # 8 + 8 + 4 warm-up episodes, then 16 a batch
+
+
+def learner(**changes) -> DANLearner:
+    return DANLearner(spec_from_dict(TINY), TrainConfig().replace(**{**QUICK, **changes}))
+
+
+def q_head(lr: DANLearner) -> dict[str, torch.Tensor]:
+    return {k: v.clone() for k, v in lr.net.q_head.state_dict().items()}
+
+
+def test_warm_up_batches_are_the_experts_and_leave_q_alone():
+    lr = learner(**WARM)
+    before, m_before = q_head(lr), lr.net.m_head.weight.clone()
+    rows = [lr.iterate() for _ in range(3)]
+    assert [r["episodes"] for r in rows] == [8, 16, 20]        # learn_batch each, then the rest
+    assert all("loss_q" not in r and r["loss_m"] > 0 for r in rows)
+    env_rng, act_rng, _ = training_generators(lr.config)
+    for start, n in ((0, 8), (8, 8), (16, 4)):                 # the draws the learner made
+        episodes = sample_source(lr.spec, n, env_rng)
+        looks = rollout(ExpertController(lr.spec), episodes, act_rng)
+        assert (lr.replay.state[start:start + n] == episodes.state).all()
+        assert (lr.replay.actions[start:start + n] == looks.actions).all()
+    after = q_head(lr)
+    assert all(torch.equal(before[k], after[k]) for k in before)   # Q has not learned yet
+    assert not torch.equal(m_before, lr.net.m_head.weight)         # M has
+    assert lr.updates == 3
+
+
+def test_q_learns_after_the_warm_up_from_the_warmed_m_with_a_fresh_epsilon():
+    lr = learner(**WARM)
+    for _ in range(3):
+        lr.iterate()
+    target, online = lr.target.state_dict(), lr.net.state_dict()
+    assert all(torch.equal(target[k], online[k]) for k in online)  # copied at the boundary
+    assert lr.epsilon() == lr.config.epsilon_start                 # the schedule starts now
+    before = q_head(lr)
+    row = lr.iterate()
+    assert row["episodes"] == 36 and row["loss_q"] > 0
+    after = q_head(lr)
+    assert not all(torch.equal(before[k], after[k]) for k in before)
+    assert lr.epsilon() < lr.config.epsilon_start
+
+
+def test_warm_up_losses_are_the_full_steps_m_and_p_terms():
+    for agent in ("convlstm", "predictive"):
+        lr = learner(agent=agent, **WARM)
+        lr.iterate()
+        index = np.arange(8)
+        full, alone = lr.losses(index), lr.m_losses(index)
+        assert sorted(alone) == sorted(k for k in full if k != "loss_q")
+        for k in alone:
+            assert torch.allclose(full[k], alone[k]), (agent, k)
+
+
+def test_same_seed_twice_and_a_resume_inside_the_warm_up_give_the_same_run(tmp_path):
+    spec = spec_from_dict(TINY)
+    config = quick(m_warmup_episodes=24, learn_batch=8)
+    train(spec, config, tmp_path / "a")
+    train(spec, config, tmp_path / "b")
+    assert_same_run(tmp_path / "a", tmp_path / "b")
+    train(spec, config.replace(episodes=16), tmp_path / "resumed")   # stops inside warm-up
+    train(spec, config, tmp_path / "resumed", resume=True, extend_to=64)
+    assert_same_run(tmp_path / "a", tmp_path / "resumed")
+
+
+def test_bad_values_the_field_mode_and_the_multiclass_world_are_refused():
+    with pytest.raises(ConfigError, match="m_warmup_episodes: must be at least 0, got -1"):
+        TrainConfig().replace(m_warmup_episodes=-1)
+    with pytest.raises(ConfigError, match="m_warmup_episodes: needs supervision: full"):
+        TrainConfig().replace(m_warmup_episodes=8, supervision="looked", q_targets="taken")
+    with pytest.raises(RfdanError, match="m_warmup_episodes: the expert is for the binary world"):
+        DANLearner(load_spec("multiclass"), TrainConfig().replace(**{**QUICK, **WARM}))
