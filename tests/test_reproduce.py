@@ -80,8 +80,11 @@ def test_ctrl_c_stops_the_grid_in_one_line_and_the_same_command_finishes_it(run_
     import sys
     out = tmp_path / "t3"
     args = ["table", "3", "--budget", "quick", "--jobs", "2", "--out", str(out)]
+    # A terminal's Ctrl-C meets SIGINT's default handler; a suite started in the background
+    # by a non-interactive shell inherits SIGINT ignored, which would make this test moot.
     p = subprocess.Popen([sys.executable, "-m", "rfdan.cli", *args], start_new_session=True,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     while not (out / "runs").exists() and p.poll() is None:
         time.sleep(0.05)
     time.sleep(1.0)
