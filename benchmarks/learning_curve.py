@@ -57,11 +57,11 @@ def curve(config_ref: str, source, seed: int, threads: int, episodes: int | None
     learner = DANLearner(source, config)
     pending = sorted(marks)
     points, train_s = [], 0.0
+    controller = DANController(learner.net)  # reads the live weights at every evaluation
+    if looks is not None:  # M predicts from another controller's looks
+        controller = BorrowedLooks(make_controller(looks, cover_of(source)), controller)
 
     def point() -> None:
-        controller = DANController(learner.net)
-        if looks is not None:  # M predicts from another controller's looks
-            controller = BorrowedLooks(make_controller(looks, cover_of(source)), controller)
         r = evaluate(controller, source, episodes=test_episodes, seed=0)
         points.append({"train_s": train_s, "episodes": learner.episodes,
                        "cum": r.cumulative_iou, "late": r.block_iou_late})

@@ -270,32 +270,30 @@ class DANLearner:
         result = rollout(EpsilonGreedy(DANController(self.net), epsilon), batch, self.act_rng)
         self.replay.add(batch, result.actions)
         train_iou = float(metrics.instantaneous_iou(batch.state, result.predictions).mean())
-        losses: dict[str, list[float]] = {}
-        for _ in range(c.updates_per_iteration):
-            for k, v in self.learn().items():
-                losses.setdefault(k, []).append(v)
-        self.iteration += 1
-        self.episodes += n
-        row = {"iteration": self.iteration, "episodes": self.episodes,
-               "epsilon": round(epsilon, 6), "train_iou": round(train_iou, 6)}
-        row.update({k: round(float(np.mean(v)), 6) for k, v in losses.items()})
-        return row
+        return self._learn_and_count(n, epsilon, {"train_iou": round(train_iou, 6)})
 
     def warm_up(self, n: int) -> dict[str, Any]:
         """A warm-up iteration: ``n`` episodes looked at by the expert, M-only steps."""
         batch = sample_source(self.source, n, self.env_rng)
         looks = rollout(self.expert, batch, self.act_rng)
         self.replay.add(batch, looks.actions)
+        row = self._learn_and_count(n, self.epsilon(), {}, m_only=True)
+        if not self.warming_up():  # Q's first targets and rewards come from the warmed M
+            self.target.load_state_dict(self.net.state_dict())
+        return row
+
+    def _learn_and_count(self, n: int, epsilon: float, extra: dict[str, float],
+                         m_only: bool = False) -> dict[str, Any]:
+        """An iteration's gradient steps and counters after collecting ``n`` episodes;
+        its metrics row (losses averaged over the steps)."""
         losses: dict[str, list[float]] = {}
         for _ in range(self.config.updates_per_iteration):
-            for k, v in self.learn(m_only=True).items():
+            for k, v in self.learn(m_only).items():
                 losses.setdefault(k, []).append(v)
         self.iteration += 1
         self.episodes += n
-        if not self.warming_up():  # Q's first targets and rewards come from the warmed M
-            self.target.load_state_dict(self.net.state_dict())
         row = {"iteration": self.iteration, "episodes": self.episodes,
-               "epsilon": round(self.config.epsilon_start, 6)}
+               "epsilon": round(epsilon, 6), **extra}
         row.update({k: round(float(np.mean(v)), 6) for k, v in losses.items()})
         return row
 
