@@ -68,6 +68,7 @@ class TrainConfig:
                                      # (a behaviour policy; rfdan/learner.py), not the agent
     m_warmup_episodes: int = 0       # first episodes: the expert looks and only M (and P)
                                      # learn, before Q does (a curriculum; rfdan/learner.py)
+    m_warmup_batch: int = 0          # episodes per warm-up step (0: learn_batch)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -109,6 +110,8 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
         ("m_warmup_episodes", config.m_warmup_episodes >= 0, "must be at least 0"),
         ("m_warmup_episodes", config.m_warmup_episodes == 0 or config.supervision == "full",
          "needs supervision: full (M learns from the whole state)"),
+        ("m_warmup_batch", 0 <= config.m_warmup_batch <= config.replay_episodes,
+         "must be in [0, replay_episodes]"),
         ("device", config.device in DEVICES, f"must be one of {', '.join(DEVICES)}"),
         ("gamma", 0 <= config.gamma < 1, "must be in [0, 1)"),
         ("epsilon_end", 0 <= config.epsilon_end <= config.epsilon_start <= 1,

@@ -12,10 +12,10 @@ Paper section 3.2 (DAN: M supervised on the full state, Q rewarded when M predic
    behaviour policy whose informative looks M learns to read. Q's targets do not depend
    on who chose the actions, so they stay valid. With ``m_warmup_episodes`` (opt-in, not
    the paper's) the run opens with a curriculum: its first episodes are all looked at by
-   the expert, ``learn_batch`` of them an iteration, and only M (and P) learn from them,
-   so that M has learned to read informative looks, and so gives Q rewards worth
-   chasing, before Q learns at all (the M-only steps skip Q's targets, the costliest part
-   of a step). Epsilon's schedule starts when the warm-up ends;
+   the expert, ``m_warmup_batch`` of them an iteration (default ``learn_batch``), and
+   only M (and P) learn from them, so that M has learned to read informative looks, and
+   so gives Q rewards worth chasing, before Q learns at all (the M-only steps skip Q's
+   targets, the costliest part of a step). Epsilon's schedule starts when the warm-up ends;
 3. store the episodes (full state, detections, actions) in a replay of whole episodes;
 4. for each of ``updates_per_iteration`` gradient steps, replay ``learn_batch`` episodes,
    unroll the network over each whole episode (back-propagation through time) and add
@@ -177,13 +177,17 @@ class DANLearner:
     def warming_up(self) -> bool:
         return self.episodes < self.config.m_warmup_episodes
 
+    def warm_up_batch(self) -> int:
+        """Episodes per warm-up step: ``m_warmup_batch``, or ``learn_batch`` if 0."""
+        return self.config.m_warmup_batch or self.config.learn_batch
+
     def next_batch(self, limit: int) -> int:
         """How many episodes the next iteration collects, at most ``limit``: a warm-up
-        iteration collects ``learn_batch`` (one M step's worth) and ends on the warm-up's
-        last episode; the others ``batch_episodes``."""
+        iteration collects one M step's worth (:meth:`warm_up_batch`) and ends on the
+        warm-up's last episode; the others ``batch_episodes``."""
         c = self.config
         if self.warming_up():
-            return min(limit, c.learn_batch, c.m_warmup_episodes - self.episodes)
+            return min(limit, self.warm_up_batch(), c.m_warmup_episodes - self.episodes)
         return min(limit, c.batch_episodes)
 
     def m_losses(self, index: np.ndarray) -> dict[str, torch.Tensor]:
@@ -239,9 +243,10 @@ class DANLearner:
 
     def learn(self, m_only: bool = False) -> dict[str, float]:
         """One gradient step on ``learn_batch`` replayed episodes (``m_only``: M's and P's
-        losses alone, a warm-up step)."""
+        losses alone on :meth:`warm_up_batch` episodes, a warm-up step)."""
         c = self.config
-        index = self.replay_rng.integers(0, self.replay.size, size=c.learn_batch)
+        size = self.warm_up_batch() if m_only else c.learn_batch
+        index = self.replay_rng.integers(0, self.replay.size, size=size)
         self.net.train()
         losses = self.m_losses(index) if m_only else self.losses(index)
         self.optimizer.zero_grad()

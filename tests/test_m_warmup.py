@@ -43,6 +43,19 @@ def test_warm_up_batches_are_the_experts_and_leave_q_alone():
     assert lr.updates == 3
 
 
+def test_the_warm_up_batch_sets_the_warm_up_steps_not_the_dans():
+    lr = learner(**WARM, m_warmup_batch=4)
+    seen = []
+    m_losses, losses = lr.m_losses, lr.losses
+    lr.m_losses = lambda index: seen.append(("m", len(index))) or m_losses(index)
+    lr.losses = lambda index: seen.append(("q", len(index))) or losses(index)
+    rows = [lr.iterate() for _ in range(6)]
+    assert [r["episodes"] for r in rows] == [4, 8, 12, 16, 20, 20 + QUICK["batch_episodes"]]
+    assert seen == [("m", 4)] * 5 + [("q", 8)]               # then learn_batch again
+    with pytest.raises(ConfigError, match="m_warmup_batch: must be in"):
+        TrainConfig().replace(m_warmup_batch=TrainConfig().replay_episodes + 1)
+
+
 def test_q_learns_after_the_warm_up_from_the_warmed_m_with_a_fresh_epsilon():
     lr = learner(**WARM)
     for _ in range(3):
