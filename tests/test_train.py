@@ -108,6 +108,7 @@ def test_config_validation(tmp_path):
         config_from_dict({"agent": "ppo"}, "c.yaml")
     for agent in ("convlstm", "predictive", "infomax", "dense-shared", "dense-separate"):
         assert load_config(agent=agent).agent == agent
+    assert load_config("convlstm-warmup").m_warmup_episodes == 9600
     bad = tmp_path / "bad.yaml"
     bad.write_text("episodes: 10\nbatch: 3\n")
     with pytest.raises(ConfigError, match=f"{bad}: batch: unknown key"):
