@@ -93,6 +93,16 @@ def test_same_seed_twice_and_a_resume_inside_the_warm_up_give_the_same_run(tmp_p
     assert_same_run(tmp_path / "a", tmp_path / "resumed")
 
 
+def test_rfdan_train_runs_a_warm_up(run_cli, tmp_path):
+    spec, cfg = tmp_path / "tiny.yaml", tmp_path / "warm.yaml"
+    spec.write_text("\n".join(f"{k}: {v}" for k, v in TINY.items()) + "\n")
+    cfg.write_text("\n".join(f"{k}: {v}" for k, v in {**QUICK, **WARM}.items()) + "\n")
+    res = run_cli("train", "--spec", spec, "--config", cfg, "--episodes", "36",
+                  "--out", tmp_path / "run")
+    assert res.code == 0, res.err        # the progress line of a warm-up iteration
+    assert "trained 36 episodes" in res.out
+
+
 def test_bad_values_the_field_mode_and_the_multiclass_world_are_refused():
     with pytest.raises(ConfigError, match="m_warmup_episodes: must be at least 0, got -1"):
         TrainConfig().replace(m_warmup_episodes=-1)
