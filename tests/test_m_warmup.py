@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+import yaml
 from rfdan.config import TrainConfig
 from rfdan.errors import ConfigError, RfdanError
 from rfdan.expert import ExpertController
@@ -95,8 +96,8 @@ def test_same_seed_twice_and_a_resume_inside_the_warm_up_give_the_same_run(tmp_p
 
 def test_rfdan_train_runs_a_warm_up(run_cli, tmp_path):
     spec, cfg = tmp_path / "tiny.yaml", tmp_path / "warm.yaml"
-    spec.write_text("\n".join(f"{k}: {v}" for k, v in TINY.items()) + "\n")
-    cfg.write_text("\n".join(f"{k}: {v}" for k, v in {**QUICK, **WARM}.items()) + "\n")
+    spec.write_text(yaml.safe_dump(TINY))
+    cfg.write_text(yaml.safe_dump({**QUICK, **WARM}))
     res = run_cli("train", "--spec", spec, "--config", cfg, "--episodes", "36",
                   "--out", tmp_path / "run")
     assert res.code == 0, res.err        # the progress line of a warm-up iteration
