@@ -98,7 +98,7 @@ class EpisodeStore:
         except sqlite3.DatabaseError as exc:
             raise RfdanError(f"{self.path}: not an SQLite file ({exc})") from None
         if not tables and create:
-            self.db.execute("PRAGMA journal_mode=WAL")  # kept by the file: readers beside a writer
+            self._enable_wal(timeout)  # kept by the file: readers beside a writer
             with self.transaction():
                 for statement in SCHEMA.split(";"):
                     if statement.strip():
@@ -108,6 +108,20 @@ class EpisodeStore:
                                 (FORMAT, str(VERSION)))
         self._check()  # before anything else touches a file that may not be ours
         self.db.execute("PRAGMA synchronous=NORMAL")  # with WAL: durable if we are killed
+
+    def _enable_wal(self, timeout: float) -> None:
+        """Switch the file to WAL. SQLite may answer "database is locked" at once, without
+        waiting out the busy timeout, while another process makes the same new store;
+        so retry until the timeout."""
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                self.db.execute("PRAGMA journal_mode=WAL")
+                return
+            except sqlite3.OperationalError as exc:
+                if "locked" not in str(exc) or time.monotonic() > deadline:
+                    raise
+                time.sleep(0.05)
 
     def _check(self) -> None:
         try:
