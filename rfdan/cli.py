@@ -153,8 +153,8 @@ def train_command(spec_ref: str, agent: str | None, config_ref: str | None, rewa
                 rate += (f" (under a third of this run's best, {row['peak_env_steps_per_s']}: "
                          "is another job using the cores?)")
             # a warm-up iteration has no train IoU: the expert chose its looks
-            what = (f"train IoU {row['train_iou']:.3f}" if "train_iou" in row
-                    else "M warm-up on the expert's looks")
+            what = (f"train IoU {row['train_iou']:.3f}" if "train_iou" in row else
+                    f"{'Q' if 'loss_q' in row else 'M'} warm-up on the expert's looks")
             update(done, f"{what}, {rate}")
             if "eval_cumulative_iou" in row and not sys.stderr.isatty():
                 click.echo(f"episodes {row['episodes']}: eval cumulative IoU "

@@ -69,6 +69,8 @@ class TrainConfig:
     m_warmup_episodes: int = 0       # first episodes: the expert looks and only M (and P)
                                      # learn, before Q does (a curriculum; rfdan/learner.py)
     m_warmup_batch: int = 0          # episodes per warm-up step (0: learn_batch)
+    q_warmup_episodes: int = 0       # then: the expert still looks and the whole DAN
+                                     # learns, before Q's own looks (rfdan/learner.py)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -110,6 +112,9 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
         ("m_warmup_episodes", config.m_warmup_episodes >= 0, "must be at least 0"),
         ("m_warmup_episodes", config.m_warmup_episodes == 0 or config.supervision == "full",
          "needs supervision: full (M learns from the whole state)"),
+        ("q_warmup_episodes", config.q_warmup_episodes >= 0, "must be at least 0"),
+        ("q_warmup_episodes", config.q_warmup_episodes == 0 or config.supervision == "full",
+         "needs supervision: full (Q's targets need the whole state)"),
         ("m_warmup_batch", 0 <= config.m_warmup_batch <= config.replay_episodes,
          "must be in [0, replay_episodes]"),
         ("device", config.device in DEVICES, f"must be one of {', '.join(DEVICES)}"),

@@ -15,7 +15,11 @@ Paper section 3.2 (DAN: M supervised on the full state, Q rewarded when M predic
    the expert, ``m_warmup_batch`` of them an iteration (default ``learn_batch``), and
    only M (and P) learn from them, so that M has learned to read informative looks, and
    so gives Q rewards worth chasing, before Q learns at all (the M-only steps skip Q's
-   targets, the costliest part of a step). Epsilon's schedule starts when the warm-up ends;
+   targets, the costliest part of a step). With ``q_warmup_episodes`` (opt-in, not the
+   paper's) the expert goes on looking for that many episodes more, ``batch_episodes`` an
+   iteration, while the whole DAN learns from them: Q learns off-policy from informative
+   looks before its own, epsilon-greedy looks fill the replay. Epsilon's schedule starts
+   when the warm-ups end;
 3. store the episodes (full state, detections, actions) in a replay of whole episodes;
 4. for each of ``updates_per_iteration`` gradient steps, replay ``learn_batch`` episodes,
    unroll the network over each whole episode (back-propagation through time) and add
@@ -159,9 +163,11 @@ class DANLearner:
             from rfdan.multiclass import score_table
             self.score_table = torch.from_numpy(score_table(spec)).to(self.device)  # (C + 1, C)
         self.expert = None
-        if config.expert_looks > 0 or config.m_warmup_episodes > 0:
+        uses = [k for k in ("expert_looks", "m_warmup_episodes", "q_warmup_episodes")
+                if getattr(config, k) > 0]
+        if uses:
             if spec.n_classes:
-                key = "expert_looks" if config.expert_looks > 0 else "m_warmup_episodes"
+                key = uses[0]
                 raise RfdanError(f"{key}: the expert is for the binary world; "
                                  f"{spec.name} has signal classes")
             from rfdan.expert import ExpertController
@@ -170,12 +176,21 @@ class DANLearner:
 
     def epsilon(self) -> float:
         c = self.config
-        after = max(0, self.episodes - c.m_warmup_episodes)  # the schedule starts after warm-up
+        after = max(0, self.episodes - self.warm_up_end())  # the schedule starts after warm-up
         frac = min(1.0, after / c.epsilon_decay_episodes)
         return c.epsilon_start + frac * (c.epsilon_end - c.epsilon_start)
 
     def warming_up(self) -> bool:
+        """Inside the M warm-up: the expert looks, M (and P) alone learn."""
         return self.episodes < self.config.m_warmup_episodes
+
+    def warm_up_end(self) -> int:
+        """Episodes before the agent's own looks: the M and then the Q warm-up."""
+        return self.config.m_warmup_episodes + self.config.q_warmup_episodes
+
+    def expert_leads(self) -> bool:
+        """Inside either warm-up: the expert chooses every look."""
+        return self.episodes < self.warm_up_end()
 
     def warm_up_batch(self) -> int:
         """Episodes per warm-up step: ``m_warmup_batch``, or ``learn_batch`` if 0."""
@@ -188,6 +203,8 @@ class DANLearner:
         c = self.config
         if self.warming_up():
             return min(limit, self.warm_up_batch(), c.m_warmup_episodes - self.episodes)
+        if self.expert_leads():
+            return min(limit, c.batch_episodes, self.warm_up_end() - self.episodes)
         return min(limit, c.batch_episodes)
 
     def m_losses(self, index: np.ndarray) -> dict[str, torch.Tensor]:
@@ -264,6 +281,8 @@ class DANLearner:
         n = c.batch_episodes if episodes is None else episodes
         if self.warming_up():
             return self.warm_up(self.next_batch(n))
+        if self.expert_leads():
+            return self.q_warm_up(self.next_batch(n))
         epsilon = self.epsilon()
         shown = min(round(c.expert_looks * n), n - 1)  # the agent keeps one at least
         if shown:  # behaviour episodes: M learns to read informative looks, not only its Q's
@@ -286,6 +305,14 @@ class DANLearner:
         if not self.warming_up():  # Q's first targets and rewards come from the warmed M
             self.target.load_state_dict(self.net.state_dict())
         return row
+
+    def q_warm_up(self, n: int) -> dict[str, Any]:
+        """A Q warm-up iteration: ``n`` episodes looked at by the expert, full steps
+        (Q's targets are off-policy, so the expert's looks teach it as well as its own)."""
+        batch = sample_source(self.source, n, self.env_rng)
+        looks = rollout(self.expert, batch, self.act_rng)
+        self.replay.add(batch, looks.actions)
+        return self._learn_and_count(n, self.epsilon(), {})
 
     def _learn_and_count(self, n: int, epsilon: float, extra: dict[str, float],
                          m_only: bool = False) -> dict[str, Any]:
