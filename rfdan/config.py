@@ -51,7 +51,8 @@ class TrainConfig:
     channels: int = 24
     layers: int = 2
     kernel_size: int = 3
-    eval_every: int = 10             # iterations between evaluations and checkpoints
+    eval_every: int = 10             # evaluation and checkpoint every this many
+                                     # iterations' episodes (eval_every * batch_episodes)
     eval_episodes: int = 100
     threads: int = 1                 # torch threads: 1, so a busy machine does not collapse
     device: str = "auto"             # where torch computes: auto (CUDA when present), cpu, cuda

@@ -3,7 +3,9 @@
 Paper section 3.2 and section 4.2 (training runs of the DAN variants). The learning
 algorithm is ``rfdan/learner.py`` (with its Q rules in ``rfdan/dqn.py`` and
 ``rfdan/counterfactual.py``); the files are ``rfdan/rundir.py``. This loop only decides
-*when*: every ``eval_every`` iterations it validates the online network on
+*when*: every ``eval_every`` iterations' worth of episodes (``eval_every *
+batch_episodes``, so a warm-up's shorter iterations do not validate more often) it
+validates the online network on
 ``eval_episodes`` episodes of their own stream (never the training episodes, never the
 test episodes of ``rfdan eval``; on an episode set, which has no others, up to all of its
 own, ``rfdan/episode_set.py``) and saves; at the end it saves and validates once more.
@@ -76,9 +78,10 @@ def _loop(learner: DANLearner, run: RunDirectory,
     torch.set_num_threads(c.threads)
     peak = 0.0
     saved = True
+    period = c.eval_every * c.batch_episodes  # episodes between validations
     with deferred_interrupts() as stop:
         while learner.episodes < c.episodes:
-            start = time.perf_counter()
+            start, before = time.perf_counter(), learner.episodes
             n = learner.next_batch(c.episodes - learner.episodes)  # train what was asked
             row = learner.iterate(n)
             train_s = time.perf_counter() - start
@@ -86,7 +89,7 @@ def _loop(learner: DANLearner, run: RunDirectory,
             timing = {"iteration": learner.iteration, "episodes": learner.episodes,
                       "train_s": round(train_s, 3), "env_steps_per_s": round(rate),
                       "device": learner.device.type}
-            evaluated = learner.iteration % c.eval_every == 0
+            evaluated = learner.episodes // period > before // period
             if evaluated:
                 row["eval_cumulative_iou"], row["eval_block_iou_late"] = validate(learner)
                 timing["eval_cumulative_iou"] = row["eval_cumulative_iou"]

@@ -1,6 +1,8 @@
 """The M warm-up (``m_warmup_episodes``): the expert looks and only M (and P) learn, then Q."""
 from __future__ import annotations
 
+import csv
+
 import numpy as np
 import pytest
 import torch
@@ -111,3 +113,15 @@ def test_bad_values_the_field_mode_and_the_multiclass_world_are_refused():
         TrainConfig().replace(m_warmup_episodes=8, supervision="looked", q_targets="taken")
     with pytest.raises(RfdanError, match="m_warmup_episodes: the expert is for the binary world"):
         DANLearner(load_spec("multiclass"), TrainConfig().replace(**{**QUICK, **WARM}))
+
+
+def test_validation_comes_every_eval_every_full_iterations_worth_of_episodes(tmp_path):
+    # warm-up iterations of 8 episodes (8, 16, 24), then 16 a batch (40, 56) and the rest (64);
+    # eval_every 2 of 16-episode batches: a validation each time 32 more episodes have gone,
+    # not every second (short) warm-up iteration
+    config = quick(m_warmup_episodes=24, learn_batch=8)
+    train(spec_from_dict(TINY), config, tmp_path / "run")
+    with open(tmp_path / "run" / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["episodes"]) for r in rows] == [8, 16, 24, 40, 56, 64]
+    assert [int(r["episodes"]) for r in rows if r["eval_cumulative_iou"]] == [40, 64]
