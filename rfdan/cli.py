@@ -456,16 +456,18 @@ def table_command(number: str, budget: str, backend: str, address: str | None,
 
 @cli.command("demo")
 @click.option("--episodes", type=click.IntRange(min=1), default=None,
-              help="DAN training episodes [default: 9600, about 2.5 minutes here]")
+              help="DAN training episodes [default: 16000, about 3.5 minutes here]")
+@click.option("--config", "config_ref", default="convlstm-warmup", show_default=True,
+              help="the DAN's config: a preset (convlstm: the paper's DAN) or a file")
 @click.option("--threads", type=click.IntRange(min=1), default=2, show_default=True,
               help="torch threads of the training (the demo runs alone)")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path),
               default=Path("results/demo"), show_default=True, help="results folder")
-def demo_command(episodes: int | None, threads: int, out: Path) -> None:
+def demo_command(episodes: int | None, config_ref: str, threads: int, out: Path) -> None:
     """Train a ConvLSTM-DAN on A and test it beside random, scan and expert (Figure 6a)."""
     from rfdan.demo import EPISODES, run_demo
     path = run_demo(out, episodes or EPISODES, threads,
-                    log=lambda line: click.echo(line, err=True))
+                    log=lambda line: click.echo(line, err=True), config_ref=config_ref)
     click.echo(path.read_text())
 
 
