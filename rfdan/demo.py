@@ -16,8 +16,8 @@ must clear. A fifth row tests the ConvLSTM-DAN shipped with rfdan (``zoo:A-convl
 The run folder is a :class:`~rfdan.experiment.Workspace`: run it again and it reads back
 what finished (an interrupted training resumes from its checkpoint). The demo runs alone,
 so its training takes two torch threads by default. ``docs/results.md`` gives its measured
-time and figures; at this budget the DAN is far from the trainer's default (40,000
-episodes), which is what issue 12's faster learner is for.
+time and figures; at this budget the DAN is short of the trainer's default (40,000
+episodes; the fifth row shows what those buy).
 """
 from __future__ import annotations
 

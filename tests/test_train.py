@@ -109,6 +109,9 @@ def test_config_validation(tmp_path):
     for agent in ("convlstm", "predictive", "infomax", "dense-shared", "dense-separate"):
         assert load_config(agent=agent).agent == agent
     assert load_config("convlstm-warmup").m_warmup_episodes == 9600
+    infomax = load_config("infomax-warmup")
+    assert (infomax.agent, infomax.m_warmup_episodes, infomax.m_warmup_batch,
+            infomax.q_warmup_episodes) == ("infomax", 3200, 8, 3200)
     bad = tmp_path / "bad.yaml"
     bad.write_text("episodes: 10\nbatch: 3\n")
     with pytest.raises(ConfigError, match=f"{bad}: batch: unknown key"):
