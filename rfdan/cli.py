@@ -456,7 +456,7 @@ def table_command(number: str, budget: str, backend: str, address: str | None,
 
 @cli.command("demo")
 @click.option("--episodes", type=click.IntRange(min=1), default=None,
-              help="DAN training episodes [default: 14400, about 4 minutes here]")
+              help="DAN training episodes [default: 14400, about 3.5 minutes here]")
 @click.option("--config", "config_ref", default="convlstm-warmup", show_default=True,
               help="the DAN's config: a preset (convlstm: the paper's DAN) or a file")
 @click.option("--threads", type=click.IntRange(min=1), default=2, show_default=True,

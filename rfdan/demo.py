@@ -36,7 +36,7 @@ BASELINES = ("random", "scan", "expert")
 DAN = "ConvLSTM-DAN"
 SHIPPED = "zoo:A-convlstm"
 CONFIG = "convlstm-warmup"
-EPISODES = 14_400       # 9,600 warm-up episodes, then 4,800 of the DAN: ~3.7 minutes here
+EPISODES = 14_400       # 9,600 warm-up episodes, then 4,800 of the DAN: ~3.3 minutes here
 TEST_EPISODES = 100
 
 

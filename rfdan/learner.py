@@ -164,11 +164,10 @@ class DANLearner:
             self.score_table = torch.from_numpy(score_table(spec)).to(self.device)  # (C + 1, C)
         self.expert = None
         uses = [k for k in ("expert_looks", "m_warmup_episodes", "q_warmup_episodes")
-                if getattr(config, k) > 0]
+                if getattr(config, k) > 0]  # the settings that need the expert
         if uses:
             if spec.n_classes:
-                key = uses[0]
-                raise RfdanError(f"{key}: the expert is for the binary world; "
+                raise RfdanError(f"{uses[0]}: the expert is for the binary world; "
                                  f"{spec.name} has signal classes")
             from rfdan.expert import ExpertController
             self.expert = ExpertController(spec)  # assumes the training spec (its cover)
@@ -286,9 +285,7 @@ class DANLearner:
         epsilon = self.epsilon()
         shown = min(round(c.expert_looks * n), n - 1)  # the agent keeps one at least
         if shown:  # behaviour episodes: M learns to read informative looks, not only its Q's
-            expert_batch = sample_source(self.source, shown, self.env_rng)
-            looks = rollout(self.expert, expert_batch, self.act_rng)
-            self.replay.add(expert_batch, looks.actions)
+            self.collect_expert(shown)
         batch = sample_source(self.source, n - shown, self.env_rng)
         self.net.eval()
         result = rollout(EpsilonGreedy(DANController(self.net), epsilon), batch, self.act_rng)
@@ -296,11 +293,15 @@ class DANLearner:
         train_iou = float(metrics.instantaneous_iou(batch.state, result.predictions).mean())
         return self._learn_and_count(n, epsilon, {"train_iou": round(train_iou, 6)})
 
-    def warm_up(self, n: int) -> dict[str, Any]:
-        """A warm-up iteration: ``n`` episodes looked at by the expert, M-only steps."""
+    def collect_expert(self, n: int) -> None:
+        """Draw ``n`` episodes, let the expert look at them, store them in the replay."""
         batch = sample_source(self.source, n, self.env_rng)
         looks = rollout(self.expert, batch, self.act_rng)
         self.replay.add(batch, looks.actions)
+
+    def warm_up(self, n: int) -> dict[str, Any]:
+        """A warm-up iteration: ``n`` episodes looked at by the expert, M-only steps."""
+        self.collect_expert(n)
         row = self._learn_and_count(n, self.epsilon(), {}, m_only=True)
         if not self.warming_up():  # Q's first targets and rewards come from the warmed M
             self.target.load_state_dict(self.net.state_dict())
@@ -308,10 +309,8 @@ class DANLearner:
 
     def q_warm_up(self, n: int) -> dict[str, Any]:
         """A Q warm-up iteration: ``n`` episodes looked at by the expert, full steps
-        (Q's targets are off-policy, so the expert's looks teach it as well as its own)."""
-        batch = sample_source(self.source, n, self.env_rng)
-        looks = rollout(self.expert, batch, self.act_rng)
-        self.replay.add(batch, looks.actions)
+        (both Q rules' targets are off-policy, so they hold on the expert's looks too)."""
+        self.collect_expert(n)
         return self._learn_and_count(n, self.epsilon(), {})
 
     def _learn_and_count(self, n: int, epsilon: float, extra: dict[str, float],
