@@ -18,6 +18,8 @@ from rfdan.train import train
 from test_train import QUICK, TINY, assert_same_run, quick
 
 WARM = dict(m_warmup_episodes=20, learn_batch=8)  # 8 + 8 + 4 warm-up episodes, then 16 a batch
+# 8 M-only episodes, then 16 + 8 expert-led full steps (QUICK collects 16 a batch), then Q's own
+Q_WARM = dict(m_warmup_episodes=8, q_warmup_episodes=24, learn_batch=8)
 
 
 def learner(**changes) -> DANLearner:
@@ -85,25 +87,29 @@ def test_warm_up_losses_are_the_full_steps_m_and_p_terms():
             assert torch.allclose(full[k], alone[k]), (agent, k)
 
 
-def test_same_seed_twice_and_a_resume_inside_the_warm_up_give_the_same_run(tmp_path):
+@pytest.mark.parametrize("warm, stop", [(dict(m_warmup_episodes=24, learn_batch=8), 16),
+                                        (Q_WARM, 24)], ids=["M warm-up", "Q warm-up"])
+def test_same_seed_twice_and_a_resume_inside_a_warm_up_give_the_same_run(tmp_path, warm, stop):
     spec = spec_from_dict(TINY)
-    config = quick(m_warmup_episodes=24, learn_batch=8)
+    config = quick(**warm)
     train(spec, config, tmp_path / "a")
     train(spec, config, tmp_path / "b")
     assert_same_run(tmp_path / "a", tmp_path / "b")
-    train(spec, config.replace(episodes=16), tmp_path / "resumed")   # stops inside warm-up
-    train(spec, config, tmp_path / "resumed", resume=True, extend_to=64)
+    train(spec, config.replace(episodes=stop), tmp_path / "resumed")   # stops inside it
+    train(spec, config, tmp_path / "resumed", resume=True, extend_to=config.episodes)
     assert_same_run(tmp_path / "a", tmp_path / "resumed")
 
 
-def test_rfdan_train_runs_a_warm_up(run_cli, tmp_path):
+@pytest.mark.parametrize("warm, episodes", [(WARM, 36), (Q_WARM, 48)],
+                         ids=["M warm-up", "Q warm-up"])
+def test_rfdan_train_runs_a_warm_up(run_cli, tmp_path, warm, episodes):
     spec, cfg = tmp_path / "tiny.yaml", tmp_path / "warm.yaml"
     spec.write_text(yaml.safe_dump(TINY))
-    cfg.write_text(yaml.safe_dump({**QUICK, **WARM}))
-    res = run_cli("train", "--spec", spec, "--config", cfg, "--episodes", "36",
+    cfg.write_text(yaml.safe_dump({**QUICK, **warm}))
+    res = run_cli("train", "--spec", spec, "--config", cfg, "--episodes", str(episodes),
                   "--out", tmp_path / "run")
     assert res.code == 0, res.err        # the progress line of a warm-up iteration
-    assert "trained 36 episodes" in res.out
+    assert f"trained {episodes} episodes" in res.out
 
 
 def test_bad_values_the_field_mode_and_the_multiclass_world_are_refused():

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import pytest
 import torch
-import yaml
 from rfdan.config import TrainConfig
 from rfdan.errors import ConfigError, RfdanError
 from rfdan.expert import ExpertController
@@ -12,11 +11,10 @@ from rfdan.learner import DANLearner, training_generators
 from rfdan.pool import sample_source
 from rfdan.rollout import rollout
 from rfdan.spec_file import load_spec, spec_from_dict
-from rfdan.train import train
-from test_train import QUICK, TINY, assert_same_run, quick
+from test_m_warmup import Q_WARM
+from test_train import QUICK, TINY
 
-# 8 M-only episodes, then 16 + 8 expert-led full steps (QUICK collects 16 a batch), then Q's own
-WARM = dict(m_warmup_episodes=8, q_warmup_episodes=24, learn_batch=8)
+WARM = Q_WARM  # same-seed, resume and CLI tests of both warm-ups: tests/test_m_warmup.py
 
 
 def learner(**changes) -> DANLearner:
@@ -50,27 +48,6 @@ def test_a_q_warm_up_alone_starts_with_full_steps():
     row = lr.iterate(lr.next_batch(10**6))
     assert row["episodes"] == 16 and row["loss_q"] > 0 and "train_iou" not in row
     assert lr.epsilon() == lr.config.epsilon_start
-
-
-def test_same_seed_twice_and_a_resume_inside_the_q_warm_up_give_the_same_run(tmp_path):
-    spec = spec_from_dict(TINY)
-    config = quick(**WARM)
-    train(spec, config, tmp_path / "a")
-    train(spec, config, tmp_path / "b")
-    assert_same_run(tmp_path / "a", tmp_path / "b")
-    train(spec, config.replace(episodes=24), tmp_path / "resumed")  # stops inside the Q warm-up
-    train(spec, config, tmp_path / "resumed", resume=True, extend_to=config.episodes)
-    assert_same_run(tmp_path / "a", tmp_path / "resumed")
-
-
-def test_rfdan_train_runs_a_q_warm_up(run_cli, tmp_path):
-    spec, cfg = tmp_path / "tiny.yaml", tmp_path / "warm.yaml"
-    spec.write_text(yaml.safe_dump(TINY))
-    cfg.write_text(yaml.safe_dump({**QUICK, **WARM}))
-    res = run_cli("train", "--spec", spec, "--config", cfg, "--episodes", "48",
-                  "--out", tmp_path / "run")
-    assert res.code == 0, res.err
-    assert "trained 48 episodes" in res.out
 
 
 def test_bad_values_the_field_mode_and_the_multiclass_world_are_refused():
