@@ -49,12 +49,14 @@ def run_demo(out: str | Path = "results/demo", episodes: int = EPISODES, threads
     from rfdan.agent import load_agent
     from rfdan.registry import make_controller
     root = Path(out)
-    config = load_config(config_ref).replace(episodes=episodes, threads=threads, seed=0)
+    config = load_config(config_ref).replace(episodes=episodes, seed=0)
     if config.agent != "convlstm":
         raise RfdanError(f"--config: {config_ref}: the demo trains a ConvLSTM-DAN "
                          f"(agent: convlstm), this config's agent is {config.agent}")
+    # what is trained, not how: another --threads reads the same folder back
     claim_workspace(root, {"demo": 1, "episodes": episodes, "test_episodes": test_episodes,
                            "config": config.to_dict()})
+    config = config.replace(threads=threads)
     spec = load_spec(SPEC)
     ws = Workspace(root, 3 + len(BASELINES), log=log)
     start = time.perf_counter()

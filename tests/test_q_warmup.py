@@ -14,7 +14,7 @@ from rfdan.spec_file import load_spec, spec_from_dict
 from test_m_warmup import Q_WARM
 from test_train import QUICK, TINY
 
-WARM = Q_WARM  # same-seed, resume and CLI tests of both warm-ups: tests/test_m_warmup.py
+# Q_WARM's same-seed, resume and CLI tests, beside the M warm-up's: tests/test_m_warmup.py
 
 
 def learner(**changes) -> DANLearner:
@@ -23,7 +23,7 @@ def learner(**changes) -> DANLearner:
 
 def test_the_expert_looks_through_both_warm_ups_and_q_learns_in_the_second():
     assert QUICK["batch_episodes"] == 16
-    lr = learner(**WARM)
+    lr = learner(**Q_WARM)
     rows = [lr.iterate(lr.next_batch(10**6)) for _ in range(3)]
     assert [r["episodes"] for r in rows] == [8, 24, 32]   # the Q warm-up ends on its last
     assert "loss_q" not in rows[0]                         # the M warm-up: M alone
@@ -56,5 +56,5 @@ def test_bad_values_the_field_mode_and_the_multiclass_world_are_refused():
     with pytest.raises(ConfigError, match="q_warmup_episodes: needs supervision: full"):
         TrainConfig().replace(q_warmup_episodes=8, supervision="looked", q_targets="taken")
     with pytest.raises(RfdanError, match="q_warmup_episodes: the expert is for the binary world"):
-        DANLearner(load_spec("multiclass"), TrainConfig().replace(**{**QUICK, **WARM,
+        DANLearner(load_spec("multiclass"), TrainConfig().replace(**{**QUICK, **Q_WARM,
                                                                      "m_warmup_episodes": 0}))
