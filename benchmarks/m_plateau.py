@@ -1,10 +1,12 @@
 """M's own plateau: how many gradient steps M alone takes to leave it, under variants.
 
+Paper section 3.2 (M, supervised on the full state); a diagnostic of issue 12.
+
 Run: .venv/bin/python benchmarks/m_plateau.py [--seed 0] [--steps 500] [--batch 8]
          [--lr 0.005] [--beta2 0.999] [--channels 24] [--layers 2] [--kernel 3]
          [--no-skip] [--tag NAME]
 
-A diagnostic of issue 12 (docs/results.md, "Diagnostic: what moves M's own plateau?").
+Context: docs/results.md, "Diagnostic: what moves M's own plateau?".
 M alone learns, supervised by its weighted BCE (``rfdan/rewards.py``), on ``--batch`` fresh
 episodes of spec A a step, each looked at by the expert (``rfdan/expert.py``, assuming A):
 the M warm-up of ``rfdan/learner.py`` without its replay, so that nothing but M's own
@@ -42,10 +44,11 @@ LEVELS = (0.5, 0.6, 0.7)
 TEST_SEED = 12345  # the 100 scoring episodes and their looks; the training streams differ
 
 
-def expert_inputs(source, expert: ExpertController, n: int, rng: np.random.Generator):
+def expert_inputs(source, expert: ExpertController, n: int, env_rng: np.random.Generator,
+                  look_rng: np.random.Generator):
     """``n`` episodes looked at by the expert: (batch, inputs (B, T+1, 4, F))."""
-    batch = sample_source(source, n, rng)
-    looks = rollout(expert, batch, rng)
+    batch = sample_source(source, n, env_rng)
+    looks = rollout(expert, batch, look_rng)
     k = cover_of(source).receiver_bands
     return batch, episode_inputs(torch.from_numpy(batch.detections.copy()),
                                  torch.from_numpy(looks.actions), k)
@@ -83,7 +86,8 @@ def main() -> None:
     optimizer = torch.optim.Adam(net.parameters(), lr=args.lr, betas=(0.9, args.beta2))
     expert = ExpertController(spec)
     env_rng, look_rng = np.random.default_rng([7, args.seed]), np.random.default_rng([8, args.seed])
-    test, test_inputs = expert_inputs(source, expert, 100, np.random.default_rng(TEST_SEED))
+    test_rng = np.random.default_rng(TEST_SEED)
+    test, test_inputs = expert_inputs(source, expert, 100, test_rng, test_rng)
 
     def score() -> float:
         net.eval()
@@ -99,10 +103,7 @@ def main() -> None:
             print(args.tag, args.seed, *rows[-1], flush=True)
         if step == args.steps:
             break
-        batch = sample_source(source, args.batch, env_rng)
-        looks = rollout(expert, batch, look_rng)
-        inputs = episode_inputs(torch.from_numpy(batch.detections.copy()),
-                                torch.from_numpy(looks.actions), spec.receiver_bands)
+        batch, inputs = expert_inputs(source, expert, args.batch, env_rng, look_rng)
         net.train()
         out, _ = unroll(net, inputs)
         loss = rewards.wbce(out.m[:, 1:], torch.from_numpy(batch.state.copy()),
