@@ -2,13 +2,13 @@
 
 Paper section 3.2 (M, supervised on the full state); a diagnostic of issue 12.
 
-Run: .venv/bin/python benchmarks/m_plateau.py [--seed 0] [--steps 500] [--batch 8]
-         [--lr 0.005] [--beta2 0.999] [--channels 24] [--layers 2] [--kernel 3]
-         [--no-skip] [--tag NAME]
+Run: .venv/bin/python benchmarks/m_plateau.py [--seed 0] [--spec A] [--steps 500]
+         [--batch 8] [--lr 0.005] [--beta2 0.999] [--channels 24] [--layers 2]
+         [--kernel 3] [--empty-weight 0.3] [--no-skip] [--every 25] [--tag NAME]
 
 Context: docs/results.md, "Diagnostic: what moves M's own plateau?".
 M alone learns, supervised by its weighted BCE (``rfdan/rewards.py``), on ``--batch`` fresh
-episodes of spec A a step, each looked at by the expert (``rfdan/expert.py``, assuming A):
+episodes of ``--spec`` a step, each looked at by the expert (``rfdan/expert.py``, assuming it):
 the M warm-up of ``rfdan/learner.py`` without its replay, so that nothing but M's own
 learning is measured. Every ``--every`` steps it scores M's thresholded prediction on the
 same 100 expert-looked episodes (cumulative IoU), and at the end prints the first step at
