@@ -435,7 +435,8 @@ def reconstruct_score_command(model: Path, field_ref: str, looks: str, episodes:
 @cli.command("table")
 @click.argument("number", type=click.Choice(["2", "3", "4"]), metavar="NUMBER")
 @click.option("--budget", default="default", show_default=True,
-              help="quick (a smoke test), default (the documented figures) or long")
+              help="quick (a smoke test), default (the documented figures), long; "
+              "table 4 also long-warmup (long with rfdan's M warm-up in rows 1 and 5)")
 @grid_options
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="results folder [default: results/tableNUMBER-BUDGET]")

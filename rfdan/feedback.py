@@ -283,7 +283,9 @@ def retrain_config(parent_config: dict[str, Any], parent: str | Path, episodes: 
                    seed: int, threads: int | None = None) -> "Any":
     """The config of a fine-tuning run: the parent's, continued from its weights with a
     short exploration phase (epsilon 0.3 -> end over a fifth of the episodes), on the
-    generator stream after the parent's, so it does not draw its parent's episodes again."""
+    generator stream after the parent's, so it does not draw its parent's episodes again.
+    The warm-ups are the parent's past: a fine-tuning run does not repeat them (and the
+    field's partial supervision admits none)."""
     from rfdan.config import TrainConfig  # torch-free, but keep feedback's import light
     base = TrainConfig(**{k: v for k, v in parent_config.items()
                           if k in {f.name for f in dataclasses.fields(TrainConfig)}})
@@ -291,6 +293,7 @@ def retrain_config(parent_config: dict[str, Any], parent: str | Path, episodes: 
                         stream=base.stream + 1,
                         epsilon_start=max(base.epsilon_end, 0.3),
                         epsilon_decay_episodes=max(1, episodes // 5),
+                        m_warmup_episodes=0, q_warmup_episodes=0,
                         **({"threads": threads} if threads else {}))
 
 

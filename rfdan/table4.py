@@ -85,6 +85,12 @@ BUDGETS = {
                             (0, 1, 2), SHORT_BUDGET),
     "long": Table4Budget(1000, 40_000, 10_000, 100, (25, 50, 100), 1000, 100, 4000, 1500,
                          (0, 1, 2)),
+    # rfdan's M warm-up (not the paper's; docs/dan.md) in the training of rows 1 and 5: the
+    # expert, assuming the stored episodes' spec (lab C1, field C2, both full-truth
+    # settings), looks at the first 9,600 episodes while M alone learns. The setting that
+    # learned C2 to 0.75 in 40,000 episodes (docs/results.md); retraining never warms up.
+    "long-warmup": Table4Budget(1000, 40_000, 10_000, 100, (25, 50, 100), 1000, 100, 4000,
+                                1500, (0, 1, 2), (("m_warmup_episodes", 9600),)),
 }
 
 
@@ -291,7 +297,10 @@ def write_table(root: Path, b: Table4Budget, budget: str, rows: list[str], done:
             f"{b.finetune_episodes} field episodes. Every row tested on the same "
             f"{b.test_episodes} held-out field episodes; mean ± sd over seeds {seeds}. "
             f"Trainer overrides of configs/predictive.yaml: "
-            f"{overrides_text(b.config)}. This "
+            f"{overrides_text(b.config)}"
+            + (" (rfdan's M warm-up, not the paper's: the expert looks at the first episodes "
+               "of rows 1 and 5; retraining has none)" if dict(b.config).get("m_warmup_episodes")
+               else "") + ". This "
             f"invocation took {seconds:.0f} s.\n\n"
             + markdown_table(["row", "block IoU, last 33 steps", "paper", "Q rule"], lines)
             + f"\nReconstruction of the {b.deployed} deployed field episodes (the lab model's "

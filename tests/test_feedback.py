@@ -186,6 +186,17 @@ def test_train_on_a_pool_and_retrain_from_a_parent(run_cli, tmp_path):
     assert r.code == 0 and "tiny-pool" not in r.out and "0.70" in r.out
 
 
+def test_retraining_does_not_repeat_the_parents_warm_ups():
+    from rfdan.config import TrainConfig
+    from rfdan.feedback import retrain_config
+    parent = TrainConfig(m_warmup_episodes=96, q_warmup_episodes=32, episodes=400).__dict__
+    child = retrain_config(parent, "lab/model.pt", episodes=64, seed=3)
+    assert (child.m_warmup_episodes, child.q_warmup_episodes) == (0, 0)
+    assert (child.episodes, child.seed, child.parent) == (64, 3, "lab/model.pt")
+    # ... so the field's partial supervision, which admits no warm-up, can follow it.
+    child.replace(supervision="looked", q_targets="taken")
+
+
 @pytest.mark.slow
 def test_quick_experiments_run_resume_and_repeat(tmp_path):
     lines: list[str] = []
