@@ -5,14 +5,14 @@ Bad input (a malformed spec, an unknown controller, a wrong flag) prints one lin
 """
 from __future__ import annotations
 
-import contextlib
 import sys
-from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import click
 
 from rfdan.atomic import atomic_write_json, check_writable
+from rfdan.cli_field import reconstruct_group, store_group
+from rfdan.cli_options import SEED, SPEC_HELP, grid_options, make_grid, progress_bar
 from rfdan.evaluate import evaluate
 from rfdan.registry import make_controller
 from rfdan.show import show_episode
@@ -20,50 +20,6 @@ from rfdan.config import AGENTS, DEVICES, REWARDS, resolve_train_config
 from rfdan.pool import cover_of, load_source
 from rfdan.errors import Interrupted, RfdanError
 from rfdan.spec_file import load_spec
-
-@contextlib.contextmanager
-def progress_bar(length: int, label: str) -> Iterator[Callable[..., None]]:
-    """A progress bar on stderr when it is a terminal; silent otherwise (logs, CI).
-
-    Yields ``update(done, info=None)``; ``info`` is shown beside the bar.
-    """
-    if not sys.stderr.isatty():
-        yield lambda done, info=None: None
-        return
-    with click.progressbar(length=length, label=label, file=sys.stderr,
-                           item_show_func=lambda info: info) as bar:
-        yield bar.update
-
-
-SEED = click.IntRange(min=0)  # seeds feed numpy's SeedSequence, which takes no negatives
-
-SPEC_HELP = ("spec file, pool file, or the name of a shipped spec "
-             "(A, B1, B2, C1, C2, F1, F2, F3)")
-
-
-def grid_options(command: Callable) -> Callable:
-    """The grid runner's options (``rfdan/grid.py``), shared by every experiment command."""
-    options = [
-        click.option("--backend", type=click.Choice(["local", "dask"]), default="local",
-                     show_default=True, help="local process pool, or Dask distributed"),
-        click.option("--address", default=None,
-                     help="a running Dask scheduler (tcp://HOST:8786) [default with dask: "
-                          "start a LocalCluster]"),
-        click.option("--jobs", type=click.IntRange(min=1), default=None,
-                     help="cells run side by side [default: the cores]"),
-        click.option("--threads", type=click.IntRange(min=1), default=1, show_default=True,
-                     help="torch and numba threads per cell"),
-    ]
-    for option in reversed(options):
-        command = option(command)
-    return command
-
-
-def make_grid(backend: str, address: str | None, jobs: int | None, threads: int):
-    from rfdan.grid import Grid
-    return Grid(backend=backend, address=address, jobs=jobs, threads=threads,
-                log=lambda line: click.echo(line, err=True))
-
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="rfdan")
@@ -315,121 +271,8 @@ def feedback_experiment_command(names: tuple[str, ...], budget: str, agent: str,
         click.echo(path.read_text())
 
 
-@cli.group("store")
-def store_group() -> None:
-    """Episode stores (SQLite): partial field episodes, reconstructed and generated states."""
-
-
-@store_group.command("ls")
-@click.argument("store", type=click.Path(path_type=Path))
-def store_ls_command(store: Path) -> None:
-    """List a store's collections: kind, episodes, shape, ids."""
-    from rfdan.store import EpisodeStore, listing
-    with EpisodeStore(store) as s:
-        click.echo(listing(s))
-
-
-@store_group.command("show")
-@click.argument("store", type=click.Path(path_type=Path))
-@click.argument("episode_id", type=int, metavar="ID")
-def store_show_command(store: Path, episode_id: int) -> None:
-    """One stored episode as a time x band picture, with its provenance."""
-    from rfdan.store import EpisodeStore, episode_text
-    with EpisodeStore(store) as s:
-        click.echo(episode_text(s.episode(episode_id)))
-
-
-@store_group.command("sample")
-@click.argument("store", type=click.Path(path_type=Path))
-@click.argument("collection")
-@click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
-@click.option("--episodes", default=1000, show_default=True, type=click.IntRange(min=1))
-@click.option("--seed", default=0, show_default=True, type=SEED)
-def store_sample_command(store: Path, collection: str, spec_ref: str, episodes: int,
-                         seed: int) -> None:
-    """Store episodes of a spec with their truth: a finite set ("1,000 unique episodes")."""
-    from rfdan.episode_set import store_spec_episodes
-    ids = store_spec_episodes(store, collection, load_spec(spec_ref), episodes, seed)
-    click.echo(f"stored {len(ids)} episodes of {spec_ref} as {collection} (ids {ids[0]}-{ids[-1]}) "
-               f"in {store}")
-
-
-@store_group.command("export")
-@click.argument("store", type=click.Path(path_type=Path))
-@click.argument("npz", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--collection", default=None, help="only this collection [default: all]")
-def store_export_command(store: Path, npz: Path, collection: str | None) -> None:
-    """Write a store's episodes (or one collection's) to an .npz."""
-    from rfdan.store import EpisodeStore, export_npz
-    check_writable(npz, "NPZ")
-    with EpisodeStore(store) as s:
-        click.echo(f"exported {export_npz(s, npz, collection)} episodes to {npz}")
-
-
-@store_group.command("import")
-@click.argument("store", type=click.Path(path_type=Path))
-@click.argument("npz", type=click.Path(exists=True, dir_okay=False, path_type=Path))
-def store_import_command(store: Path, npz: Path) -> None:
-    """Add the episodes of an exported .npz to a store (made if missing)."""
-    from rfdan.store import EpisodeStore, add_export, read_export
-    export = read_export(npz)  # a bad file is refused before the store is made
-    with EpisodeStore(store, create=True) as s:
-        click.echo(f"imported {add_export(s, export)} episodes into {store}")
-
-
-@cli.group("reconstruct")
-def reconstruct_group() -> None:
-    """The reconstructor: full spectra from partial looks (field state estimation)."""
-
-
-@reconstruct_group.command("train")
-@click.option("--architecture", type=click.Choice(["birnn", "unet"]), default="birnn",
-              show_default=True)
-@click.option("--iterations", default=400, show_default=True, type=click.IntRange(min=1))
-@click.option("--channels", default=16, show_default=True, type=click.IntRange(min=1))
-@click.option("--looks", multiple=True, default=("scan", "random"), show_default=True,
-              help="controllers whose looks the training episodes get (names or model.pt)")
-@click.option("--train-spec", "train_specs", multiple=True, default=("C1:0.5", "search-space:0.5"),
-              show_default=True, help="SPEC:WEIGHT; search-space is the estimator's broad space")
-@click.option("--seed", default=0, show_default=True, type=SEED)
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True)
-def reconstruct_train_command(architecture: str, iterations: int, channels: int,
-                              looks: tuple[str, ...], train_specs: tuple[str, ...], seed: int,
-                              out: Path) -> None:
-    """Train a reconstructor offline on simulated episodes (resumable: run it again)."""
-    from rfdan.reconstruction import train_reconstructor
-    from rfdan.reconstructor import ReconConfig
-    pairs = []
-    for item in train_specs:
-        ref, sep, weight = item.rpartition(":")
-        try:
-            pairs.append((ref, float(weight)))
-        except ValueError:
-            raise RfdanError(f"--train-spec: {item}: expected SPEC:WEIGHT") from None
-    config = ReconConfig(architecture=architecture, iterations=iterations, channels=channels,
-                         looks=tuple(looks), train_specs=tuple(pairs), seed=seed)
-    path = train_reconstructor(config, out, log=lambda line: click.echo(line, err=True))
-    click.echo(str(path))
-
-
-@reconstruct_group.command("score")
-@click.option("--model", type=click.Path(path_type=Path), required=True,
-              help="a reconstructor.pt")
-@click.option("--field", "field_ref", default="C2", show_default=True, help=SPEC_HELP)
-@click.option("--looks", default="scan", show_default=True,
-              help="the controller that looks (a name or a model.pt)")
-@click.option("--episodes", default=100, show_default=True, type=click.IntRange(min=1))
-@click.option("--seed", default=0, show_default=True, type=SEED)
-def reconstruct_score_command(model: Path, field_ref: str, looks: str, episodes: int,
-                              seed: int) -> None:
-    """Score a reconstructor beside the persistent state and the elimination estimator."""
-    from rfdan.reconstruction import score_against_baselines
-    scores = score_against_baselines(model, load_source(field_ref), looks, episodes, seed)
-    click.echo(f"{'estimate':<28} {'IoU all':>8} {'IoU unobs.':>10} {'Brier all':>9} "
-               f"{'Brier unobs.':>12}")
-    for name, s in scores.items():
-        click.echo(f"{name:<28} {s['iou_all']:>8.3f} {s['iou_unobserved']:>10.3f} "
-                   f"{s['brier_all']:>9.4f} {s['brier_unobserved']:>12.4f}")
+cli.add_command(store_group)        # rfdan/cli_field.py
+cli.add_command(reconstruct_group)
 
 
 @cli.command("table")
