@@ -41,3 +41,16 @@ def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
         "reconstructor (birnn)", "persistent state", "elimination (search space)"}
     r = run_cli("table", "4", "--budget", "quick", "--jobs", "1", "--out", out)
     assert r.code == 0 and "cells to run" not in r.err
+
+
+def test_long_warmup_budget_is_long_plus_the_m_warm_up_only():
+    import dataclasses
+    from rfdan.config import TrainConfig
+    from rfdan.table4 import BUDGETS, config
+    long, warm = BUDGETS["long"], BUDGETS["long-warmup"]
+    assert dataclasses.replace(warm, config=()) == long  # the same experiment but the key
+    assert dict(warm.config) == {"m_warmup_episodes": 9600}
+    # Rows 1 and 5 train with it; it passes the trainer's checks (binary world, full truth).
+    row = config(warm, seed=1, threads=1)
+    assert (row.m_warmup_episodes, row.episodes, row.agent) == (9600, 40_000, "predictive")
+    assert isinstance(row, TrainConfig) and config(long, 1, 1).m_warmup_episodes == 0
