@@ -31,7 +31,7 @@ through the grid runner (``rfdan/grid.py``) and are resumable.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable
 
@@ -83,14 +83,13 @@ BUDGETS = {
                            ("eval_episodes", 8))),
     "default": Table4Budget(1000, 2000, 800, 100, (25, 50, 100), 1000, 100, 1500, 600,
                             (0, 1, 2), SHORT_BUDGET),
-    "long": Table4Budget(1000, 40_000, 10_000, 100, (25, 50, 100), 1000, 100, 4000, 1500,
-                         (0, 1, 2)),
+    "long": (LONG := Table4Budget(1000, 40_000, 10_000, 100, (25, 50, 100), 1000, 100, 4000,
+                                  1500, (0, 1, 2))),
     # rfdan's M warm-up (not the paper's; docs/dan.md) in the training of rows 1 and 5: the
     # expert, assuming the stored episodes' spec (lab C1, field C2, both full-truth
-    # settings), looks at the first 9,600 episodes while M alone learns. The setting that
-    # learned C2 to 0.75 in 40,000 episodes (docs/results.md); retraining never warms up.
-    "long-warmup": Table4Budget(1000, 40_000, 10_000, 100, (25, 50, 100), 1000, 100, 4000,
-                                1500, (0, 1, 2), (("m_warmup_episodes", 9600),)),
+    # settings), looks at the first 9,600 episodes while M alone learns; everything else is
+    # the long budget's. Retraining never warms up (results.md, "Table 4 at the long budget").
+    "long-warmup": replace(LONG, config=(("m_warmup_episodes", 9600),)),
 }
 
 
