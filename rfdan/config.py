@@ -72,6 +72,8 @@ class TrainConfig:
     m_warmup_batch: int = 0          # episodes per warm-up step (0: learn_batch)
     q_warmup_episodes: int = 0       # then: the expert still looks and the whole DAN
                                      # learns, before Q's own looks (rfdan/learner.py)
+    demo_margin: float = 0.0         # M warm-up: Q also learns to rank the expert's look
+                                     # first by this margin (DQfD's loss; rfdan/dqn.py)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -116,6 +118,9 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
         ("q_warmup_episodes", config.q_warmup_episodes >= 0, "must be at least 0"),
         ("q_warmup_episodes", config.q_warmup_episodes == 0 or config.supervision == "full",
          "needs supervision: full (Q's targets need the whole state)"),
+        ("demo_margin", config.demo_margin >= 0, "must be at least 0"),
+        ("demo_margin", config.demo_margin == 0 or config.m_warmup_episodes > 0,
+         "needs m_warmup_episodes (Q imitates the expert's looks of the M warm-up)"),
         ("m_warmup_batch", 0 <= config.m_warmup_batch <= config.replay_episodes,
          "must be in [0, replay_episodes]"),
         ("device", config.device in DEVICES, f"must be one of {', '.join(DEVICES)}"),

@@ -12,6 +12,8 @@ replayed whole episode, for each step ``t``:
   (``r_t`` alone at the last step), and Q is regressed on it with the Huber loss.
 
 rfdan's default rule regresses every action instead (``rfdan/counterfactual.py``).
+``large_margin_loss`` is not the paper's: rfdan's opt-in imitation of the expert in the M
+warm-up (``demo_margin``, ``rfdan/learner.py``).
 Shapes: ``B`` episodes, ``T`` steps, ``F`` bands, ``A`` actions.
 """
 from __future__ import annotations
@@ -65,3 +67,17 @@ def dqn_losses(online, target, inputs: torch.Tensor, truth: torch.Tensor,
         target_q = td_targets(reward, q_next, config.gamma)
     losses["loss_q"] = F_.smooth_l1_loss(q_taken, target_q)
     return losses
+
+
+def large_margin_loss(q: torch.Tensor, expert_actions: torch.Tensor,
+                      margin: float) -> torch.Tensor:
+    """DQfD's supervised loss (Hester et al. 2018, "Deep Q-learning from Demonstrations"),
+    rfdan's ``demo_margin``: ``max_a [Q(h, a) + margin * (a != a_E)] - Q(h, a_E)``,
+    averaged over steps. Zero once the expert's action ``a_E`` leads every other by
+    ``margin``; it ranks Q's values, it does not set them (the TD loss does that after the
+    M warm-up, whose expert-looked steps are the only ones it is used on).
+
+    ``q`` (B, T, A) the values of each step's action, ``expert_actions`` (B, T) -> ()."""
+    taken = expert_actions.long()[..., None]                                 # (B, T, 1)
+    penalty = torch.full_like(q, margin).scatter(2, taken, 0.0)              # 0 at a_E
+    return ((q + penalty).max(dim=2).values - q.gather(2, taken).squeeze(2)).mean()

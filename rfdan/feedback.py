@@ -293,7 +293,7 @@ def retrain_config(parent_config: dict[str, Any], parent: str | Path, episodes: 
                         stream=base.stream + 1,
                         epsilon_start=max(base.epsilon_end, 0.3),
                         epsilon_decay_episodes=max(1, episodes // 5),
-                        m_warmup_episodes=0, q_warmup_episodes=0,
+                        m_warmup_episodes=0, q_warmup_episodes=0, demo_margin=0.0,
                         **({"threads": threads} if threads else {}))
 
 

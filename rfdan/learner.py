@@ -15,7 +15,9 @@ Paper section 3.2 (DAN: M supervised on the full state, Q rewarded when M predic
    the expert, ``m_warmup_batch`` of them an iteration (default ``learn_batch``), and
    only M (and P) learn from them, so that M has learned to read informative looks, and
    so gives Q rewards worth chasing, before Q learns at all (the M-only steps skip Q's
-   targets, the costliest part of a step). With ``q_warmup_episodes`` (opt-in, not the
+   targets, the costliest part of a step); with ``demo_margin`` (opt-in) Q learns there
+   too, to rank the expert's look first (DQfD's large-margin loss, ``rfdan/dqn.py``), so
+   that its first greedy looks are ones M has learned to read. With ``q_warmup_episodes`` (opt-in, not the
    paper's) the expert goes on looking for that many episodes more, ``batch_episodes`` an
    iteration, while the whole DAN learns from them: Q learns off-policy from informative
    looks before its own, epsilon-greedy looks fill the replay. Epsilon's schedule starts
@@ -48,7 +50,7 @@ from rfdan.agent import DANController, EpsilonGreedy, load_network
 from rfdan.config import TrainConfig
 from rfdan.counterfactual import counterfactual_losses
 from rfdan.dan import NetConfig, build_network, unroll
-from rfdan.dqn import dqn_losses
+from rfdan.dqn import dqn_losses, large_margin_loss
 from rfdan.encoding import episode_inputs
 from rfdan.errors import RfdanError
 from rfdan.pool import Source, cover_of, sample_source
@@ -207,7 +209,8 @@ class DANLearner:
         return min(limit, c.batch_episodes)
 
     def m_losses(self, index: np.ndarray) -> dict[str, torch.Tensor]:
-        """M's (and P's) WBCE alone on the replayed episodes ``index``: a warm-up step."""
+        """M's (and P's) WBCE on the replayed episodes ``index``: a warm-up step; with
+        ``demo_margin``, Q's large-margin loss on the expert's looks too (as ``loss_q``)."""
         c, k = self.config, self.spec.receiver_bands
         detections, actions, truth = (torch.from_numpy(a[index]).to(self.device) for a in
                                       (self.replay.detections, self.replay.actions,
@@ -216,6 +219,8 @@ class DANLearner:
         losses = {"loss_m": rewards.wbce(out.m[:, 1:], truth, c.empty_weight)}  # (B, T, F)
         if out.p is not None:
             losses["loss_p"] = rewards.wbce(out.p[:, :-1], truth, c.empty_weight)
+        if c.demo_margin > 0:  # every look in the warm-up is the expert's
+            losses["loss_q"] = large_margin_loss(out.q[:, :-1], actions, c.demo_margin)
         return losses
 
     def losses(self, index: np.ndarray) -> dict[str, torch.Tensor]:
