@@ -17,8 +17,8 @@ Paper section 3.2 (DAN: M supervised on the full state, Q rewarded when M predic
    so gives Q rewards worth chasing, before Q learns at all (the M-only steps skip Q's
    targets, the costliest part of a step); with ``demo_margin`` (opt-in) Q learns there
    too, to rank the expert's look first (DQfD's large-margin loss, ``rfdan/dqn.py``), so
-   that its first greedy looks are ones M has learned to read. With ``q_warmup_episodes`` (opt-in, not the
-   paper's) the expert goes on looking for that many episodes more, ``batch_episodes`` an
+   that its first greedy looks are ones M has learned to read. With
+   ``q_warmup_episodes`` (opt-in, not the paper's) the expert goes on looking for that many episodes more, ``batch_episodes`` an
    iteration, while the whole DAN learns from them: Q learns off-policy from informative
    looks before its own, epsilon-greedy looks fill the replay. Epsilon's schedule starts
    when the warm-ups end;

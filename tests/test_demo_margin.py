@@ -5,7 +5,9 @@ from __future__ import annotations
 import pytest
 import torch
 from rfdan.config import TrainConfig
+from rfdan.dan import unroll
 from rfdan.dqn import large_margin_loss
+from rfdan.encoding import episode_inputs
 from rfdan.errors import ConfigError
 from rfdan.feedback import retrain_config
 from test_m_warmup import WARM, learner, q_head
@@ -30,10 +32,20 @@ def test_q_learns_in_the_warm_up_and_comes_to_prefer_the_experts_looks():
     after = q_head(lr)
     assert not all(torch.equal(before[k], after[k]) for k in before)   # Q learned, M-only did not
     index = torch.arange(lr.replay.size).numpy()
-    first = lr.m_losses(index)["loss_q"].item()
+    first, agreed = lr.m_losses(index)["loss_q"].item(), greedy_agreement(lr)
     for _ in range(30):                                      # more imitation steps on the same looks
         lr.learn(m_only=True)
     assert lr.m_losses(index)["loss_q"].item() < 0.5 * first
+    assert greedy_agreement(lr) > agreed + 0.2               # Q's greedy look is the expert's
+
+
+def greedy_agreement(lr) -> float:
+    """How often Q's greedy action is the expert's, over the replay's (expert) looks."""
+    detections, actions = (torch.from_numpy(a[:lr.replay.size]) for a in
+                           (lr.replay.detections, lr.replay.actions))
+    with torch.no_grad():
+        out, _ = unroll(lr.net, episode_inputs(detections, actions, lr.spec.receiver_bands))
+    return float((out.q[:, :-1].argmax(2) == actions.long()).float().mean())
 
 
 def test_without_a_warm_up_the_margin_is_refused_and_retraining_drops_it():
