@@ -15,9 +15,9 @@ import time
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
-from rfdan.evaluate import evaluate  # noqa: E402
+from rfdan.control.evaluate import evaluate  # noqa: E402
 from rfdan.registry import make_controller  # noqa: E402
-from rfdan.spec_file import load_spec  # noqa: E402
+from rfdan.world.spec_file import load_spec  # noqa: E402
 
 EPISODES, REPEATS = 200, 3  # both paths: the twins are too slow for more
 

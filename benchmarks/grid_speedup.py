@@ -15,8 +15,8 @@ import tempfile
 import time
 from pathlib import Path
 
-from rfdan.grid import Grid
-from rfdan.reproduce import reproduce
+from rfdan.experiments.grid import Grid
+from rfdan.experiments.reproduce import reproduce
 
 
 def main() -> None:

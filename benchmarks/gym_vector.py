@@ -19,7 +19,7 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
-from rfdan.envs import ENV_ID  # noqa: E402
+from rfdan.envs.spectrum_monitor import ENV_ID  # noqa: E402
 
 
 def steps_per_second(envs, actions: np.ndarray, seconds: float) -> float:

@@ -5,7 +5,7 @@ Run: .venv/bin/python benchmarks/learning_curve.py [--config convlstm] [--agains
          [--spec A] [--seeds 0 1 2] [--threads 2] [--episodes N] [--max-seconds S]
          [--looks CONTROLLER]
 
-Each (config, seed) trains with ``rfdan/learner.py`` exactly as ``rfdan train`` does (same
+Each (config, seed) trains with ``rfdan/dan/learner.py`` exactly as ``rfdan train`` does (same
 config, same generators; budgets in episodes, so a run is deterministic) and is evaluated on
 the same 100 fresh episodes of ``rfdan eval``'s seed 0, which no training or validation
 stream draws from. Evaluations happen when the run's *training* time (collection and
@@ -37,12 +37,12 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from rfdan.agent import DANController  # noqa: E402
-from rfdan.controllers import BorrowedLooks  # noqa: E402
-from rfdan.config import resolve_train_config  # noqa: E402
-from rfdan.evaluate import evaluate  # noqa: E402
-from rfdan.learner import DANLearner  # noqa: E402
-from rfdan.pool import cover_of, load_source  # noqa: E402
+from rfdan.dan.agent import DANController  # noqa: E402
+from rfdan.control.controllers import BorrowedLooks  # noqa: E402
+from rfdan.dan.config import resolve_train_config  # noqa: E402
+from rfdan.control.evaluate import evaluate  # noqa: E402
+from rfdan.dan.learner import DANLearner  # noqa: E402
+from rfdan.world.sources import cover_of, load_source  # noqa: E402
 from rfdan.registry import make_controller  # noqa: E402
 
 LEVELS = (0.5, 0.62, 0.8)

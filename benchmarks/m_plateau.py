@@ -7,9 +7,9 @@ Run: .venv/bin/python benchmarks/m_plateau.py [--seed 0] [--spec A] [--steps 500
          [--kernel 3] [--empty-weight 0.3] [--no-skip] [--every 25] [--tag NAME]
 
 Context: docs/results.md, "Diagnostic: what moves M's own plateau?".
-M alone learns, supervised by its weighted BCE (``rfdan/rewards.py``), on ``--batch`` fresh
-episodes of ``--spec`` a step, each looked at by the expert (``rfdan/expert.py``, assuming it):
-the M warm-up of ``rfdan/learner.py`` without its replay, so that nothing but M's own
+M alone learns, supervised by its weighted BCE (``rfdan/dan/rewards.py``), on ``--batch`` fresh
+episodes of ``--spec`` a step, each looked at by the expert (``rfdan/control/expert.py``, assuming it):
+the M warm-up of ``rfdan/dan/learner.py`` without its replay, so that nothing but M's own
 learning is measured. Every ``--every`` steps it scores M's thresholded prediction on the
 same 100 expert-looked episodes (cumulative IoU), and at the end prints the first step at
 which it reached 0.5 / 0.6 / 0.7. At the plateau (about 0.45) M reports both members of
@@ -19,7 +19,7 @@ The measure is in *steps*, not seconds, so runs may go side by side (one torch t
 each, ``xargs -P 2``); the seconds printed are for orientation only. Variants beyond the
 config's keys: ``--beta2`` (Adam's second-moment decay) and ``--no-skip`` (M's head reads
 the recurrent trunk only; its weights from the step's input, the skip connection of
-``rfdan/dan.py``, are held at zero).
+``rfdan/dan/networks.py``, are held at zero).
 """
 from __future__ import annotations
 
@@ -33,12 +33,14 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from rfdan import metrics, rewards  # noqa: E402
-from rfdan.dan import NetConfig, build_network, unroll  # noqa: E402
-from rfdan.encoding import episode_inputs  # noqa: E402
-from rfdan.expert import ExpertController  # noqa: E402
-from rfdan.pool import cover_of, load_source, sample_source  # noqa: E402
-from rfdan.rollout import rollout  # noqa: E402
+from rfdan.world import metrics  # noqa: E402
+
+from rfdan.dan import rewards  # noqa: E402
+from rfdan.dan.networks import NetConfig, build_network, unroll  # noqa: E402
+from rfdan.dan.inputs import episode_inputs  # noqa: E402
+from rfdan.control.expert import ExpertController  # noqa: E402
+from rfdan.world.sources import cover_of, load_source, sample_source  # noqa: E402
+from rfdan.control.rollout import rollout  # noqa: E402
 
 LEVELS = (0.5, 0.6, 0.7)
 TEST_SEED = 12345  # the 100 scoring episodes and their looks; the training streams differ

@@ -17,10 +17,10 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from rfdan.evaluate import evaluate  # noqa: E402
+from rfdan.control.evaluate import evaluate  # noqa: E402
 from rfdan.registry import make_controller  # noqa: E402
-from rfdan.sim import sample_episodes  # noqa: E402
-from rfdan.spec_file import load_spec  # noqa: E402
+from rfdan.world.sim import sample_episodes  # noqa: E402
+from rfdan.world.spec_file import load_spec  # noqa: E402
 
 
 def episodes_per_second(spec, backend: str, batch: int, seconds: float = 2.0) -> float:

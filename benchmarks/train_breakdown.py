@@ -24,15 +24,16 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import torch  # noqa: E402
 
-from rfdan.agent import DANController, EpsilonGreedy  # noqa: E402
-from rfdan.config import resolve_train_config  # noqa: E402
-from rfdan.counterfactual import counterfactual_targets, target_steps  # noqa: E402
-from rfdan.dan import unroll  # noqa: E402
-from rfdan.encoding import episode_inputs  # noqa: E402
-from rfdan.evaluate import evaluate  # noqa: E402
-from rfdan.learner import DANLearner  # noqa: E402
-from rfdan.pool import load_source, sample_source  # noqa: E402
-from rfdan.rollout import rollout  # noqa: E402
+from rfdan.dan.agent import DANController  # noqa: E402
+from rfdan.control.controllers import EpsilonGreedy
+from rfdan.dan.config import resolve_train_config  # noqa: E402
+from rfdan.dan.counterfactual import counterfactual_targets, target_steps  # noqa: E402
+from rfdan.dan.networks import unroll  # noqa: E402
+from rfdan.dan.inputs import episode_inputs  # noqa: E402
+from rfdan.control.evaluate import evaluate  # noqa: E402
+from rfdan.dan.learner import DANLearner  # noqa: E402
+from rfdan.world.sources import load_source, sample_source  # noqa: E402
+from rfdan.control.rollout import rollout  # noqa: E402
 
 
 def main() -> None:

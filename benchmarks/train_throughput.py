@@ -17,9 +17,9 @@ import time
 
 import torch
 
-from rfdan.config import load_config
-from rfdan.learner import DANLearner
-from rfdan.spec_file import load_spec
+from rfdan.dan.config import load_config
+from rfdan.dan.learner import DANLearner
+from rfdan.world.spec_file import load_spec
 
 
 def env_steps_per_second(batch_episodes: int, learn_batch: int, seconds: float,

@@ -1,7 +1,7 @@
 """Train stable-baselines3's DQN on rfdan's Gymnasium environment, then score it with rfdan.
 
 Not a paper method: an off-the-shelf agent on the paper's task (section 3.1), to show the
-environment (``rfdan/envs.py``, ``docs/gym.md``) working with a third-party library. The
+environment (``rfdan/envs/spectrum_monitor.py``, ``docs/gym.md``) working with a third-party library. The
 agent only chooses where to look; the environment reports the persistent state and
 rewards the instantaneous IoU of that report (``in_iou``), so DQN learns to look where
 the report goes stale. It is then evaluated exactly as ``rfdan eval`` evaluates any
@@ -26,9 +26,9 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.env_util import make_vec_env
 
 import rfdan.envs  # noqa: F401  (registers rfdan/SpectrumMonitor-v0)
-from rfdan.evaluate import evaluate
-from rfdan.pool import cover_of, load_source
-from rfdan.external import PolicyController
+from rfdan.control.evaluate import evaluate
+from rfdan.world.sources import cover_of, load_source
+from rfdan.envs.external import PolicyController
 from rfdan.registry import make_controller
 
 

@@ -2,7 +2,7 @@
 
 Not a paper concept. Every error a user can cause (a malformed spec or config, an unknown
 controller, a missing checkpoint, a wrong flag) is an :class:`RfdanError` whose message is
-one line naming the file or option, the key and the problem; the CLI (``rfdan/cli.py``)
+one line naming the file or option, the key and the problem; the CLI (``rfdan/cli/__init__.py``)
 prints it and exits with code 2. Anything else is a bug and keeps its traceback.
 """
 from __future__ import annotations

@@ -5,11 +5,14 @@ import numpy as np
 import pytest
 import torch
 
-from rfdan import metrics, rewards
-from rfdan.convlstm import ConvLSTM, ConvLSTMCell
-from rfdan.counterfactual import action_inputs, every_action
-from rfdan.dan import KINDS, NetConfig, build_network, dueling, parameter_count, unroll
-from rfdan.encoding import AGE_CAP, StepEncoder, episode_inputs
+from rfdan.world import metrics
+
+from rfdan.dan import rewards
+from rfdan.dan.convlstm import ConvLSTM, ConvLSTMCell
+from rfdan.dan.counterfactual import action_inputs, every_action
+from rfdan.dan.networks import KINDS, NetConfig, build_network, dueling, parameter_count, unroll
+from rfdan.world.observation import AGE_CAP, StepEncoder
+from rfdan.dan.inputs import episode_inputs
 
 
 @pytest.mark.parametrize("kind", ["convlstm", "dense-shared", "dense-separate"])
@@ -110,11 +113,12 @@ def test_step_encoder_equals_episode_inputs():
     actions = rng.integers(0, 8, size=(3, 50))
     whole = episode_inputs(torch.from_numpy(det), torch.from_numpy(actions), k=2)
     enc = StepEncoder(3, 9)
-    torch.testing.assert_close(enc.blank(), whole[:, 0])
+    torch.testing.assert_close(torch.from_numpy(enc.blank_features()), whole[:, 0])
     band = np.arange(9)
     for t in range(50):
         sampled = (band >= actions[:, t, None]) & (band < actions[:, t, None] + 2)
-        torch.testing.assert_close(enc.step(sampled, det[:, t] * sampled), whole[:, t + 1])
+        torch.testing.assert_close(torch.from_numpy(enc.features(sampled, det[:, t] * sampled)),
+                                   whole[:, t + 1])
 
 
 def test_counterfactual_step_matches_taken_action():
@@ -156,12 +160,13 @@ def test_on_off_step_encoder_and_counterfactual_inputs_equal_episode_inputs():
     whole = episode_inputs(torch.from_numpy(det), torch.from_numpy(actions), k=2, on_off=True)
     assert whole.shape == (3, 41, 6, 9)
     enc = StepEncoder(3, 9, on_off=True)
-    torch.testing.assert_close(enc.blank(), whole[:, 0])
+    torch.testing.assert_close(torch.from_numpy(enc.blank_features()), whole[:, 0])
     band = np.arange(9)
     rows = torch.arange(3)
     for t in range(40):
         sampled = (band >= actions[:, t, None]) & (band < actions[:, t, None] + 2)
-        torch.testing.assert_close(enc.step(sampled, det[:, t] * sampled), whole[:, t + 1])
+        torch.testing.assert_close(torch.from_numpy(enc.features(sampled, det[:, t] * sampled)),
+                                   whole[:, t + 1])
         every = action_inputs(torch.from_numpy(det[:, t]), whole[:, t], 2, on_off=True)
         taken = every.reshape(3, 8, 6, 9)[rows, torch.from_numpy(actions[:, t])]
         torch.testing.assert_close(taken, whole[:, t + 1])

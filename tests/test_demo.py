@@ -1,4 +1,4 @@
-"""The demo (rfdan/demo.py): a DAN beside random, scan and expert, one table and Figure 6a."""
+"""The demo (rfdan/experiments/demo.py): a DAN beside random, scan and expert, one table and Figure 6a."""
 from __future__ import annotations
 
 import json

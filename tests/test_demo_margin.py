@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import pytest
 import torch
-from rfdan.config import TrainConfig
-from rfdan.dan import unroll
-from rfdan.dqn import large_margin_loss
-from rfdan.encoding import episode_inputs
+from rfdan.dan.config import TrainConfig
+from rfdan.dan.networks import unroll
+from rfdan.dan.dqn import large_margin_loss
+from rfdan.dan.inputs import episode_inputs
 from rfdan.errors import ConfigError
-from rfdan.feedback import retrain_config
+from rfdan.feedback.retrain import retrain_config
 from test_m_warmup import WARM, learner, q_head
 
 

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 import torch
 
-from rfdan.agent import read_checkpoint
-from rfdan.config import TrainConfig
-from rfdan.learner import DANLearner, resolve_device
-from rfdan.spec_file import load_spec, spec_from_dict
+from rfdan.dan.checkpoint import read_checkpoint
+from rfdan.dan.config import TrainConfig
+from rfdan.dan.learner import DANLearner, resolve_device
+from rfdan.world.spec_file import load_spec, spec_from_dict
 
 TINY = {"number": 1, "width": 2, "period": 4, "duty_cycle": 2, "freq": "rand", "start": 0,
         "phase": 0, "bands": 8, "steps": 24}
@@ -62,7 +62,7 @@ def test_the_run_records_its_device_and_its_files_load_on_the_cpu(tmp_path, run_
 
 
 def test_a_config_refuses_an_unknown_device():
-    from rfdan.config import ConfigError, config_from_dict
+    from rfdan.dan.config import ConfigError, config_from_dict
     with pytest.raises(ConfigError, match="device: must be one of auto, cpu, cuda"):
         config_from_dict({"device": "tpu"}, "x.yaml")
 

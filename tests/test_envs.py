@@ -1,5 +1,5 @@
-"""The Gymnasium environments (rfdan/envs.py) and outside policies as controllers
-(rfdan/external.py): the API checker, rewards by hand, vector == single, and the round trip
+"""The Gymnasium environments (rfdan/envs/spectrum_monitor.py) and outside policies as controllers
+(rfdan/envs/external.py): the API checker, rewards by hand, vector == single, and the round trip
 from the environment back to ``rfdan eval``."""
 import warnings
 
@@ -10,15 +10,15 @@ gym = pytest.importorskip("gymnasium")  # the dev extra installs it; CI always h
 
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
-from rfdan import metrics  # noqa: E402
-from rfdan.controllers import ScanController  # noqa: E402
-from rfdan.envs import ENV_ID, SpectrumMonitor, SpectrumMonitorEnv  # noqa: E402
+from rfdan.world import metrics  # noqa: E402
+from rfdan.control.controllers import ScanController  # noqa: E402
+from rfdan.envs.spectrum_monitor import ENV_ID, SpectrumMonitor, SpectrumMonitorEnv  # noqa: E402
 from rfdan.errors import RfdanError  # noqa: E402
-from rfdan.evaluate import evaluate, score  # noqa: E402
-from rfdan.external import PolicyController, stalest_window  # noqa: E402
-from rfdan.rollout import rollout  # noqa: E402
-from rfdan.sim import sample_episodes  # noqa: E402
-from rfdan.spec_file import load_spec, spec_from_dict  # noqa: E402
+from rfdan.control.evaluate import evaluate, score  # noqa: E402
+from rfdan.envs.external import PolicyController, stalest_window  # noqa: E402
+from rfdan.control.rollout import rollout  # noqa: E402
+from rfdan.world.sim import sample_episodes  # noqa: E402
+from rfdan.world.spec_file import load_spec, spec_from_dict  # noqa: E402
 
 SPECS = ("A", "B1", "nonstationary", "multiclass")
 
@@ -200,7 +200,7 @@ def test_a_policy_on_observations_is_a_controller(k):
 ])
 def test_sb3_models_round_trip_into_rfdan_eval(tmp_path, run_cli, algorithm, settings):
     sb3 = pytest.importorskip("stable_baselines3")
-    from rfdan.external import sb3_algorithm
+    from rfdan.envs.external import sb3_algorithm
     env = SpectrumMonitorEnv("A")
     model = getattr(sb3, algorithm)("MlpPolicy", env, seed=0, device="cpu",
                                     policy_kwargs={"net_arch": [16]}, **settings)

@@ -1,19 +1,20 @@
-"""Episode sets (rfdan/episode_set.py): stored episodes played wherever a spec is."""
+"""Episode sets (rfdan/world/episode_set.py): stored episodes played wherever a spec is."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 import yaml
 
-from rfdan.episode_set import EpisodeSet, store_spec_episodes
-from rfdan.evaluate import evaluate, score
-from rfdan.pool import load_source
+from rfdan.world.episode_set import EpisodeSet, store_spec_episodes
+from rfdan.control.evaluate import evaluate, score
+from rfdan.world.sources import load_source
 from rfdan.registry import make_controller
-from rfdan.rollout import rollout
-from rfdan.sim import generators, sample_episodes
-from rfdan.spec_file import load_spec, spec_from_dict
-from rfdan.config import TrainConfig
-from rfdan.train import train
+from rfdan.control.rollout import rollout
+from rfdan.world.sim import sample_episodes
+from rfdan.world.streams import generators
+from rfdan.world.spec_file import load_spec, spec_from_dict
+from rfdan.dan.config import TrainConfig
+from rfdan.dan.train import train
 from test_train import QUICK, TINY, assert_same_run
 
 
@@ -43,7 +44,7 @@ def test_training_draws_stored_episodes_with_replacement(tmp_path):
     store_spec_episodes(tmp_path / "s.sqlite", "b", spec, 7, seed=1)
     source = load_source(write_set(tmp_path / "set.yaml", "s.sqlite", ["a", "b"], "A"))
     assert source.n == 12  # the union of the two collections
-    from rfdan.pool import source_from_dict
+    from rfdan.world.sources import source_from_dict
     firsts = source_from_dict({"episodes": {"store": str(tmp_path / "s.sqlite"),
                                             "collections": ["a", "b"], "spec": "A", "first": 4}})
     assert firsts.n == 8 and np.array_equal(firsts.state[:4], source.state[:4])

@@ -8,13 +8,13 @@ import sys
 import numpy as np
 import pytest
 
-from rfdan.controllers import Controller, PersistentState, ScanController, scan_windows
-from rfdan.evaluate import evaluate
+from rfdan.control.controllers import Controller, PersistentState, ScanController, scan_windows
+from rfdan.control.evaluate import evaluate
 from rfdan.registry import make_controller
-from rfdan.rollout import rollout
-from rfdan.sim import sample_episodes
+from rfdan.control.rollout import rollout
+from rfdan.world.sim import sample_episodes
 from rfdan.errors import RfdanError
-from rfdan.spec_file import load_spec, spec_from_dict
+from rfdan.world.spec_file import load_spec, spec_from_dict
 
 
 class Oracle(Controller):

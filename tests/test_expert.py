@@ -4,14 +4,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rfdan.elimination import EliminationEstimator, enumerate_hypotheses
-from rfdan.evaluate import evaluate
+from rfdan.control.elimination import EliminationEstimator, enumerate_hypotheses
+from rfdan.control.evaluate import evaluate
 from rfdan.registry import make_controller
-from rfdan.rollout import rollout
-from rfdan.expert import ExpertController, binary_entropy, window_sums
-from rfdan.sim import sample_episodes
+from rfdan.control.rollout import rollout
+from rfdan.control.expert import ExpertController, binary_entropy, window_sums
+from rfdan.world.sim import sample_episodes
 from rfdan.errors import RfdanError
-from rfdan.spec_file import load_spec, spec_from_dict
+from rfdan.world.spec_file import load_spec, spec_from_dict
 
 FIXED_PAIR = {"number": 1, "width": 2, "period": 6, "duty_cycle": 2, "freq": "rand",
               "start": 0, "phase": 0}

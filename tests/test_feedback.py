@@ -8,15 +8,16 @@ import pytest
 import yaml
 
 from rfdan.registry import make_controller
-from rfdan.feedback import (DeploymentRecords, SearchSpace, compare_specs, deploy,
-                            estimate_spec, ml_range, range_overlap)
-from rfdan.feedback_experiments import run_feedback_experiments
-from rfdan.pool import (SpecPool, load_source, make_pool, parse_pool_args, sample_source,
-                        source_from_dict)
-from rfdan.sim import sample_episodes
+from rfdan.feedback.deploy import DeploymentRecords, deploy
+from rfdan.feedback.estimate import (SearchSpace, compare_specs, estimate_spec, ml_range,
+                                     range_overlap)
+from rfdan.experiments.figure7_8 import run_feedback_experiments
+from rfdan.world.pool import SpecPool, make_pool, parse_pool_args
+from rfdan.world.sources import load_source, sample_source, source_from_dict
+from rfdan.world.sim import sample_episodes
 from rfdan.errors import SpecError
-from rfdan.spec import IntRange
-from rfdan.spec_file import load_spec, spec_from_dict
+from rfdan.world.spec import IntRange
+from rfdan.world.spec_file import load_spec, spec_from_dict
 
 SPACE = SearchSpace().as_spec(20, 100, 1)
 
@@ -156,10 +157,10 @@ def test_feedback_cli_estimate_retrain_and_errors(run_cli, tmp_path):
 def test_train_on_a_pool_and_retrain_from_a_parent(run_cli, tmp_path):
     import torch
     from tests.test_train import QUICK, TINY
-    from rfdan.agent import read_checkpoint
-    from rfdan.config import TrainConfig
-    from rfdan.feedback import retrain
-    from rfdan.train import train
+    from rfdan.dan.checkpoint import read_checkpoint
+    from rfdan.dan.config import TrainConfig
+    from rfdan.feedback.retrain import retrain
+    from rfdan.dan.train import train
     one = spec_from_dict(TINY)
     two = spec_from_dict({**TINY, "width": 3, "name": "wide"})
     pool = make_pool([one, two], [0.5, 0.5], "tiny-pool")
@@ -171,7 +172,7 @@ def test_train_on_a_pool_and_retrain_from_a_parent(run_cli, tmp_path):
     assert saved["train"]["parent"] == str(tmp_path / "lab" / "model.pt")
     assert saved["train"]["episodes"] == 16 and saved["train"]["epsilon_start"] == 0.3
     # With no steps of its own yet, a child starts from exactly the parent's weights.
-    from rfdan.learner import DANLearner
+    from rfdan.dan.learner import DANLearner
     child = DANLearner(one, TrainConfig(**saved["train"]))
     assert saved["train"]["stream"] == 1  # not the parent's draws again
     parent = read_checkpoint(tmp_path / "lab" / "model.pt", "model")["state_dict"]
@@ -187,8 +188,8 @@ def test_train_on_a_pool_and_retrain_from_a_parent(run_cli, tmp_path):
 
 
 def test_retraining_does_not_repeat_the_parents_warm_ups():
-    from rfdan.config import TrainConfig
-    from rfdan.feedback import retrain_config
+    from rfdan.dan.config import TrainConfig
+    from rfdan.feedback.retrain import retrain_config
     parent = TrainConfig(m_warmup_episodes=96, q_warmup_episodes=32, episodes=400).__dict__
     child = retrain_config(parent, "lab/model.pt", episodes=64, seed=3)
     assert (child.m_warmup_episodes, child.q_warmup_episodes) == (0, 0)

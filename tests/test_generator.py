@@ -1,4 +1,4 @@
-"""The state generator (rfdan/generator.py): incremental emission, learning, same seed."""
+"""The state generator (rfdan/fieldstate/generator.py): incremental emission, learning, same seed."""
 from __future__ import annotations
 
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from rfdan.errors import RfdanError
-from rfdan.generator import GeneratorConfig, StateGenerator, emit, load_generator, train_generator
+from rfdan.fieldstate.generator import GeneratorConfig, StateGenerator, emit, load_generator, train_generator
 
 
 def test_emitting_step_by_step_equals_the_training_forward_pass():

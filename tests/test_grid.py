@@ -1,4 +1,4 @@
-"""The grid runner (rfdan/grid.py): read-back, completion order, faults, both backends."""
+"""The grid runner (rfdan/experiments/grid.py): read-back, completion order, faults, both backends."""
 from __future__ import annotations
 
 import json
@@ -7,11 +7,12 @@ import subprocess
 import sys
 import time
 
+import grid_cells
 import pytest
 
-import grid_cells
 from rfdan.errors import RfdanError
-from rfdan.grid import Cell, Grid, code_version, result_path
+from rfdan.experiments.cells import Cell, code_version, result_path
+from rfdan.experiments.grid import Grid
 
 
 def squares(n: int, pause: float = 0.0) -> list[Cell]:
@@ -66,7 +67,8 @@ def test_local_workers_compile_numba_when_the_main_module_imported_it(tmp_path):
     script = tmp_path / "main.py"
     script.write_text(
         "import numba, sys\n"
-        "from rfdan.grid import Cell, Grid\n"
+        "from rfdan.experiments.cells import Cell\n"
+        "from rfdan.experiments.grid import Grid\n"
         "import grid_cells\n"
         "if __name__ == '__main__':\n"
         "    result = Grid(jobs=2).run(sys.argv[1], [Cell('c', grid_cells.compiles, {})])\n"
@@ -148,7 +150,8 @@ def test_dask_refuses_workers_of_another_rfdan(tmp_path):
     from distributed import Client, LocalCluster
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:
-        client.run(lambda: setattr(__import__("rfdan.grid").grid, "_CODE_VERSION", "0.0.1+other"))
+        client.run(lambda: setattr(__import__("rfdan.experiments.cells", fromlist=["cells"]),
+                                   "_CODE_VERSION", "0.0.1+other"))
         with pytest.raises(RfdanError, match=r"1 worker\(s\) run another rfdan .*0.0.1\+other; "
                                              rf"this client: {code_version().replace('+', '.')}"):
             Grid(backend="dask", address=cluster.scheduler_address,

@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 import torch
 import yaml
-from rfdan.config import TrainConfig
+from rfdan.dan.config import TrainConfig
 from rfdan.errors import ConfigError, RfdanError
-from rfdan.expert import ExpertController
-from rfdan.learner import DANLearner, training_generators
-from rfdan.pool import sample_source
-from rfdan.rollout import rollout
-from rfdan.spec_file import load_spec, spec_from_dict
-from rfdan.train import train
+from rfdan.control.expert import ExpertController
+from rfdan.dan.learner import DANLearner, training_generators
+from rfdan.world.sources import sample_source
+from rfdan.control.rollout import rollout
+from rfdan.world.spec_file import load_spec, spec_from_dict
+from rfdan.dan.train import train
 from test_train import QUICK, TINY, assert_same_run, quick
 
 WARM = dict(m_warmup_episodes=20, learn_batch=8)  # 8 + 8 + 4 warm-up episodes, then 16 a batch

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rfdan.metrics import (band_coverage, block_iou, cumulative_iou, differential_block_iou,
+from rfdan.world.metrics import (band_coverage, block_iou, cumulative_iou, differential_block_iou,
                            instantaneous_iou, intersection_union)
 
 # One episode, 4 steps, 3 bands.

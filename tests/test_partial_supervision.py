@@ -7,11 +7,12 @@ import numpy as np
 import pytest
 import torch
 
-from rfdan.config import TrainConfig
+from rfdan.dan.config import TrainConfig
 from rfdan.errors import ConfigError
-from rfdan.learner import DANLearner, looked_mask
-from rfdan.rewards import wbce
-from rfdan.spec_file import spec_from_dict
+from rfdan.dan.inputs import window_mask
+from rfdan.dan.learner import DANLearner
+from rfdan.dan.rewards import wbce
+from rfdan.world.spec_file import spec_from_dict
 from test_train import QUICK, TINY
 
 
@@ -23,8 +24,8 @@ def test_masked_wbce_by_hand():
         1.3 * math.log(2) / 2)
 
 
-def test_looked_mask_by_hand():
-    mask = looked_mask(torch.tensor([[0, 2]]), 2, 4)
+def test_window_mask_by_hand():
+    mask = window_mask(torch.tensor([[0, 2]]), 4, 2)
     assert mask.tolist() == [[[1, 1, 0, 0], [0, 0, 1, 1]]]
 
 

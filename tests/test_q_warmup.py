@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import pytest
 import torch
-from rfdan.config import TrainConfig
+from rfdan.dan.config import TrainConfig
 from rfdan.errors import ConfigError, RfdanError
-from rfdan.expert import ExpertController
-from rfdan.learner import DANLearner, training_generators
-from rfdan.pool import sample_source
-from rfdan.rollout import rollout
-from rfdan.spec_file import load_spec, spec_from_dict
+from rfdan.control.expert import ExpertController
+from rfdan.dan.learner import DANLearner, training_generators
+from rfdan.world.sources import sample_source
+from rfdan.control.rollout import rollout
+from rfdan.world.spec_file import load_spec, spec_from_dict
 from test_m_warmup import Q_WARM
 from test_train import QUICK, TINY
 

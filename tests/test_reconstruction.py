@@ -1,4 +1,4 @@
-"""The reconstructor (rfdan/reconstructor.py) and its training and scoring (rfdan/reconstruction.py)."""
+"""The reconstructor (rfdan/fieldstate/reconstructor.py) and its training and scoring (rfdan/fieldstate/train_reconstructor.py)."""
 from __future__ import annotations
 
 import numpy as np
@@ -6,9 +6,10 @@ import pytest
 import torch
 
 from rfdan.errors import ConfigError
-from rfdan.generator import StateGenerator
-from rfdan.reconstruction import (persistent_state, score_reconstruction, train_reconstructor)
-from rfdan.reconstructor import (BiConvLSTMReconstructor, ReconConfig, UNetReconstructor,
+from rfdan.registry import make_controllers
+from rfdan.fieldstate.generator import StateGenerator
+from rfdan.fieldstate.train_reconstructor import (persistent_state, score_reconstruction, train_reconstructor)
+from rfdan.fieldstate.reconstructor import (BiConvLSTMReconstructor, ReconConfig, UNetReconstructor,
                                  look_grid)
 
 
@@ -70,17 +71,18 @@ TINY_TRAIN = dict(iterations=60, batch_episodes=4, channels=4, looks=("scan", "r
 
 def test_training_repeats_and_resumes_byte_for_byte(tmp_path):
     config = ReconConfig(architecture="unet", **TINY_TRAIN)
-    a = train_reconstructor(config, tmp_path / "a", log=lambda line: None)
-    b = train_reconstructor(config, tmp_path / "b", log=lambda line: None)
+    looks = lambda geometry: make_controllers(config.looks, geometry)  # noqa: E731
+    a = train_reconstructor(config, tmp_path / "a", looks, log=lambda line: None)
+    b = train_reconstructor(config, tmp_path / "b", looks, log=lambda line: None)
 
     def stop_at_50(line):
         if line.startswith("iteration 50/"):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        train_reconstructor(config, tmp_path / "cut", log=stop_at_50)
+        train_reconstructor(config, tmp_path / "cut", looks, log=stop_at_50)
     lines = []
-    c = train_reconstructor(config, tmp_path / "cut", log=lines.append)
+    c = train_reconstructor(config, tmp_path / "cut", looks, log=lines.append)
     assert lines[0] == "resumed at iteration 50"
     weights = [torch.load(p, weights_only=True) for p in (a, b, c)]
     for w in weights[1:]:

@@ -3,10 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from rfdan.config import TrainConfig
+from rfdan.dan.config import TrainConfig
 from rfdan.errors import ConfigError
-from rfdan.learner import DANLearner
-from rfdan.spec_file import spec_from_dict
+from rfdan.dan.learner import DANLearner
+from rfdan.world.spec_file import spec_from_dict
 from test_train import QUICK, TINY
 
 

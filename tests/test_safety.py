@@ -15,12 +15,12 @@ import pytest
 import yaml
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
-from rfdan.controllers import Controller
+from rfdan.control.controllers import Controller
 from rfdan.errors import RfdanError
-from rfdan.evaluate import evaluate
+from rfdan.control.evaluate import evaluate
 from rfdan.registry import make_controller
-from rfdan.spec import Geometry
-from rfdan.spec_file import load_spec, spec_from_dict
+from rfdan.world.spec import Geometry
+from rfdan.world.spec_file import load_spec, spec_from_dict
 from tests.test_train import QUICK, TINY
 
 RFDAN = [sys.executable, "-m", "rfdan.cli"]
@@ -64,15 +64,15 @@ def test_a_controller_is_told_only_the_geometry():
 
 
 def test_the_core_imports_without_torch():
-    code = ("import sys, rfdan.spec, rfdan.sim, rfdan.metrics, rfdan.controllers, "
-            "rfdan.rollout, rfdan.evaluate, rfdan.registry, rfdan.pool, rfdan.expert; "
+    code = ("import sys, rfdan.world.spec, rfdan.world.sim, rfdan.world.metrics, rfdan.control.controllers, "
+            "rfdan.control.rollout, rfdan.control.evaluate, rfdan.registry, rfdan.world.pool, rfdan.control.expert; "
             "sys.exit('torch' in sys.modules)")
     assert subprocess.run([sys.executable, "-c", code]).returncode == 0
 
 
 def test_a_misspelled_backend_is_refused_everywhere():
-    from rfdan.elimination import EliminationEstimator
-    from rfdan.sim import sample_episodes
+    from rfdan.control.elimination import EliminationEstimator
+    from rfdan.world.sim import sample_episodes
     for name in ("A", "nonstationary", "multiclass"):
         with pytest.raises(ValueError, match="backend must be"):
             sample_episodes(load_spec(name), 2, np.random.default_rng(0), backend="numpyy")
@@ -164,9 +164,9 @@ def test_devices_pipes_and_links_are_written_through(tmp_path):
 
 
 def test_a_pool_of_multiclass_specs_is_scored_class_aware(tmp_path):
-    from rfdan.config import TrainConfig
-    from rfdan.pool import make_pool
-    from rfdan.train import train
+    from rfdan.dan.config import TrainConfig
+    from rfdan.world.pool import make_pool
+    from rfdan.dan.train import train
     multi = load_spec("multiclass")
     other = spec_from_dict({**multi.to_dict(), "name": "other", "number": 1})
     pool = make_pool([multi, other], [0.5, 0.5], "multi-pool")
@@ -203,9 +203,9 @@ def test_episodes_are_exact_and_resume_refuses_conflicts(run_cli, tmp_path):
 
 
 def test_a_second_run_on_the_same_out_refuses(tmp_path):
-    from rfdan.config import TrainConfig
-    from rfdan.rundir import RunDirectory
-    from rfdan.train import train
+    from rfdan.dan.config import TrainConfig
+    from rfdan.dan.rundir import RunDirectory
+    from rfdan.dan.train import train
     held = RunDirectory(tmp_path / "run")
     held.claim()
     try:

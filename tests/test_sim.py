@@ -8,8 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from rfdan.sim import generators, sample_episodes, sample_params
-from rfdan.spec_file import load_spec, shipped_specs, spec_from_dict
+from rfdan.world.sim import sample_episodes, sample_params
+from rfdan.world.streams import generators
+from rfdan.world.spec_file import load_spec, shipped_specs, spec_from_dict
 
 
 @pytest.mark.parametrize("name", shipped_specs())

@@ -5,8 +5,8 @@ import pytest
 import yaml
 
 from rfdan.errors import SpecError
-from rfdan.spec import IntRange
-from rfdan.spec_file import load_spec, shipped_specs, spec_from_dict
+from rfdan.world.spec import IntRange
+from rfdan.world.spec_file import load_spec, shipped_specs, spec_from_dict
 
 # The paper's Table 1, column by column: number, width, period, duty cycle, start.
 TABLE_1 = {

@@ -1,4 +1,4 @@
-"""The episode store (rfdan/store.py): bit-packing, round trips, refusals, concurrency, SIGKILL."""
+"""The episode store (rfdan/world/store.py): bit-packing, round trips, refusals, concurrency, SIGKILL."""
 from __future__ import annotations
 
 import signal
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from rfdan.errors import RfdanError
-from rfdan.store import EpisodeStore, export_npz, import_npz, pack, unpack
+from rfdan.world.store import EpisodeStore, export_npz, import_npz, pack, unpack
 
 
 def test_grids_are_bit_packed_by_hand():
@@ -117,7 +117,7 @@ def test_bad_stores_are_refused_in_one_line_and_left_alone(run_cli, tmp_path):
 
 WRITER = """
 import sys, numpy as np
-from rfdan.store import EpisodeStore
+from rfdan.world.store import EpisodeStore
 path, batches, size = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 rng = np.random.default_rng(0)
 slow = len(sys.argv) > 4  # SQLite made slow, so that a batch takes seconds to insert

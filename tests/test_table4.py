@@ -1,11 +1,11 @@
-"""Table 4 (rfdan/table4.py): the whole field-state pipeline at the quick budget."""
+"""Table 4 (rfdan/experiments/table4.py): the whole field-state pipeline at the quick budget."""
 from __future__ import annotations
 
 import json
 
 import pytest
 
-from rfdan.store import EpisodeStore
+from rfdan.world.store import EpisodeStore
 
 
 @pytest.mark.slow
@@ -28,7 +28,7 @@ def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
         assert recon.provenance["reconstructor"] == "reconstructor-seed0/reconstructor.pt"
         assert store.episode(recon.provenance["partial"]).kind == "partial"
     # The seed's reconstructor learned from its deployed lab model's looks, scan and random.
-    from rfdan.reconstruction import load_reconstructor
+    from rfdan.fieldstate.train_reconstructor import load_reconstructor
     _, recon_config = load_reconstructor(out / "reconstructor-seed0" / "reconstructor.pt")
     assert recon_config.looks[0].endswith("lab-C1-seed0/best.pt")
     assert recon_config.looks[1:] == ("scan", "random")
@@ -45,8 +45,8 @@ def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
 
 def test_long_warmup_budget_is_long_plus_the_m_warm_up_only():
     import dataclasses
-    from rfdan.config import TrainConfig
-    from rfdan.table4 import BUDGETS, config
+    from rfdan.dan.config import TrainConfig
+    from rfdan.experiments.table4 import BUDGETS, config
     long, warm = BUDGETS["long"], BUDGETS["long-warmup"]
     assert dataclasses.replace(warm, config=()) == long  # the same experiment but the key
     assert dict(warm.config) == {"m_warmup_episodes": 9600}

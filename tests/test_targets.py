@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 import torch
 
-from rfdan import rewards
-from rfdan.config import TrainConfig
-from rfdan.counterfactual import counterfactual_targets, target_steps
-from rfdan.dan import NetConfig, StepOut, build_network, unroll
-from rfdan.dqn import dqn_losses, td_targets
-from rfdan.encoding import episode_inputs
+from rfdan.dan import rewards
+from rfdan.dan.config import TrainConfig
+from rfdan.dan.counterfactual import counterfactual_targets, target_steps
+from rfdan.dan.networks import NetConfig, StepOut, build_network, unroll
+from rfdan.dan.dqn import dqn_losses, td_targets
+from rfdan.dan.inputs import episode_inputs
 
 
 class ScriptedNet:
@@ -122,13 +122,13 @@ def test_the_papers_dqn_learns_a_pair_that_never_moves(tmp_path):
     The paper's rule (q_targets: taken) must learn both. Measured over seeds 0, 1, 2 with
     these settings: cumulative IoU 0.79 / 0.94 / 0.59 (scan 0.27), looks at the pair after
     step 1: 98% / 100% / 80%."""
-    from rfdan.agent import load_agent
-    from rfdan.evaluate import evaluate
+    from rfdan.dan.agent import load_agent
+    from rfdan.control.evaluate import evaluate
     from rfdan.registry import make_controller
-    from rfdan.rollout import rollout
-    from rfdan.sim import sample_episodes
-    from rfdan.spec_file import spec_from_dict
-    from rfdan.train import train
+    from rfdan.control.rollout import rollout
+    from rfdan.world.sim import sample_episodes
+    from rfdan.world.spec_file import spec_from_dict
+    from rfdan.dan.train import train
     spec = spec_from_dict({"number": 1, "width": 2, "period": 4, "duty_cycle": 2, "freq": 3,
                            "start": 0, "phase": "rand", "bands": 8, "steps": 16})
     config = TrainConfig().replace(q_targets="taken", episodes=1600, batch_episodes=16,

@@ -4,13 +4,14 @@ from __future__ import annotations
 import pytest
 import torch
 
-from rfdan.agent import load_agent, read_checkpoint
-from rfdan.config import ConfigError, TrainConfig, config_from_dict, load_config
-from rfdan.evaluate import evaluate
+from rfdan.dan.agent import load_agent
+from rfdan.dan.checkpoint import read_checkpoint
+from rfdan.dan.config import ConfigError, TrainConfig, config_from_dict, load_config
+from rfdan.control.evaluate import evaluate
 from rfdan.registry import make_controller
 from rfdan.errors import RfdanError
-from rfdan.spec_file import spec_from_dict
-from rfdan.train import train
+from rfdan.world.spec_file import spec_from_dict
+from rfdan.dan.train import train
 
 TINY = {"number": 1, "width": 2, "period": 4, "duty_cycle": 2, "freq": "rand", "start": 0,
         "phase": 0, "bands": 8, "steps": 24}

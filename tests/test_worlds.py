@@ -5,18 +5,19 @@ import numpy as np
 import pytest
 import torch
 
-from rfdan import metrics
-from rfdan.changes import sample_changes
-from rfdan.config import TrainConfig
-from rfdan.counterfactual import action_inputs
-from rfdan.encoding import StepEncoder, episode_inputs
-from rfdan.evaluate import evaluate
+from rfdan.world import metrics
+from rfdan.world.nonstationary import sample_changes
+from rfdan.dan.config import TrainConfig
+from rfdan.dan.counterfactual import action_inputs
+from rfdan.world.observation import StepEncoder
+from rfdan.dan.inputs import episode_inputs
+from rfdan.control.evaluate import evaluate
 from rfdan.registry import make_controller
-from rfdan.metrics import class_intersection_union, per_class_cumulative_iou
-from rfdan.multiclass import score_table
-from rfdan.sim import sample_episodes
+from rfdan.world.metrics import class_intersection_union, per_class_cumulative_iou
+from rfdan.world.multiclass import score_table
+from rfdan.world.sim import sample_episodes
 from rfdan.errors import SpecError
-from rfdan.spec_file import load_spec, spec_from_dict
+from rfdan.world.spec_file import load_spec, spec_from_dict
 
 BASE = {"number": [1, 2], "width": [2, 3], "period": [4, 7], "duty_cycle": [1, 3],
         "freq": "rand", "start": [0, 3], "bands": 12, "steps": 40}
@@ -145,11 +146,11 @@ def test_multiclass_encoding_step_equals_sequence_and_counterfactual_row():
     scores = table[torch.from_numpy(batch.reports.copy()).long()]           # (B, T, F, C)
     seq = episode_inputs(torch.from_numpy(batch.detections.copy()), actions, spec.receiver_bands, scores)
     enc = StepEncoder(4, spec.bands, 3)
-    assert torch.equal(enc.blank(), seq[:, 0])
+    assert torch.equal(torch.from_numpy(enc.blank_features()), seq[:, 0])
     for t in range(spec.steps):
         sampled, observed = batch.observe(t, actions[:, t].numpy())
         step_scores = table[torch.from_numpy(batch.observe_reports(t, sampled)).long()].numpy()
-        x = enc.step(sampled, observed, step_scores)
+        x = torch.from_numpy(enc.features(sampled, observed, step_scores))
         assert torch.allclose(x, seq[:, t + 1]), t
         every = action_inputs(torch.from_numpy(batch.detections[:, t].copy()), seq[:, t],
                               spec.receiver_bands, scores[:, t])
@@ -176,8 +177,8 @@ QUICK = dict(episodes=32, batch_episodes=16, learn_batch=8, replay_episodes=64, 
                                           ("convlstm", {"q_targets": "taken", "reward": "db_iou"}),
                                           ("predictive", {}), ("infomax", {"counterfactual_actions": 4})])
 def test_agents_train_on_the_multiclass_world_and_resume(tmp_path, agent, extra):
-    from rfdan.agent import load_agent
-    from rfdan.train import train
+    from rfdan.dan.agent import load_agent
+    from rfdan.dan.train import train
     spec = spec_from_dict(MULTI)
     config = TrainConfig().replace(agent=agent, **{**QUICK, "episodes": 64}, **extra)
     train(spec, config, tmp_path / "full")
@@ -193,7 +194,7 @@ def test_agents_train_on_the_multiclass_world_and_resume(tmp_path, agent, extra)
 
 @pytest.mark.slow
 def test_table3_quick_runs_and_resumes(tmp_path):
-    from rfdan.table3 import run_table3
+    from rfdan.experiments.table3 import run_table3
     lines: list[str] = []
     path = run_table3("quick", tmp_path / "t3", log=lines.append)
     table = path.read_text()
@@ -208,8 +209,8 @@ def test_table3_quick_runs_and_resumes(tmp_path):
 
 
 def test_table3_multiclass_cells_take_the_multiclass_preset():
-    from rfdan.config import load_config
-    from rfdan.table3 import BUDGETS, cell_config
+    from rfdan.dan.config import load_config
+    from rfdan.experiments.table3 import BUDGETS, cell_config
     preset = load_config("multiclass")
     cell = cell_config(BUDGETS["default"], "Predictive-DAN", "multiclass", 1, None)
     assert (cell.agent, cell.reward, cell.seed, cell.episodes) == ("predictive", "in_iou", 1, 1200)
@@ -219,7 +220,7 @@ def test_table3_multiclass_cells_take_the_multiclass_preset():
 
 
 def test_table3_rows_of_both_q_rules_train_with_their_rule():
-    from rfdan.table3 import AGENTS, BUDGETS, TAKEN, cell_config, cell_name, paper_figure
+    from rfdan.experiments.table3 import AGENTS, BUDGETS, TAKEN, cell_config, cell_name, paper_figure
     b = BUDGETS["default"]
     for row, (agent, reward, q_targets) in AGENTS.items():
         for env in ("stationary", "multiclass"):
@@ -234,12 +235,12 @@ def test_table3_rows_of_both_q_rules_train_with_their_rule():
 
 
 def test_table2_models_match_the_papers_counts_and_order(tmp_path):
-    from rfdan.table2 import BUDGETS, MODELS, PAPER, parameters, run_table2
+    from rfdan.experiments.table2 import BUDGETS, MODELS, PAPER, parameters, run_table2
     counts = {row: parameters(row, BUDGETS["default"]) for row in MODELS}
     for row, count in counts.items():
         assert abs(count - PAPER[row][1]) <= 0.1 * PAPER[row][1], (row, count)
     assert counts["Shared Dense"] > counts["Sep. Dense"] > counts["Shared Conv."]
-    from rfdan.dan import NetConfig, build_network
+    from rfdan.dan.networks import NetConfig, build_network
 
     def layers(kind: str, layers: int) -> int:  # dense and LSTM layers of the network
         net = build_network(NetConfig(kind=kind, channels=8, layers=layers))

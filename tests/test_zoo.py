@@ -1,14 +1,14 @@
-"""The model zoo (rfdan/zoo.py): shipped agents load by name, match their recorded weights,
+"""The model zoo (rfdan/dan/zoo.py): shipped agents load by name, match their recorded weights,
 and their commands reproduce the start of the runs that made them."""
 from __future__ import annotations
 
 import pytest
 import torch
 
-from rfdan import zoo
-from rfdan.agent import save_model
-from rfdan.dan import NetConfig, build_network
-from rfdan.spec_file import load_spec
+from rfdan.dan import zoo
+from rfdan.dan.checkpoint import save_model
+from rfdan.dan.networks import NetConfig, build_network
+from rfdan.world.spec_file import load_spec
 
 ENTRIES = [pytest.param(e, id=e.name) for e in zoo.ENTRIES]
 

@@ -1,0 +1,74 @@
+"""The ``rfdan`` command line: each command parses its options and calls one library function.
+
+Bad input (a malformed spec, an unknown controller, a wrong flag) prints one line,
+``rfdan <command>: error: ...``, and exits with code 2, never a traceback.
+"""
+from __future__ import annotations
+
+import sys
+
+import click
+
+from rfdan.cli.agents import (eval_command, show_command, spec_group, train_command,
+                              zoo_command)
+from rfdan.cli.experiments import demo_command, reproduce_command, table_command
+from rfdan.cli.feedback import feedback_group
+from rfdan.cli.field import reconstruct_group, store_group
+from rfdan.errors import Interrupted, RfdanError
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(package_name="rfdan")
+def cli() -> None:
+    """rfdan: learned sensor control for RF spectrum monitoring (Deep Anticipatory Networks)."""
+
+
+for command in (eval_command, train_command, show_command, spec_group, zoo_command,  # agents.py
+                feedback_group,                                                    # feedback.py
+                store_group, reconstruct_group,                                    # field.py
+                table_command, demo_command, reproduce_command):                   # experiments.py
+    cli.add_command(command)
+
+
+def _interrupted(exc: BaseException) -> bool:
+    """Whether ``exc`` is, or wraps, a Ctrl-C (numba wraps one that lands mid-compile)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, (KeyboardInterrupt, click.exceptions.Abort)):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+def _command_name(argv: list[str] | None) -> str:
+    args = sys.argv[1:] if argv is None else argv
+    words = [a for a in args[:2] if not a.startswith("-")]
+    if words[:1] in (["spec"], ["feedback"], ["table"], ["store"], ["reconstruct"]):
+        return " ".join(["rfdan", *words])
+    return " ".join(["rfdan", *words[:1]])
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console-script entry: runs the CLI, turning user errors into one line and exit code 2,
+    and an interrupt into one line and exit code 130."""
+    try:
+        code = cli.main(args=argv, prog_name="rfdan", standalone_mode=False)
+    except Interrupted as exc:
+        click.echo(f"{_command_name(argv)}: {exc}", err=True)
+        sys.exit(130)
+    except click.ClickException as exc:
+        where = exc.ctx.command_path if getattr(exc, "ctx", None) else "rfdan"
+        hint = f" (see '{where} --help')" if isinstance(exc, click.UsageError) else ""
+        click.echo(f"{where}: error: {exc.format_message()}{hint}", err=True)
+        sys.exit(2)
+    except RfdanError as exc:
+        click.echo(f"{_command_name(argv)}: error: {exc}", err=True)
+        sys.exit(2)
+    except BaseException as exc:
+        if not _interrupted(exc):
+            raise
+        click.echo(f"{_command_name(argv)}: interrupted", err=True)
+        sys.exit(130)
+    sys.exit(code if isinstance(code, int) else 0)
+

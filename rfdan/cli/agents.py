@@ -1,0 +1,172 @@
+"""The commands that run, train and look at controllers: ``rfdan eval``, ``train``, ``show``,
+``zoo`` and ``spec check``. Each parses its options and calls one library function.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import click
+
+from rfdan.atomic import atomic_write_json, check_writable
+from rfdan.cli.options import SEED, SPEC_HELP, progress_bar
+from rfdan.control.evaluate import evaluate
+from rfdan.control.show import show_episode
+from rfdan.dan.config import AGENTS, DEVICES, REWARDS, resolve_train_config
+from rfdan.errors import RfdanError
+from rfdan.registry import make_controller
+from rfdan.world.sources import cover_of, load_source
+from rfdan.world.spec_file import load_spec
+
+
+@click.command("eval")
+@click.option("--controller", "controller_name", default="scan", show_default=True,
+              help="random, scan, scan-and-dwell, expert, a trained runs/NAME/model.pt, "
+                   "zoo:NAME (shipped, see 'rfdan zoo'), a stable-baselines3 MODEL.zip, "
+                   "or a MODULE:NAME policy")
+@click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
+@click.option("--assume-spec", "assume_ref", default=None,
+              help="the spec scan-and-dwell and expert assume [default: --spec]")
+@click.option("--episodes", default=100, show_default=True, type=int)
+@click.option("--seed", default=0, show_default=True, type=SEED)
+@click.option("--block", default=5, show_default=True, type=int, help="block IoU length, steps")
+@click.option("--late-from", default=None, type=int,
+              help="first step of the late block-IoU average [default: 40% of the episode]")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
+              help="also write the results as JSON here")
+@click.option("--looks", "looks_name", default=None,
+              help="diagnostic: look where this controller looks, predict with --controller")
+def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, episodes: int,
+                 seed: int, block: int, late_from: int | None, json_path: Path | None,
+                 looks_name: str | None) -> None:
+    """Evaluate a controller on fresh episodes of a spec and print the IoU table."""
+    if json_path is not None:
+        check_writable(json_path, "--json")  # before the evaluation, not after it
+    spec = load_source(spec_ref)
+    assumed = load_spec(assume_ref) if assume_ref else cover_of(spec)
+    controller = make_controller(controller_name, assumed, looks=looks_name)
+    label = controller_name if looks_name is None else controller.name
+    with progress_bar(episodes, "evaluating") as update:
+        result = evaluate(controller, spec, episodes=episodes, seed=seed, block=block,
+                          late_from=late_from, label=label, progress=update)
+    click.echo(result.table())
+    if json_path is not None:
+        atomic_write_json(json_path, result.to_json())
+        click.echo(f"wrote {json_path}")
+
+
+@click.command("train")
+@click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
+@click.option("--agent", type=click.Choice(AGENTS), default=None,
+              help="which DAN [default: the config's, convlstm]")
+@click.option("--config", "config_ref", default=None,
+              help="training config file or shipped preset [default: the agent's preset]")
+@click.option("--reward", type=click.Choice(REWARDS), default=None, help="Q's IoU reward")
+@click.option("--budget", type=click.Choice(["default", "long"]), default="default",
+              show_default=True, help="training episodes: the config's episodes or long_episodes")
+@click.option("--episodes", type=int, default=None, help="training episodes (overrides --budget)")
+@click.option("--seed", type=SEED, default=None, help="[default: the config's, 0]")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="run directory [default: runs/SPEC-AGENT-seedN]")
+@click.option("--threads", type=click.IntRange(min=1), default=None,
+              help="torch threads [default: the config's, 1]")
+@click.option("--device", type=click.Choice(DEVICES), default=None,
+              help="where torch computes: auto picks CUDA when present [default: the config's, "
+                   "auto]")
+@click.option("--resume", is_flag=True,
+              help="continue the run in --out from its checkpoint, with its saved config "
+                   "(with --episodes N: extend it to N episodes)")
+def train_command(spec_ref: str, agent: str | None, config_ref: str | None, reward: str | None,
+                  budget: str, episodes: int | None, seed: int | None, threads: int | None,
+                  device: str | None, out: Path | None, resume: bool) -> None:
+    """Train a DAN agent; writes config, metrics, timing and checkpoints to --out."""
+    from rfdan.dan.train import train  # torch loads only for the commands that need it
+
+    config = resolve_train_config(config_ref, agent, reward, budget, episodes, seed, threads,
+                                  device)
+    spec = load_source(spec_ref)
+    if resume and out is None:
+        raise RfdanError("--resume: needs --out, the run directory to continue")
+    out = out or Path("runs") / f"{spec.name}-{config.agent}-seed{config.seed}"
+    given = click.get_current_context().get_parameter_source
+    expect = {key: value for key, param, value in (("spec", "spec_ref", spec),
+                                                    ("agent", "agent", agent),
+                                                    ("reward", "reward", reward),
+                                                    ("seed", "seed", seed))
+              if given(param) == click.core.ParameterSource.COMMANDLINE}
+    with progress_bar(config.episodes, "training") as update:
+        def show(done: int, row: dict) -> None:
+            rate = f"{row['env_steps_per_s']} env-steps/s"
+            if row["collapsed"]:  # say why a run slowed down, instead of only being slow
+                rate += (f" (under a third of this run's best, {row['peak_env_steps_per_s']}: "
+                         "is another job using the cores?)")
+            # a warm-up iteration has no train IoU: the expert chose its looks
+            what = (f"train IoU {row['train_iou']:.3f}" if "train_iou" in row else
+                    f"{'Q' if 'loss_q' in row else 'M'} warm-up on the expert's looks")
+            update(done, f"{what}, {rate}")
+            if "eval_cumulative_iou" in row and not sys.stderr.isatty():
+                click.echo(f"episodes {row['episodes']}: eval cumulative IoU "
+                           f"{row['eval_cumulative_iou']}, block IoU late "
+                           f"{row['eval_block_iou_late']} ({row['wall_s']:.0f} s, {rate})",
+                           err=True)
+        summary = train(spec, config, out, resume=resume, progress=show,
+                        extend_to=episodes if resume else None, expect=expect,
+                        threads=threads if resume else None,
+                        device=device if resume else None)
+    click.echo(f"trained {summary['episodes']} episodes in {summary['wall_s']:.0f} s "
+               f"on {summary['device']}; "
+               f"eval cumulative IoU {summary['eval_cumulative_iou']}, block IoU late "
+               f"{summary['eval_block_iou_late']}; model: {out / 'model.pt'}")
+
+
+@click.command("show")
+@click.option("--controller", "controller_name", default="scan", show_default=True)
+@click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
+@click.option("--assume-spec", "assume_ref", default=None,
+              help="the spec scan-and-dwell and expert assume [default: --spec]")
+@click.option("--seed", default=0, show_default=True, type=SEED)
+@click.option("--png", type=click.Path(dir_okay=False, path_type=Path),
+              help="also draw the episode as an image (needs matplotlib)")
+def show_command(controller_name: str, spec_ref: str, assume_ref: str | None, seed: int,
+                 png: Path | None) -> None:
+    """Draw one episode: signals, sampled bands, predictions and errors over time."""
+    if png is not None:
+        if png.suffix.lower() != ".png":
+            raise RfdanError(f"--png: {png}: the file name must end in .png (the image is a PNG)")
+        check_writable(png, "--png")
+    spec = load_spec(spec_ref)
+    controller = make_controller(controller_name, load_spec(assume_ref) if assume_ref else spec)
+    click.echo(show_episode(controller, spec, seed, png))
+    if png is not None:
+        click.echo(f"wrote {png}")
+
+
+@click.group("spec")
+def spec_group() -> None:
+    """Spec files: validate and describe."""
+
+
+@spec_group.command("check")
+@click.argument("files", nargs=-1, required=True)
+def spec_check_command(files: tuple[str, ...]) -> None:
+    """Validate spec and pool files and print what each describes."""
+    bad = []
+    for ref in files:
+        try:
+            click.echo(load_source(ref).describe())
+        except RfdanError as exc:
+            bad.append(str(exc))
+    if bad:
+        raise RfdanError("; ".join(bad) if len(bad) > 1 else bad[0])
+
+
+@click.command("zoo")
+def zoo_command() -> None:
+    """List the trained agents shipped with rfdan (--controller zoo:NAME) and their commands."""
+    from rfdan.dan.zoo import listing
+    rows = listing()
+    if not rows:
+        click.echo("no trained agents are shipped in this version")
+    for row in rows:
+        click.echo(f"{row['name']}  {row['about']}{'' if row['present'] else '  [file missing]'}\n"
+                   f"    made by: {row['command']}")

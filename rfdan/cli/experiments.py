@@ -1,0 +1,71 @@
+"""The experiment commands: ``rfdan table``, ``rfdan reproduce`` and ``rfdan demo``
+(paper section 4). Each runs its cells through the grid runner and prints its report.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from rfdan.cli.options import grid_options, make_grid
+
+
+@click.command("table")
+@click.argument("number", type=click.Choice(["2", "3", "4"]), metavar="NUMBER")
+@click.option("--budget", default="default", show_default=True,
+              help="quick (a smoke test), default (the documented figures), long; "
+              "table 4 also long-warmup (long with rfdan's M warm-up in rows 1 and 5)")
+@grid_options
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="results folder [default: results/tableNUMBER-BUDGET]")
+def table_command(number: str, budget: str, backend: str, address: str | None,
+                  jobs: int | None, threads: int, out: Path | None) -> None:
+    """Reproduce a table of the paper (2: dense vs ConvLSTM DANs; 3: four DAN
+    configurations x three environments; 4: field state estimation). Resumable."""
+    if number == "2":
+        from rfdan.experiments.table2 import run_table2 as run
+    elif number == "3":
+        from rfdan.experiments.table3 import run_table3 as run
+    else:
+        from rfdan.experiments.table4 import run_table4 as run
+    with make_grid(backend, address, jobs, threads) as grid:
+        path = run(budget, out, grid, log=lambda line: click.echo(line, err=True))
+    click.echo(path.read_text())
+
+
+@click.command("demo")
+@click.option("--episodes", type=click.IntRange(min=1), default=None,
+              help="DAN training episodes [default: 14400, about 3.5 minutes here]")
+@click.option("--config", "config_ref", default="convlstm-warmup", show_default=True,
+              help="the DAN's config: a preset (convlstm: the paper's DAN) or a file")
+@click.option("--threads", type=click.IntRange(min=1), default=2, show_default=True,
+              help="torch threads of the training (the demo runs alone)")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("results/demo"), show_default=True, help="results folder")
+def demo_command(episodes: int | None, config_ref: str, threads: int, out: Path) -> None:
+    """Train a ConvLSTM-DAN on A and test it beside random, scan and expert (Figure 6a)."""
+    from rfdan.experiments.demo import EPISODES, run_demo
+    path = run_demo(out, episodes or EPISODES, threads,
+                    log=lambda line: click.echo(line, err=True), config_ref=config_ref)
+    click.echo(path.read_text())
+
+
+@click.command("reproduce")
+@click.argument("targets", nargs=-1, metavar="[all|table2|table3|table4|fig6|fig7|fig8]...")
+@click.option("--budget", default="default", show_default=True,
+              help="quick (a smoke test, minutes), default (the documented figures) or long")
+@grid_options
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="results folder [default: results/reproduce-BUDGET]")
+def reproduce_command(targets: tuple[str, ...], budget: str, backend: str, address: str | None,
+                      jobs: int | None, threads: int, out: Path | None) -> None:
+    """The paper's tables and figures in one report (report.md, results.json, PNGs).
+
+    Every cell runs through one grid runner, on this machine or a Dask cluster; resumable.
+    """
+    from rfdan.experiments.reproduce import check_request, reproduce
+    targets = tuple(check_request(list(targets), budget))
+    with make_grid(backend, address, jobs, threads) as grid:
+        path = reproduce(list(targets) or ["all"], budget, out, grid,
+                         log=lambda line: click.echo(line, err=True))
+    click.echo(str(path))

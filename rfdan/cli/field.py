@@ -1,0 +1,137 @@
+"""The field-state commands of the ``rfdan`` CLI (paper 3.3.2, 4.4): ``rfdan store`` (the
+episode store) and ``rfdan reconstruct`` (the reconstructor). Registered on the main group in
+``rfdan/cli/__init__.py``; each command parses its options and calls one library function.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from rfdan.atomic import check_writable
+from rfdan.cli.options import SEED, SPEC_HELP
+from rfdan.errors import RfdanError
+from rfdan.registry import make_controller, make_controllers
+from rfdan.world.sources import cover_of, load_source
+from rfdan.world.spec_file import load_spec
+
+
+@click.group("store")
+def store_group() -> None:
+    """Episode stores (SQLite): partial field episodes, reconstructed and generated states."""
+
+
+@store_group.command("ls")
+@click.argument("store", type=click.Path(path_type=Path))
+def store_ls_command(store: Path) -> None:
+    """List a store's collections: kind, episodes, shape, ids."""
+    from rfdan.world.store import EpisodeStore, listing
+    with EpisodeStore(store) as s:
+        click.echo(listing(s))
+
+
+@store_group.command("show")
+@click.argument("store", type=click.Path(path_type=Path))
+@click.argument("episode_id", type=int, metavar="ID")
+def store_show_command(store: Path, episode_id: int) -> None:
+    """One stored episode as a time x band picture, with its provenance."""
+    from rfdan.world.store import EpisodeStore, episode_text
+    with EpisodeStore(store) as s:
+        click.echo(episode_text(s.episode(episode_id)))
+
+
+@store_group.command("sample")
+@click.argument("store", type=click.Path(path_type=Path))
+@click.argument("collection")
+@click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
+@click.option("--episodes", default=1000, show_default=True, type=click.IntRange(min=1))
+@click.option("--seed", default=0, show_default=True, type=SEED)
+def store_sample_command(store: Path, collection: str, spec_ref: str, episodes: int,
+                         seed: int) -> None:
+    """Store episodes of a spec with their truth: a finite set ("1,000 unique episodes")."""
+    from rfdan.world.episode_set import store_spec_episodes
+    ids = store_spec_episodes(store, collection, load_spec(spec_ref), episodes, seed)
+    click.echo(f"stored {len(ids)} episodes of {spec_ref} as {collection} (ids {ids[0]}-{ids[-1]}) "
+               f"in {store}")
+
+
+@store_group.command("export")
+@click.argument("store", type=click.Path(path_type=Path))
+@click.argument("npz", type=click.Path(dir_okay=False, path_type=Path))
+@click.option("--collection", default=None, help="only this collection [default: all]")
+def store_export_command(store: Path, npz: Path, collection: str | None) -> None:
+    """Write a store's episodes (or one collection's) to an .npz."""
+    from rfdan.world.store import EpisodeStore, export_npz
+    check_writable(npz, "NPZ")
+    with EpisodeStore(store) as s:
+        click.echo(f"exported {export_npz(s, npz, collection)} episodes to {npz}")
+
+
+@store_group.command("import")
+@click.argument("store", type=click.Path(path_type=Path))
+@click.argument("npz", type=click.Path(exists=True, dir_okay=False, path_type=Path))
+def store_import_command(store: Path, npz: Path) -> None:
+    """Add the episodes of an exported .npz to a store (made if missing)."""
+    from rfdan.world.store import EpisodeStore, add_export, read_export
+    export = read_export(npz)  # a bad file is refused before the store is made
+    with EpisodeStore(store, create=True) as s:
+        click.echo(f"imported {add_export(s, export)} episodes into {store}")
+
+
+@click.group("reconstruct")
+def reconstruct_group() -> None:
+    """The reconstructor: full spectra from partial looks (field state estimation)."""
+
+
+@reconstruct_group.command("train")
+@click.option("--architecture", type=click.Choice(["birnn", "unet"]), default="birnn",
+              show_default=True)
+@click.option("--iterations", default=400, show_default=True, type=click.IntRange(min=1))
+@click.option("--channels", default=16, show_default=True, type=click.IntRange(min=1))
+@click.option("--looks", multiple=True, default=("scan", "random"), show_default=True,
+              help="controllers whose looks the training episodes get (names or model.pt)")
+@click.option("--train-spec", "train_specs", multiple=True, default=("C1:0.5", "search-space:0.5"),
+              show_default=True, help="SPEC:WEIGHT; search-space is the estimator's broad space")
+@click.option("--seed", default=0, show_default=True, type=SEED)
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True)
+def reconstruct_train_command(architecture: str, iterations: int, channels: int,
+                              looks: tuple[str, ...], train_specs: tuple[str, ...], seed: int,
+                              out: Path) -> None:
+    """Train a reconstructor offline on simulated episodes (resumable: run it again)."""
+    from rfdan.fieldstate.train_reconstructor import train_reconstructor
+    from rfdan.fieldstate.reconstructor import ReconConfig
+    pairs = []
+    for item in train_specs:
+        ref, sep, weight = item.rpartition(":")
+        try:
+            pairs.append((ref, float(weight)))
+        except ValueError:
+            raise RfdanError(f"--train-spec: {item}: expected SPEC:WEIGHT") from None
+    config = ReconConfig(architecture=architecture, iterations=iterations, channels=channels,
+                         looks=tuple(looks), train_specs=tuple(pairs), seed=seed)
+    path = train_reconstructor(config, out,
+                               lambda geometry: make_controllers(looks, geometry, "looks"),
+                               log=lambda line: click.echo(line, err=True))
+    click.echo(str(path))
+
+
+@reconstruct_group.command("score")
+@click.option("--model", type=click.Path(path_type=Path), required=True,
+              help="a reconstructor.pt")
+@click.option("--field", "field_ref", default="C2", show_default=True, help=SPEC_HELP)
+@click.option("--looks", default="scan", show_default=True,
+              help="the controller that looks (a name or a model.pt)")
+@click.option("--episodes", default=100, show_default=True, type=click.IntRange(min=1))
+@click.option("--seed", default=0, show_default=True, type=SEED)
+def reconstruct_score_command(model: Path, field_ref: str, looks: str, episodes: int,
+                              seed: int) -> None:
+    """Score a reconstructor beside the persistent state and the elimination estimator."""
+    from rfdan.fieldstate.train_reconstructor import score_against_baselines
+    field = load_source(field_ref)
+    controller = make_controller(looks, cover_of(field), option="looks")
+    scores = score_against_baselines(model, field, controller, episodes, seed)
+    click.echo(f"{'estimate':<28} {'IoU all':>8} {'IoU unobs.':>10} {'Brier all':>9} "
+               f"{'Brier unobs.':>12}")
+    for name, s in scores.items():
+        click.echo(f"{name:<28} {s['iou_all']:>8.3f} {s['iou_unobserved']:>10.3f} "
+                   f"{s['brier_all']:>9.4f} {s['brier_unobserved']:>12.4f}")

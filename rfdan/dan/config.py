@@ -1,0 +1,187 @@
+"""Training configs: the settings of a DAN training run, in YAML, refusing unknown keys.
+
+Paper section 3.2 and section 4.2 give some settings (dueling Q: yes; double DQN: no; WBCE
+weight 0.1; information-gain weight 10); the rest are rfdan's documented defaults, chosen
+for learning per CPU minute (``docs/dan.md``). A run saves its resolved config beside its
+checkpoint. Shipped presets live in ``configs/`` (one per agent); each names only what
+differs from the defaults below.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, fields
+from pathlib import Path
+from typing import Any
+
+from rfdan.errors import ConfigError
+from rfdan.shipped import CONFIG_DIR, parse_yaml, shipped_names
+
+AGENTS = ("convlstm", "predictive", "infomax", "dense-separate", "dense-shared")
+REWARDS = ("db_iou", "in_iou")
+DEVICES = ("auto", "cpu", "cuda")
+SUPERVISION = ("full", "looked")
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    agent: str = "convlstm"          # which DAN (see AGENTS)
+    reward: str = "in_iou"           # Q's IoU reward: in_iou or db_iou
+    q_targets: str = "all"           # all: every action's counterfactual target; taken: DQN
+    counterfactual_stride: int = 4   # all-action targets at every n-th step only (saves CPU)
+    counterfactual_actions: int = 0  # 0: every action; N: N random actions per such step
+    episodes: int = 40_000           # training episodes of the default budget
+    long_episodes: int = 180_000     # ... of --budget long
+    batch_episodes: int = 64         # episodes collected per iteration, side by side
+    learn_batch: int = 32            # episodes per gradient step (replayed whole)
+    updates_per_iteration: int = 1
+    replay_episodes: int = 4096      # replay capacity, whole episodes
+    lr: float = 0.005                # Adam; 0.005 learned more than 0.002 (docs/dan.md)
+    gamma: float = 0.9
+    epsilon_start: float = 1.0
+    epsilon_end: float = 0.05
+    epsilon_decay_episodes: int = 6000  # episodes over which epsilon decays linearly
+    target_update: int = 20          # gradient steps between target-network copies
+    grad_clip: float = 10.0
+    empty_weight: float = 0.3        # WBCE weight of no-signal positions (paper: 0.1)
+    infogain_weight: float = 10.0    # Predictive-DAN's auxiliary reward weight (paper: 10)
+    soft_reward: bool = True         # IoU reward from probabilities instead of thresholded
+    block: int = 5                   # db_iou block length
+    channels: int = 24
+    layers: int = 2
+    kernel_size: int = 3
+    eval_every: int = 10             # evaluation and checkpoint every this many
+                                     # iterations' episodes (eval_every * batch_episodes)
+    eval_episodes: int = 100
+    threads: int = 1                 # torch threads: 1, so a busy machine does not collapse
+    device: str = "auto"             # where torch computes: auto (CUDA when present), cpu, cuda
+    seed: int = 0
+    stream: int = 0                  # generator stream: 0 from scratch, parent's + 1 fine-tuning
+    parent: str = ""                 # model.pt to start from (fine-tuning); "" = from scratch
+    relabel_looks: float = 0.0       # fraction of each learning batch's episodes replayed
+                                     # with random looks instead of the taken ones
+    supervision: str = "full"        # full: M and Q see the whole state; looked: only the
+                                     # bands looked at (field fine-tuning, Table 4 row 6)
+    on_off_ages: bool = False        # two more input channels: steps since each band was
+                                     # last seen on and last seen off (rfdan/world/observation.py)
+    expert_looks: float = 0.0        # share of each collected batch looked at by the expert
+                                     # (a behaviour policy; rfdan/dan/learner.py), not the agent
+    m_warmup_episodes: int = 0       # first episodes: the expert looks and only M (and P)
+                                     # learn, before Q does (a curriculum; rfdan/dan/learner.py)
+    m_warmup_batch: int = 0          # episodes per warm-up step (0: learn_batch)
+    q_warmup_episodes: int = 0       # then: the expert still looks and the whole DAN
+                                     # learns, before Q's own looks (rfdan/dan/learner.py)
+    demo_margin: float = 0.0         # M warm-up: Q also learns to rank the expert's look
+                                     # first by this margin (DQfD's loss; rfdan/dan/dqn.py)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def replace(self, **changes: Any) -> "TrainConfig":
+        return config_from_dict({**self.to_dict(), **changes}, "<overrides>")
+
+
+def config_from_dict(data: Any, source: str) -> TrainConfig:
+    """Validate a config mapping: unknown keys, wrong types and bad values are refused."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: a config must be a mapping of keys to values")
+    types = {f.name: f.type for f in fields(TrainConfig)}
+    defaults = TrainConfig()
+    values = {}
+    for key, value in data.items():
+        if key not in types:
+            raise ConfigError(f"{source}: {key}: unknown key (allowed: {', '.join(types)})")
+        kind = type(getattr(defaults, key))
+        if kind is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+            raise ConfigError(f"{source}: {key}: must be {kind.__name__}, got {value!r}")
+        values[key] = value
+    config = TrainConfig(**values)
+    checks = [
+        ("agent", config.agent in AGENTS, f"must be one of {', '.join(AGENTS)}"),
+        ("reward", config.reward in REWARDS, f"must be one of {', '.join(REWARDS)}"),
+        ("q_targets", config.q_targets in ("all", "taken"), "must be all or taken"),
+        ("supervision", config.supervision in SUPERVISION, f"must be one of {', '.join(SUPERVISION)}"),
+        ("supervision", config.supervision == "full" or (
+            config.q_targets == "taken" and config.agent not in ("infomax",)),
+         "looked needs q_targets: taken and an RL agent (the all-action targets and "
+         "InfoMax need the state in bands not looked at)"),
+        ("relabel_looks", 0 <= config.relabel_looks <= 1, "must be in [0, 1]"),
+        ("relabel_looks", config.relabel_looks == 0 or config.supervision == "full",
+         "needs supervision: full (a field record holds detections only where it looked)"),
+        ("expert_looks", 0 <= config.expert_looks < 1, "must be in [0, 1)"),
+        ("m_warmup_episodes", config.m_warmup_episodes >= 0, "must be at least 0"),
+        ("m_warmup_episodes", config.m_warmup_episodes == 0 or config.supervision == "full",
+         "needs supervision: full (M learns from the whole state)"),
+        ("q_warmup_episodes", config.q_warmup_episodes >= 0, "must be at least 0"),
+        ("q_warmup_episodes", config.q_warmup_episodes == 0 or config.supervision == "full",
+         "needs supervision: full (Q's targets need the whole state)"),
+        ("demo_margin", config.demo_margin >= 0, "must be at least 0"),
+        ("demo_margin", config.demo_margin == 0 or config.m_warmup_episodes > 0,
+         "needs m_warmup_episodes (Q imitates the expert's looks of the M warm-up)"),
+        ("m_warmup_batch", 0 <= config.m_warmup_batch <= config.replay_episodes,
+         "must be in [0, replay_episodes]"),
+        ("device", config.device in DEVICES, f"must be one of {', '.join(DEVICES)}"),
+        ("gamma", 0 <= config.gamma < 1, "must be in [0, 1)"),
+        ("epsilon_end", 0 <= config.epsilon_end <= config.epsilon_start <= 1,
+         "needs 0 <= epsilon_end <= epsilon_start <= 1"),
+        ("lr", config.lr > 0, "must be positive"),
+        ("kernel_size", config.kernel_size % 2 == 1, "must be odd"),
+        ("learn_batch", config.learn_batch <= config.replay_episodes,
+         "must not exceed replay_episodes"),
+        ("counterfactual_actions", config.counterfactual_actions >= 0, "must be at least 0"),
+        ("seed", config.seed >= 0, "must be at least 0"),
+        ("stream", config.stream >= 0, "must be at least 0"),
+    ]
+    for key in ("episodes", "long_episodes", "batch_episodes", "learn_batch",
+                "updates_per_iteration", "replay_episodes", "counterfactual_stride",
+                "epsilon_decay_episodes", "target_update", "block",
+                "channels", "layers", "eval_every", "eval_episodes", "threads"):
+        checks.append((key, getattr(config, key) >= 1, "must be at least 1"))
+    for key, ok, problem in checks:
+        if not ok:
+            raise ConfigError(f"{source}: {key}: {problem}, got {getattr(config, key)!r}")
+    return config
+
+
+def load_config(ref: str | Path | None = None, agent: str | None = None) -> TrainConfig:
+    """A config file (path or shipped name); by default the shipped preset of ``agent``."""
+    if ref is None:
+        ref = agent or "convlstm"
+    path = Path(ref)
+    if not path.is_file():
+        shipped = CONFIG_DIR / f"{path.stem}.yaml"
+        if path.parent != Path(".") or not shipped.is_file():
+            names = ", ".join(shipped_names(CONFIG_DIR))
+            raise ConfigError(f"{ref}: no such config file, and no shipped config of that "
+                              f"name (shipped: {names})")
+        path = shipped
+    return config_from_dict(parse_yaml(path, ConfigError) or {}, str(path))
+
+
+def resolve_train_config(ref: str | Path | None, agent: str | None, reward: str | None,
+                         budget: str = "default", episodes: int | None = None,
+                         seed: int | None = None, threads: int | None = None,
+                         device: str | None = None) -> TrainConfig:
+    """A config with the CLI's overrides applied (``None`` leaves a setting alone)."""
+    config = load_config(ref, agent)
+    changes: dict[str, Any] = {}
+    if agent is not None:
+        changes["agent"] = agent
+    if reward is not None:
+        changes["reward"] = reward
+    if budget == "long":
+        changes["episodes"] = config.long_episodes
+    if episodes is not None:
+        if episodes < 1:
+            raise ConfigError(f"--episodes: must be at least 1, got {episodes}")
+        changes["episodes"] = episodes
+    if seed is not None:
+        if seed < 0:
+            raise ConfigError(f"--seed: must be at least 0, got {seed}")
+        changes["seed"] = seed
+    if threads is not None:
+        changes["threads"] = threads
+    if device is not None:
+        changes["device"] = device
+    return config.replace(**changes) if changes else config

@@ -1,0 +1,231 @@
+"""The DAN networks: ConvLSTM-DAN (with the Predictive head) and the original dense DANs.
+
+Paper section 3.2 (Figure 2: DAN; Figure 3: ConvLSTM-DAN; "Predictive DAN") and Table 2
+(Separate Dense, Shared Dense and Shared ConvLSTM, with their parameter counts).
+Every network reads, at each step, what the receiver did and saw, and produces:
+
+- ``m`` (B, F) logits: M, the probability that each band is on at this step;
+- ``q`` (B, A): Q, the value of each action for the *next* step (dueling: V + A - mean A);
+- ``p`` (B, F) logits or ``None``: P (Predictive-DAN), the state at the next step.
+
+The input at a step is ``(B, 4, F)``, four channels per band (``rfdan/world/observation.py``): what
+was sampled and detected at this step, and the last detection and its age at each band
+(``on_off_ages``: two more, the ages of the last detection on and of the last look off).
+A sequence starts from a blank input (nothing seen yet), whose Q chooses the first action.
+
+- :class:`ConvLSTMDAN`: one shared trunk, a convolution and ConvLSTM layers over the band
+  axis. Its parameter count does not depend on the number of bands.
+- :class:`SeparateDenseDAN`: separate M-net and Q-net, each dense layers followed by an
+  LSTM (the original DAN, as the paper's Table 2 describes it).
+- :class:`SharedDenseDAN`: "a single network with shared initial layers and separate
+  outputs": shared dense layers and an LSTM, then a hidden dense layer in each of the M,
+  Q (and P) heads, so that it has more layers than the separate one ("Both shared models
+  have more layers than Sep.Dense").
+
+The shipped presets size them to the paper's parameter counts on 20 bands
+(``configs/dense-*.yaml``; ``rfdan table 2`` prints ours beside the paper's).
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from typing import Any, NamedTuple
+
+import torch
+from torch import nn
+
+from rfdan.dan.convlstm import ConvLSTM
+from rfdan.world.observation import channels
+
+KINDS = ("convlstm", "dense-shared", "dense-separate")
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    """Network shape; saved with every checkpoint."""
+
+    kind: str = "convlstm"
+    bands: int = 20
+    receiver_bands: int = 1
+    channels: int = 24      # conv / ConvLSTM channels, or dense units
+    layers: int = 2         # ConvLSTM layers (dense nets: dense layers before the LSTM)
+    kernel_size: int = 3
+    predictive: bool = False
+    classes: int = 0        # multi-class world: input and M output gain a channel per class
+    on_off_ages: bool = False  # input carries the on and off ages (rfdan/world/observation.py)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+class StepOut(NamedTuple):
+    m: torch.Tensor           # (B, F) logits of P(band on now)
+    q: torch.Tensor           # (B, A) values of the next action
+    p: torch.Tensor | None    # (B, F) logits of P(band on next step), Predictive-DAN
+    c: torch.Tensor | None = None  # (B, F, C) class logits, multi-class world
+
+
+def dueling(value: torch.Tensor, advantage: torch.Tensor) -> torch.Tensor:
+    """Q = V + A - mean(A): value (B, 1), advantage (B, A) -> (B, A)."""
+    return value + advantage - advantage.mean(dim=1, keepdim=True)
+
+
+class DuelingConvHead(nn.Module):
+    """Value and advantage streams split from the last convolutional layer.
+
+    The advantage of window ``a`` is a convolution of width ``receiver_bands`` over the
+    bands (no padding, so there are ``bands - receiver_bands + 1`` of them); the value
+    pools over bands. Neither grows with the number of bands.
+    """
+
+    def __init__(self, channels: int, receiver_bands: int):
+        super().__init__()
+        self.advantage = nn.Conv1d(channels, 1, receiver_bands)
+        self.value_features = nn.Conv1d(channels, channels, 1)
+        self.value = nn.Linear(channels, 1)                           # (B, H) -> (B, 1)
+
+    def forward(self, h: torch.Tensor) -> torch.Tensor:              # h (B, H, F)
+        advantage = self.advantage(h).squeeze(1)                      # (B, A)
+        pooled = torch.relu(self.value_features(h)).mean(dim=2)       # (B, H)
+        return dueling(self.value(pooled), advantage)
+
+
+class ConvLSTMDAN(nn.Module):
+    """Shared ConvLSTM trunk with M, dueling Q and (optionally) P heads.
+
+    The heads read the trunk's output and, through a skip connection, the step's input, so
+    that "what was just seen" reaches M without crossing the recurrent layers.
+    """
+
+    def __init__(self, config: NetConfig):
+        super().__init__()
+        c, k, x = config.channels, config.kernel_size, channels(config.classes, config.on_off_ages)
+        self.config = config
+        self.encoder = nn.Conv1d(x, c, k, padding=k // 2)
+        self.trunk = ConvLSTM(c, c, config.layers, k)
+        self.m_head = nn.Conv1d(c + x, 1 + config.classes, 1)  # objectness (+ class logits)
+        self.p_head = nn.Conv1d(c + x, 1, 1) if config.predictive else None
+        self.q_head = DuelingConvHead(c + x, config.receiver_bands)
+
+    def initial_state(self, batch: int) -> Any:
+        return self.trunk.initial_state(batch, self.config.bands)
+
+    def step(self, x: torch.Tensor, state: Any) -> tuple[StepOut, Any]:
+        h, state = self.trunk.step(torch.relu(self.encoder(x)), state)  # (B, H, F)
+        h = torch.cat([h, x], dim=1)                                     # (B, H + 4, F)
+        p = self.p_head(h).squeeze(1) if self.p_head is not None else None
+        m = self.m_head(h)                                               # (B, 1 + C, F)
+        c = m[:, 1:].transpose(1, 2) if self.config.classes else None    # (B, F, C)
+        return StepOut(m[:, 0], self.q_head(h), p, c), state
+
+
+class DenseLSTM(nn.Module):
+    """Dense layers over the flattened input, then an LSTM cell: (B, 4, F) -> (B, D)."""
+
+    def __init__(self, bands: int, units: int, layers: int, on_off: bool = False):
+        super().__init__()
+        sizes = [channels(0, on_off) * bands] + [units] * layers
+        self.dense = nn.Sequential(*(m for a, b in zip(sizes, sizes[1:])
+                                     for m in (nn.Linear(a, b), nn.ReLU())))
+        self.lstm = nn.LSTMCell(units, units)
+        self.units = units
+
+    def initial_state(self, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
+        zeros = torch.zeros(batch, self.units, device=self.lstm.weight_ih.device)
+        return zeros, zeros.clone()
+
+    def forward(self, x: torch.Tensor, state):
+        h, c = self.lstm(self.dense(x.flatten(1)), state)
+        return h, (h, c)
+
+
+class DuelingDenseHead(nn.Module):
+    def __init__(self, units: int, actions: int):
+        super().__init__()
+        self.value, self.advantage = nn.Linear(units, 1), nn.Linear(units, actions)
+
+    def forward(self, h: torch.Tensor) -> torch.Tensor:               # (B, D) -> (B, A)
+        return dueling(self.value(h), self.advantage(h))
+
+
+class HiddenHead(nn.Module):
+    """One hidden dense layer, then a head: (B, D) -> what ``head`` gives."""
+
+    def __init__(self, units: int, head: nn.Module):
+        super().__init__()
+        self.hidden, self.head = nn.Linear(units, units), head
+
+    def forward(self, h: torch.Tensor) -> torch.Tensor:
+        return self.head(torch.relu(self.hidden(h)))
+
+
+class SharedDenseDAN(nn.Module):
+    """The original DAN, shared: a dense+LSTM trunk, then M, dueling Q (and P) heads, each
+    with a hidden layer of its own."""
+
+    def __init__(self, config: NetConfig):
+        super().__init__()
+        d, bands = config.channels, config.bands
+        self.config = config
+        self.trunk = DenseLSTM(bands, d, config.layers, config.on_off_ages)
+        self.m_head = HiddenHead(d, nn.Linear(d, bands))
+        self.p_head = HiddenHead(d, nn.Linear(d, bands)) if config.predictive else None
+        self.q_head = HiddenHead(d, DuelingDenseHead(d, bands - config.receiver_bands + 1))
+
+    def initial_state(self, batch: int) -> Any:
+        return self.trunk.initial_state(batch)
+
+    def step(self, x: torch.Tensor, state: Any) -> tuple[StepOut, Any]:
+        h, state = self.trunk(x, state)                                # (B, D)
+        p = self.p_head(h) if self.p_head is not None else None
+        return StepOut(self.m_head(h), self.q_head(h), p), state
+
+
+class SeparateDenseDAN(nn.Module):
+    """The original DAN, separate: an M-net (with P) and a Q-net, each dense + LSTM."""
+
+    def __init__(self, config: NetConfig):
+        super().__init__()
+        d, bands = config.channels, config.bands
+        self.config = config
+        self.m_trunk = DenseLSTM(bands, d, config.layers, config.on_off_ages)
+        self.q_trunk = DenseLSTM(bands, d, config.layers, config.on_off_ages)
+        self.m_head = nn.Linear(d, bands)
+        self.p_head = nn.Linear(d, bands) if config.predictive else None
+        self.q_head = DuelingDenseHead(d, bands - config.receiver_bands + 1)
+
+    def initial_state(self, batch: int) -> Any:
+        return self.m_trunk.initial_state(batch), self.q_trunk.initial_state(batch)
+
+    def step(self, x: torch.Tensor, state: Any) -> tuple[StepOut, Any]:
+        hm, m_state = self.m_trunk(x, state[0])
+        hq, q_state = self.q_trunk(x, state[1])
+        p = self.p_head(hm) if self.p_head is not None else None
+        return StepOut(self.m_head(hm), self.q_head(hq), p), (m_state, q_state)
+
+
+def build_network(config: NetConfig) -> nn.Module:
+    """The network a config describes."""
+    classes = {"convlstm": ConvLSTMDAN, "dense-shared": SharedDenseDAN,
+               "dense-separate": SeparateDenseDAN}
+    if config.kind not in classes:
+        raise ValueError(f"network kind must be one of {', '.join(KINDS)}, got {config.kind!r}")
+    if config.classes and config.kind != "convlstm":
+        raise ValueError("the multi-class world needs the convlstm network")
+    return classes[config.kind](config)
+
+
+def parameter_count(net: nn.Module) -> int:
+    return sum(p.numel() for p in net.parameters())
+
+
+def unroll(net: nn.Module, inputs: torch.Tensor, state: Any = None) -> tuple[StepOut, Any]:
+    """Run ``net`` over a sequence: ``inputs`` (B, T, 4, F) -> StepOut of (B, T, ...)."""
+    state = net.initial_state(inputs.shape[0]) if state is None else state
+    outs = []
+    for t in range(inputs.shape[1]):
+        out, state = net.step(inputs[:, t], state)
+        outs.append(out)
+    p = torch.stack([o.p for o in outs], 1) if outs and outs[0].p is not None else None
+    c = torch.stack([o.c for o in outs], 1) if outs and outs[0].c is not None else None
+    return StepOut(torch.stack([o.m for o in outs], 1), torch.stack([o.q for o in outs], 1),
+                   p, c), state

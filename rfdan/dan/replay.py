@@ -1,0 +1,57 @@
+"""The replay buffer: a ring of whole training episodes (paper section 3.2, experience replay).
+
+A DAN learns from whole episodes replayed through its recurrent layers, so the buffer
+holds episodes, not transitions: each one's full state, detections and looks (and, in the
+multi-class world, its class codes and the classifier's reports). It goes into a run's
+``checkpoint.pt`` so that an interrupted run resumes where it stopped.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+
+
+@dataclass
+class Replay:
+    """A ring buffer of whole episodes."""
+
+    state: np.ndarray       # (capacity, T, F) uint8
+    detections: np.ndarray  # (capacity, T, F) uint8
+    actions: np.ndarray     # (capacity, T) int64
+    classes: np.ndarray     # (capacity, T, F) uint8 class codes (multi-class; else (0, T, F))
+    reports: np.ndarray     # (capacity, T, F) uint8 classifier reports (likewise)
+    size: int = 0
+    cursor: int = 0
+
+    KEYS = ("state", "detections", "actions", "classes", "reports")
+
+    @classmethod
+    def empty(cls, capacity: int, steps: int, bands: int, multiclass: bool = False) -> "Replay":
+        shape = (capacity if multiclass else 0, steps, bands)
+        return cls(np.zeros((capacity, steps, bands), np.uint8),
+                   np.zeros((capacity, steps, bands), np.uint8),
+                   np.zeros((capacity, steps), np.int64),
+                   np.zeros(shape, np.uint8), np.zeros(shape, np.uint8))
+
+    def add(self, batch, actions: np.ndarray) -> None:
+        capacity = len(self.actions)
+        index = (self.cursor + np.arange(len(actions))) % capacity
+        self.state[index], self.detections[index] = batch.state, batch.detections
+        self.actions[index] = actions
+        if len(self.classes):
+            self.classes[index], self.reports[index] = batch.classes, batch.reports
+        self.cursor = int((self.cursor + len(actions)) % capacity)
+        self.size = min(capacity, self.size + len(actions))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**{k: torch.from_numpy(getattr(self, k)) for k in self.KEYS},
+                "size": self.size, "cursor": self.cursor}
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Replay":
+        steps, bands = d["state"].shape[1:]
+        empty = torch.zeros((0, steps, bands), dtype=torch.uint8)  # checkpoints before classes
+        return cls(*(d.get(k, empty).numpy().copy() for k in cls.KEYS), d["size"], d["cursor"])

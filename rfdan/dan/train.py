@@ -1,0 +1,184 @@
+"""Training a DAN agent: the loop that drives the learner, validates it and keeps its files.
+
+Paper section 3.2 and section 4.2 (training runs of the DAN variants). The learning
+algorithm is ``rfdan/dan/learner.py`` (with its Q rules in ``rfdan/dan/dqn.py`` and
+``rfdan/dan/counterfactual.py``); the files are ``rfdan/dan/rundir.py``. This loop only decides
+*when*: every ``eval_every`` iterations' worth of episodes (``eval_every *
+batch_episodes``, so a warm-up's shorter iterations do not validate more often) it
+validates the online network on
+``eval_episodes`` episodes of their own stream (never the training episodes, never the
+test episodes of ``rfdan eval``; on an episode set, which has no others, up to all of its
+own, ``rfdan/world/episode_set.py``) and saves; at the end it saves and validates once more.
+
+Budgets are in episodes, so a run is deterministic. ``wall_s`` in ``timing.csv`` counts
+the whole loop, validation and checkpoints included; ``train_s`` the iteration alone.
+Ctrl-C or SIGTERM stops at the end of the iteration in progress and saves a resumable
+checkpoint (a second Ctrl-C stops at once; the last checkpoint, at worst the one written
+when the run started, still resumes).
+"""
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+import time
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+import torch
+
+from rfdan.control.evaluate import evaluate
+from rfdan.dan.agent import DANController
+from rfdan.dan.checkpoint import save_model
+from rfdan.dan.config import TrainConfig
+from rfdan.dan.learner import DANLearner, resolve_device
+from rfdan.dan.rundir import RunDirectory
+from rfdan.errors import Interrupted, RfdanError
+from rfdan.world.sources import Source, source_from_dict
+from rfdan.world.streams import VALIDATION_TAG
+
+COLLAPSE = 3.0  # throughput under a third of the run's best: say that the cores are busy
+
+
+def validate(learner: DANLearner) -> tuple[float, float]:
+    """Cumulative and late block IoU of the online network on the validation episodes."""
+    c = learner.config
+    # An episode set has no episodes apart from its own: validate on (up to) all of them.
+    from rfdan.world.episode_set import EpisodeSet
+    fixed = isinstance(learner.source, EpisodeSet)
+    episodes = min(c.eval_episodes, learner.source.n) if fixed else c.eval_episodes
+    r = evaluate(DANController(learner.net), learner.source, episodes=episodes,
+                 seed=VALIDATION_TAG + c.seed)
+    return round(r.cumulative_iou, 6), round(r.block_iou_late, 6)
+
+
+@contextlib.contextmanager
+def deferred_interrupts() -> Iterator[dict[str, int | None]]:
+    """SIGINT and SIGTERM set a flag the loop reads between iterations (main thread only);
+    a second SIGINT raises at once."""
+    flag: dict[str, int | None] = {"signal": None}
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+
+    def handler(signum, frame):
+        if flag["signal"] is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        flag["signal"] = signum
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield flag
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _loop(learner: DANLearner, run: RunDirectory,
+          progress: Callable[[int, dict[str, Any]], None] | None) -> dict[str, Any]:
+    c = learner.config
+    torch.set_num_threads(c.threads)
+    peak = 0.0
+    saved = True
+    period = c.eval_every * c.batch_episodes  # episodes between validations
+    with deferred_interrupts() as stop:
+        while learner.episodes < c.episodes:
+            start, before = time.perf_counter(), learner.episodes
+            n = learner.next_batch(c.episodes - learner.episodes)  # train what was asked
+            row = learner.iterate(n)
+            train_s = time.perf_counter() - start
+            rate = n * learner.spec.steps / train_s
+            timing = {"iteration": learner.iteration, "episodes": learner.episodes,
+                      "train_s": round(train_s, 3), "env_steps_per_s": round(rate),
+                      "device": learner.device.type}
+            evaluated = learner.episodes // period > before // period
+            if evaluated:
+                row["eval_cumulative_iou"], row["eval_block_iou_late"] = validate(learner)
+                timing["eval_cumulative_iou"] = row["eval_cumulative_iou"]
+                timing["eval_block_iou_late"] = row["eval_block_iou_late"]
+            timing["wall_s"] = round(run.wall_s + time.perf_counter() - start, 3)
+            run.metrics.append(row)
+            run.timing.append(timing)
+            if evaluated or stop["signal"] is not None:
+                run.save(learner, c.to_dict(),
+                         best=evaluated and row["eval_cumulative_iou"] > run.best)
+            saved = evaluated
+            run.wall_s += time.perf_counter() - start
+            if stop["signal"] is not None:
+                raise Interrupted(f"interrupted after {learner.episodes} of {c.episodes} "
+                                  f"episodes; saved a resumable checkpoint (continue with: "
+                                  f"rfdan train --resume --out {run.out})")
+            peak = max(peak, rate) if learner.iteration > 2 else peak
+            if progress is not None:
+                slow = peak > 0 and rate * COLLAPSE < peak
+                progress(n, {**row, **timing, "collapsed": slow, "peak_env_steps_per_s": round(peak)})
+    if not saved:
+        run.save(learner, c.to_dict())
+    if not (run.out / "best.pt").exists():  # too short for a scheduled validation
+        save_model(run.out / "best.pt", learner.net, c.to_dict(), learner.source)
+    final = validate(learner)  # the final model, on the schedule or not (not in metrics.csv)
+    return {"out": str(run.out), "episodes": learner.episodes, "wall_s": run.wall_s,
+            "device": learner.device.type,
+            "eval_cumulative_iou": final[0], "eval_block_iou_late": final[1]}
+
+
+def _check_resume(expect: dict[str, Any], config: TrainConfig, spec_data: dict, out: Path) -> None:
+    """Options given with ``--resume`` must agree with the run's own, or be left out."""
+    for key, value in expect.items():
+        saved = spec_data if key == "spec" else getattr(config, key)
+        given = value.to_dict() if key == "spec" else value
+        if given != saved:
+            shown = spec_data.get("name") if key == "spec" else saved
+            raise RfdanError(f"--{key}: {out} was trained with {key} {shown}; --resume "
+                             f"continues it with its own (leave --{key} out, or choose "
+                             "another --out)")
+
+
+def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = False,
+          progress: Callable[[int, dict[str, Any]], None] | None = None,
+          extend_to: int | None = None, expect: dict[str, Any] | None = None,
+          threads: int | None = None, device: str | None = None) -> dict[str, Any]:
+    """Train a DAN agent into run directory ``out``.
+
+    ``spec`` may be a spec or a pool (``rfdan/world/pool.py``); with ``config.parent`` set, the
+    run starts from that model's weights (fine-tuning) and its config.yaml names it.
+    With ``resume``, continue the run there from its checkpoint, with the config and spec
+    it saved; ``expect`` holds the options the user gave (``spec``, ``agent``, ``reward``,
+    ``seed``), refused where they differ from the run's. ``extend_to`` raises its episode
+    budget, so a finished run trains on as if given the larger budget from the start
+    (exactly so when its old budget was a whole number of ``batch_episodes``: otherwise
+    its last iteration was a short batch, which a run given the larger budget never has);
+    ``threads`` and ``device`` set the resumed run's torch threads and device (how it
+    computes, not what; ``timing.csv`` records each iteration's device).
+    """
+    resolve_device(device or config.device)  # refuse a missing CUDA before touching --out
+    run = RunDirectory(out)
+    run.claim()
+    try:
+        if resume:
+            data = run.read_checkpoint()
+            saved = TrainConfig(**data["train_config"])
+            _check_resume(expect or {}, saved, data["spec"], run.out)
+            # The checkpoint's weights replace the parent's.
+            how = {k: v for k, v in (("threads", threads), ("device", device)) if v}
+            saved = saved.replace(**how) if how else saved
+            learner = DANLearner(source_from_dict(data["spec"], str(run.out / "spec.yaml")),
+                                 saved.replace(parent=""))
+            learner.config = saved
+            learner.load_state_dict(data)
+            if extend_to is not None:
+                if extend_to < learner.episodes:
+                    raise RfdanError(f"--episodes: {run.out} has already trained "
+                                     f"{learner.episodes} episodes; cannot extend it to {extend_to}")
+                learner.config = learner.config.replace(episodes=extend_to)
+                run.write_run_files(learner.config.to_dict(), learner.net.config.to_dict(),
+                                    learner.source)
+        else:
+            if run.has_run:
+                raise RfdanError(f"--out: {run.out} already holds a run; pass --resume to "
+                                 "continue it or choose another --out")
+            learner = DANLearner(spec, config)
+            run.write_run_files(config.to_dict(), learner.net.config.to_dict(), spec)
+            run.save(learner, config.to_dict())  # iteration 0: resumable from the start
+        return _loop(learner, run, progress)
+    finally:
+        run.release()

@@ -1,0 +1,108 @@
+"""Trained agents that come with rfdan: a small model zoo, loadable by name.
+
+Not a paper concept (issue 12): the agents of section 3.2 trained once, here, so that a
+reader can evaluate and watch a learned controller without training one. Each entry is a
+``model.pt`` written by ``rfdan train`` and shipped in ``rfdan/zoo/``, with the run's
+``metrics.csv`` beside it (its learning curve) and the exact command that made it. The
+command reproduces the weights byte for byte on the CPU (same seed, same thread count;
+budgets are in episodes): :func:`weights_digest` is the SHA-256 of the weights' bytes,
+recorded in the entry, and ``tests/test_zoo.py`` reruns the first iterations of every
+command and checks them against the shipped ``metrics.csv``.
+
+``--controller zoo:NAME`` in ``rfdan eval`` and ``rfdan show`` loads one
+(``rfdan/registry.py``); ``rfdan zoo`` lists them. Their measured figures are in
+``docs/results.md`` ("The model zoo").
+"""
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+from pathlib import Path
+
+from rfdan.errors import RfdanError
+from rfdan.shipped import ZOO_DIR
+
+PREFIX = "zoo:"
+
+
+@dataclass(frozen=True)
+class ZooEntry:
+    """One shipped agent and the ``rfdan train`` run that made it."""
+
+    name: str       # what ``--controller zoo:NAME`` names
+    spec: str       # the spec it was trained on
+    config: str     # the shipped config (``rfdan/configs/``)
+    episodes: int   # its training budget
+    seed: int
+    threads: int    # torch threads of the run (the bytes are promised for this count)
+    digest: str     # SHA-256 of the weights (weights_digest)
+    about: str      # one line for ``rfdan zoo``
+
+    @property
+    def path(self) -> Path:
+        return ZOO_DIR / f"{self.name}.pt"
+
+    @property
+    def metrics_path(self) -> Path:
+        return ZOO_DIR / f"{self.name}.metrics.csv"
+
+    def command(self, out: str | None = None) -> str:
+        """The ``rfdan train`` command that reproduces this agent."""
+        return (f"rfdan train --spec {self.spec} --config {self.config} "
+                f"--episodes {self.episodes} --seed {self.seed} --threads {self.threads} "
+                f"--device cpu --out {out or 'runs/zoo-' + self.name}")
+
+
+# Trained with commit d534dda's code (the trainer's default lr 0.005), three runs side by
+# side on this project's 2-core machine, beside other jobs; figures: docs/results.md,
+# "The model zoo".
+ENTRIES: tuple[ZooEntry, ...] = (
+    ZooEntry("A-convlstm", "A", "convlstm", 40_000, 0, 1,
+             "70a934c9bd8c9294cbbc13662e2abe2549cb26b2695b85560861150f4bb80c26",
+             "ConvLSTM-DAN on spec A, the trainer's default budget (40,000 episodes)"),
+    ZooEntry("A-predictive", "A", "predictive", 40_000, 0, 1,
+             "7ffadfc6cf4dd7db31327f72055e6e43d415402f0c7e050f65b25ea7c67a0a51",
+             "Predictive-DAN on spec A, the trainer's default budget (40,000 episodes)"),
+    ZooEntry("A-infomax", "A", "infomax", 40_000, 0, 1,
+             "508db0c1df67084163f5cc47f9f3024a50350af4196a3a687da406b7d9331473",
+             "InfoMax-DAN on spec A, the trainer's default budget (40,000 episodes)"),
+)
+
+
+def entry(name: str) -> ZooEntry:
+    """The zoo entry ``name`` (with or without the ``zoo:`` prefix)."""
+    bare = name[len(PREFIX):] if name.startswith(PREFIX) else name
+    for e in ENTRIES:
+        if e.name == bare:
+            return e
+    known = ", ".join(PREFIX + e.name for e in ENTRIES) or "none shipped"
+    raise RfdanError(f"--controller: no agent {name!r} in rfdan's zoo (shipped: {known})")
+
+
+def zoo_path(name: str) -> Path:
+    """The shipped ``model.pt`` of ``zoo:NAME``; a missing file is one clear error."""
+    e = entry(name)
+    if not e.path.is_file():
+        raise RfdanError(f"{e.path}: the zoo's file for {PREFIX}{e.name} is missing from this "
+                         f"installation (recreate it with: {e.command()})")
+    return e.path
+
+
+def weights_digest(path: str | Path) -> str:
+    """SHA-256 over a ``model.pt``'s weights (names, shapes, dtypes and bytes, in name
+    order): equal for two runs that learned the same weights, whatever else the files
+    hold (torch.save's archives differ between saves)."""
+    from rfdan.dan.checkpoint import read_checkpoint
+    state = read_checkpoint(path, "model")["state_dict"]
+    h = hashlib.sha256()
+    for key in sorted(state):
+        tensor = state[key].contiguous()
+        h.update(f"{key}:{tuple(tensor.shape)}:{tensor.dtype}\n".encode())
+        h.update(tensor.numpy().tobytes())
+    return h.hexdigest()
+
+
+def listing() -> list[dict[str, str | bool]]:
+    """What ``rfdan zoo`` prints: one row per entry."""
+    return [{"name": PREFIX + e.name, "about": e.about, "command": e.command(),
+             "present": e.path.is_file()} for e in ENTRIES]

@@ -1,0 +1,58 @@
+"""Budgets: how much each experiment command trains, by name, and the workspace's claim.
+
+Not a paper concept (the paper gives no training budgets). Every experiment command has
+the budgets ``quick`` (a smoke run of seconds), ``default`` (what one session here runs)
+and ``long`` (the paper's level, hours of CPU); each command's budget is a frozen
+dataclass of its own numbers. :func:`claim_workspace` writes those numbers into the
+workspace, so that a workspace made under other numbers is refused, never silently reused.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from rfdan.atomic import atomic_write_json
+from rfdan.errors import RfdanError
+
+
+BUDGET_NAMES = ("quick", "default", "long")  # every experiment command has these three
+
+
+# The trainer's overrides at the experiments' default budgets (2,000 episodes a cell): at
+# budgets this short, 16-episode batches learn more per CPU second than 64, and lr 0.005
+# lets M leave the all-off prior within the budget's 125 gradient steps, where 0.002 left
+# 2 of 3 seeds staring at one band (results.md, "learning rate"). lr 0.005 is now the
+# trainer's default too; it stays named here so the budgets' headers and workspaces keep it.
+SHORT_BUDGET = (("batch_episodes", 16), ("learn_batch", 16), ("eval_every", 25),
+                ("epsilon_decay_episodes", 1000), ("lr", 0.005))
+
+
+def overrides_text(config: tuple[tuple[str, Any], ...]) -> str:
+    """A budget's trainer overrides as a table header says them: ``batch_episodes 16, ...``."""
+    return ", ".join(f"{key} {value}" for key, value in config) or "none"
+
+
+def pick_budget(budgets: dict[str, Any], name: str) -> Any:
+    """A named budget of an experiment command; an unknown name is a one-line error."""
+    if name not in budgets:
+        raise RfdanError(f"--budget: unknown budget {name!r} (choose from {', '.join(budgets)})")
+    return budgets[name]
+
+
+def budget_settings(budget: Any) -> dict[str, Any]:
+    """A budget's numbers, so a workspace made under other numbers is never reused."""
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in budget.__dict__.items()}
+
+
+def claim_workspace(root: Path, settings: dict[str, Any]) -> None:
+    """Refuse to mix budgets or agents in one workspace: cached steps would be reused."""
+    settings = json.loads(json.dumps(settings))  # tuples to lists, as read back
+    path = root / "settings.json"
+    if path.is_file():
+        saved = json.loads(path.read_text())
+        if saved != settings:
+            raise RfdanError(f"--out: {root} holds an experiment run with {saved}; this one "
+                             f"asks for {settings} (choose another --out)")
+    else:
+        atomic_write_json(path, settings)

@@ -1,0 +1,151 @@
+"""A grid's cells, and what runs them wherever they run (the worker's side of the grid).
+
+Not a paper concept. A :class:`Cell` is a plain module-level function ``function(root,
+**kwargs)`` that writes what it makes under ``root`` and returns a JSON-able dict;
+:func:`run_cell` is what every backend's worker calls (``grid_local.py``, ``grid_dask.py``):
+it checks that the worker runs the client's rfdan, sets the worker's threads, runs the
+cell and writes its result atomically to ``ROOT/cells/NAME.json``, the mark that the cell
+is done. :class:`Progress` is the grid's progress lines.
+"""
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import sys
+import time
+import traceback
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from rfdan.atomic import atomic_write_json
+from rfdan.errors import RfdanError
+
+Log = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One independent unit of a grid: ``function(root, **kwargs)`` -> JSON-able dict."""
+    name: str  # unique in its grid, and a file name: ROOT/cells/NAME.json
+    function: Callable[..., dict[str, Any]]
+    kwargs: dict[str, Any] = field(default_factory=dict)
+
+
+_CODE_VERSION: str | None = None
+
+
+def print_to_stderr(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
+_cell_log: Log = print_to_stderr
+
+
+def cell_log(line: str) -> None:
+    """Where a cell's own progress lines go: stderr in a worker, the grid's log when the
+    cell runs in this process (``jobs == 1``)."""
+    _cell_log(line)
+
+
+@contextlib.contextmanager
+def logging_to(log: Log) -> Iterator[None]:
+    """Cells run in this process log to ``log`` (the grid's) while the block runs."""
+    global _cell_log
+    _cell_log = log
+    try:
+        yield
+    finally:
+        _cell_log = print_to_stderr
+
+
+def code_version() -> str:
+    """rfdan's version and a hash of its source files: what a worker must share with us."""
+    global _CODE_VERSION
+    if _CODE_VERSION is None:
+        import rfdan
+        digest = hashlib.sha256()
+        package = Path(rfdan.__file__).parent
+        for path in sorted(package.rglob("*.py")) + sorted(package.rglob("*.yaml")):
+            digest.update(path.relative_to(package).as_posix().encode())
+            digest.update(path.read_bytes())
+        _CODE_VERSION = f"{rfdan.__version__}+{digest.hexdigest()[:12]}"
+    return _CODE_VERSION
+
+
+def set_threads(threads: int) -> None:
+    """Torch and numba threads of this process (numba's within its pool's size)."""
+    import numba
+    import torch
+    torch.set_num_threads(threads)
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+
+
+def result_path(root: str | Path, name: str) -> Path:
+    return Path(root) / "cells" / f"{name}.json"
+
+
+def run_cell(root: str, cell: Cell, threads: int, version: str | None = None) -> dict[str, Any]:
+    """Run one cell here and write its result: what every backend's worker calls."""
+    if version is not None and code_version() != version:
+        raise RfdanError(f"--address: this worker runs rfdan {code_version()}, the client "
+                         f"{version} (install the same rfdan on every worker)")
+    set_threads(threads)
+    result = cell.function(root, **cell.kwargs)
+    atomic_write_json(result_path(root, cell.name), result)
+    return result
+
+
+def timed_cell(root: str, cell: Cell, threads: int,
+                version: str | None = None) -> tuple[dict[str, Any], float]:
+    start = time.perf_counter()
+    return run_cell(root, cell, threads, version), time.perf_counter() - start
+
+
+def worker_init(threads: int) -> None:
+    # Before torch is imported in the worker (if it is not yet), so its pools start this
+    # size. Not NUMBA_NUM_THREADS: the worker's main module (the `rfdan` script) may have
+    # imported numba already, and numba refuses, at its next compile, a pool size changed
+    # after its threads started; `set_threads` limits numba at run time instead.
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = str(threads)
+
+
+class Progress:
+    """The grid's progress lines: done, running, failed, waiting."""
+
+    def __init__(self, total: int, log: Log):
+        self.total, self.log, self.started = total, log, time.perf_counter()
+        self.done = self.failed = self.running = 0
+
+    def line(self, what: str) -> None:
+        waiting = self.total - self.done - self.failed - self.running
+        self.log(f"grid: {self.done}/{self.total} done, {self.running} running, "
+                 f"{self.failed} failed, {waiting} waiting "
+                 f"({time.perf_counter() - self.started:.0f} s): {what}")
+
+    def start(self, name: str) -> None:
+        self.running += 1
+        self.line(f"started {name}")
+
+    def finish(self, name: str, seconds: float) -> None:
+        self.running -= 1
+        self.done += 1
+        self.line(f"finished {name} in {seconds:.0f} s")
+
+    def fail(self, name: str, why: str) -> None:
+        self.running -= 1
+        self.failed += 1
+        self.line(f"FAILED {name}: {why}")
+
+    def requeue(self, name: str, why: str) -> None:
+        self.running -= 1
+        self.line(f"{name} again: {why}")
+
+
+def describe(exc: BaseException) -> str:
+    if isinstance(exc, RfdanError):
+        return str(exc)
+    return "".join(traceback.format_exception(exc)).rstrip()

@@ -1,0 +1,378 @@
+"""The paper's experience-feedback experiments (section 4.3, Figures 7a, 7b and 8).
+
+Each is a function of one seed over a :class:`~rfdan.experiments.workspace.Workspace` (its steps in
+order: train, deploy, estimate, retrain, test), run as one cell per seed by the grid runner
+(``rfdan/experiments/grid.py``), and a function that tabulates the seeds. So it is cached and
+resumable, and all three share one workspace: the lab model of a seed is trained once, by
+a first grid of one cell per seed.
+
+- ``estimate`` (Figure 7a, "Estimating Spec from Feedback"): the expert, assuming only the
+  search space, is deployed in field F3; a DAN is trained from scratch on the estimated
+  spec alone. Rows: Lab on Lab, Lab on Field, Field on Field, Field Est on Field, and, as
+  row 5, the paper's hand-coded row: scan-and-dwell given the large search space ("takes
+  a long time to reduce uncertainty"). rfdan adds the expert that assumes the exact field
+  ranges as a labelled extra row.
+- ``retrain`` (Figure 7b, "Estimating Spec for Retraining"): lab A (2 pairs, width 2),
+  field F1 (1 pair, width 3). The lab DAN is deployed in the field; it is fine-tuned on
+  the estimate alone and on the pool estimate 0.7 + lab 0.3. Tested on an even mix of A
+  and F1 (and on each). Row 5 is scan-and-dwell over the search space, as in 7a; the
+  expert assuming the smallest spec covering A and F1 is rfdan's extra row.
+- ``bootstrap`` (Figure 8): lab A, then fields F1, F2, F3 in turn; at each, the current
+  DAN is deployed, the field spec estimated, and the DAN fine-tuned on lab 0.3 plus 0.7
+  shared by the estimates so far ("estimated"), by the current estimate only
+  ("current"), or by the true field specs so far ("truth"). Tested on all four specs.
+
+Choices where the paper is silent are in ``docs/feedback.md``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from rfdan.atomic import atomic_write_json, atomic_write_text
+from rfdan.dan.config import load_config, TrainConfig
+from rfdan.errors import RfdanError
+from rfdan.experiments.budgets import (SHORT_BUDGET, budget_settings, claim_workspace,
+                                       overrides_text, pick_budget)
+from rfdan.experiments.cells import Cell, cell_log
+from rfdan.experiments.grid import Grid
+from rfdan.experiments.report import fmt, markdown_table, mean_curve, plot_curves, summarise
+from rfdan.experiments.workspace import read_curve, Workspace
+from rfdan.feedback.estimate import SearchSpace
+from rfdan.world.pool import cover_spec, make_pool
+from rfdan.world.sources import load_source, Source
+from rfdan.world.spec import Spec
+from rfdan.world.spec_file import load_spec
+from rfdan.world.streams import DEPLOY_TAG
+
+LAB_WEIGHT = 0.3
+
+
+@dataclass(frozen=True)
+class FeedbackBudget:
+    train_episodes: int     # a DAN trained from scratch
+    retrain_episodes: int   # a fine-tuning run
+    deploy_episodes: int    # field episodes per deployment
+    test_episodes: int      # per evaluation
+    seeds: tuple[int, ...]
+    config: tuple[tuple[str, Any], ...] = ()  # overrides of the agent's preset
+
+
+BUDGETS = {
+    # A smoke test (CI): tiny networks, a few episodes, one seed.
+    "quick": FeedbackBudget(64, 32, 8, 16, (0,), (("batch_episodes", 16), ("learn_batch", 8),
+                            ("replay_episodes", 64), ("channels", 8), ("layers", 1),
+                            ("eval_every", 2), ("eval_episodes", 8), ("threads", 1))),
+    # All three experiments in about an hour on one core (measured: docs/results.md).
+    # At budgets this short, 16-episode batches learn more per CPU second than the
+    # trainer's default 64 (docs/results.md, "short budgets").
+    "default": FeedbackBudget(2_000, 800, 50, 100, (0, 1, 2), SHORT_BUDGET),
+    "long": FeedbackBudget(40_000, 10_000, 50, 100, (0, 1, 2)),
+}
+EXPERIMENTS = ("estimate", "retrain", "bootstrap")
+
+
+class Context:
+    """What the three experiments share: workspace, budget, agent, controller makers."""
+
+    def __init__(self, ws: Workspace, budget: FeedbackBudget, agent: str):
+        self.ws, self.budget, self.agent = ws, budget, agent
+        self.space = SearchSpace().as_spec(20, 100, 1)
+
+    def config(self, seed: int) -> TrainConfig:
+        return load_config(None, self.agent).replace(
+            agent=self.agent, episodes=self.budget.train_episodes, seed=seed,
+            **dict(self.budget.config))
+
+    def lab_model(self, seed: int) -> Path:
+        return self.ws.train(f"lab-A-seed{seed}", load_spec("A"), self.config(seed))
+
+    def dan(self, path: Path) -> Callable:
+        def make():
+            from rfdan.dan.agent import load_agent
+            return load_agent(path)
+        return make
+
+    @staticmethod
+    def expert(assume: Spec) -> Callable:
+        def make():
+            from rfdan.control.expert import ExpertController
+            return ExpertController(assume)
+        return make
+
+    @staticmethod
+    def dwell(assume: Spec) -> Callable:
+        def make():
+            from rfdan.control.expert import ScanAndDwellController
+            return ScanAndDwellController(assume)
+        return make
+
+    def test(self, name: str, make: Callable, source: Source, seed: int, label: str) -> dict:
+        return self.ws.evaluate(name, make, source, self.budget.test_episodes, seed, label)
+
+    def deploy(self, name: str, make: Callable, field: Spec, seed: int) -> Spec:
+        path = self.ws.estimate(name, make, field, self.budget.deploy_episodes, DEPLOY_TAG + seed)
+        return load_source(path)
+
+
+def _rows_table(rows: dict[str, dict[str, list[dict]]], columns: list[str]) -> tuple[str, dict]:
+    """Markdown and JSON of ``rows[label][column] = [eval result per seed]``."""
+    data, lines = {}, []
+    for label, per_column in rows.items():
+        data[label] = {}
+        cells = [label]
+        for column in columns:
+            results = per_column[column]
+            cum = summarise([r["cumulative_iou"] for r in results])
+            late = summarise([r["block_iou_late"] for r in results])
+            data[label][column] = {"cumulative_iou": cum, "block_iou_late": late,
+                                   "block_iou_curve": mean_curve(results)}
+            cells.append(f"{fmt(cum)} / {late['mean']:.3f}")
+        lines.append(cells)
+    header = ["controller"] + [f"{c}: cumulative IoU / late block IoU" for c in columns]
+    return markdown_table(header, lines), data
+
+
+def _write(ctx: Context, name: str, title: str, table: str, data: dict, runs: list[str],
+           curves: dict[str, list[float]], note: str) -> Path:
+    folder = ctx.ws.root / name
+    seeds = ", ".join(map(str, ctx.budget.seeds))
+    text = (f"# {title}\n\n{note}\n\nMean ± standard deviation over seeds {seeds}; "
+            f"{ctx.budget.test_episodes} test episodes per seed; late block IoU = mean block "
+            f"IoU (block 5) over steps 40..99; trainer overrides: "
+            f"{overrides_text(ctx.budget.config)}.\n\n{table}")
+    atomic_write_text(folder / "table.md", text)
+    curves_of_runs = {r: read_curve(ctx.ws.root / "runs" / r) for r in runs}
+    atomic_write_json(folder / "results.json", {"title": title, "budget": ctx.budget.__dict__,
+                                                "agent": ctx.agent, "rows": data,
+                                                "learning_curves": curves_of_runs})
+    plot_curves(folder / "curves.png", title, curves, "block IoU (block 5)")
+    return folder / "table.md"
+
+
+def gather(per_seed: list[dict[str, Any]]) -> tuple[dict[str, dict[str, list]], list[str]]:
+    """The seeds' rows ``{label: {column: result}}`` as ``{label: {column: [results]}}``."""
+    rows: dict[str, dict[str, list]] = {}
+    for part in per_seed:
+        for label, columns in part["rows"].items():
+            for column, result in columns.items():
+                rows.setdefault(label, {}).setdefault(column, []).append(result)
+    return rows, [run for part in per_seed for run in part["runs"]]
+
+
+ESTIMATE_ROWS = ["1 Lab on Lab", "2 Lab on Field", "3 Field on Field", "4 Field Est on Field",
+                 "5 Expert on Field (scan-and-dwell, search space)",
+                 "extra: expert, exact field ranges (rfdan)"]
+
+
+def estimate_seed(ctx: Context, seed: int) -> dict[str, Any]:
+    """Figure 7a for one seed: train on the spec estimated from the expert's deployment."""
+    lab, field = load_spec("A"), load_spec("F3")
+    labels = ESTIMATE_ROWS
+    lab_model = ctx.lab_model(seed)
+    field_model = ctx.ws.train(f"field-F3-seed{seed}", field, ctx.config(seed))
+    estimated = ctx.deploy(f"F3-by-expert-seed{seed}", ctx.expert(ctx.space), field, seed)
+    est_model = ctx.ws.train(f"est-F3-by-expert-seed{seed}", estimated, ctx.config(seed))
+    cases = [(labels[0], "lab-A", ctx.dan(lab_model), lab),
+             (labels[1], "lab-A", ctx.dan(lab_model), field),
+             (labels[2], "field-F3", ctx.dan(field_model), field),
+             (labels[3], "est-F3-by-expert", ctx.dan(est_model), field),
+             (labels[4], "dwell-space", ctx.dwell(ctx.space), field),
+             (labels[5], "expert-F3", ctx.expert(field), field)]
+    rows = {label: {"test": ctx.test(f"{model}-seed{seed}-on-{spec.name}", make, spec, seed,
+                                     label)} for label, model, make, spec in cases}
+    return {"rows": rows, "runs": [f"lab-A-seed{seed}", f"field-F3-seed{seed}",
+                                   f"est-F3-by-expert-seed{seed}"]}
+
+
+def estimate_table(ctx: Context, per_seed: list[dict[str, Any]]) -> Path:
+    rows, runs = gather(per_seed)
+    table, data = _rows_table(rows, ["test"])
+    curves = {k: v["test"]["block_iou_curve"] for k, v in data.items()}
+    return _write(ctx, "estimate", "Estimating spec from feedback (Figure 7a)", table, data,
+                  runs, curves, "Lab spec A, field spec F3 (hidden). The expert assumes only the "
+                  "search space while deployed. Row 5 is the paper's: scan-and-dwell given the large "
+                  "search space; the extra row is rfdan's expert assuming the exact field "
+                  "ranges.")
+
+
+RETRAIN_ROWS = ["1 Lab", "2 Field", "3 Re Field Est", "4 Re Lab Field Est",
+                "5 Expert (scan-and-dwell, search space)",
+                "extra: expert, covering A and F1 (rfdan)"]
+RETRAIN_COLUMNS = ["mix", "A", "F1"]
+
+
+def retrain_seed(ctx: Context, seed: int) -> dict[str, Any]:
+    """Figure 7b for one seed: fine-tune the lab DAN on estimate 0.7 + lab 0.3."""
+    lab, field = load_spec("A"), load_spec("F1")
+    mix = make_pool([lab, field], [0.5, 0.5], "mix-A-F1")
+    labels = RETRAIN_ROWS
+    lab_model = ctx.lab_model(seed)
+    field_model = ctx.ws.train(f"field-F1-seed{seed}", field, ctx.config(seed))
+    estimated = ctx.deploy(f"F1-by-lab-seed{seed}", ctx.dan(lab_model), field, seed)
+    n = ctx.budget.retrain_episodes
+    re_est = ctx.ws.retrain(f"re-est-F1-seed{seed}", lab_model, estimated, n, seed)
+    pool = make_pool([estimated, lab], [1 - LAB_WEIGHT, LAB_WEIGHT], "est-F1+A")
+    re_mix = ctx.ws.retrain(f"re-lab-est-F1-seed{seed}", lab_model, pool, n, seed)
+    makers = {labels[0]: ("lab-A", ctx.dan(lab_model)),
+              labels[1]: ("field-F1", ctx.dan(field_model)),
+              labels[2]: ("re-est-F1", ctx.dan(re_est)),
+              labels[3]: ("re-lab-est-F1", ctx.dan(re_mix)),
+              labels[4]: ("dwell-space", ctx.dwell(ctx.space)),
+              labels[5]: ("expert-cover-A-F1", ctx.expert(cover_spec([lab, field], "A+F1")))}
+    rows = {label: {column: ctx.test(f"{model}-seed{seed}-on-{column}", make, source, seed, label)
+                    for column, source in zip(RETRAIN_COLUMNS, (mix, lab, field))}
+            for label, (model, make) in makers.items()}
+    return {"rows": rows, "runs": [f"field-F1-seed{seed}", f"re-est-F1-seed{seed}",
+                                   f"re-lab-est-F1-seed{seed}"]}
+
+
+def retrain_table(ctx: Context, per_seed: list[dict[str, Any]]) -> Path:
+    rows, runs = gather(per_seed)
+    table, data = _rows_table(rows, RETRAIN_COLUMNS)
+    curves = {k: v["mix"]["block_iou_curve"] for k, v in data.items()}
+    return _write(ctx, "retrain", "Estimating spec for retraining (Figure 7b)", table, data,
+                  runs, curves, "Lab spec A (2 pairs, width 2), field spec F1 (1 pair, width 3); "
+                  "the lab DAN is deployed in the field. Test: an even mix of A and F1. Row 5 is "
+                  "the paper's scan-and-dwell given the large search space; the extra row is "
+                  "rfdan's expert assuming the smallest spec covering both.")
+
+
+def bootstrap_chain(ctx: Context, chain: str, seed: int, fields: list[Spec],
+                    lab: Spec, start: Path) -> tuple[Path, list[str]]:
+    """One bootstrap loop from model ``start``; returns the final model and its runs."""
+    model, estimates, runs = start, [], []
+    for i, field in enumerate(fields, start=1):
+        # The first iteration of "estimated" and "current" is the same run: share it.
+        tag = "estimated" if chain == "current" and i == 1 else chain
+        if chain != "truth":
+            estimates.append(ctx.deploy(f"boot-{tag}-{i}-{field.name}-seed{seed}",
+                                        ctx.dan(model), field, seed))
+        members = {"estimated": estimates, "current": estimates[-1:],
+                   "truth": fields[:i]}[chain]
+        share = (1 - LAB_WEIGHT) / len(members)
+        pool = make_pool([lab, *members], [LAB_WEIGHT] + [share] * len(members),
+                         f"boot-{chain}-{i}")
+        name = f"boot-{tag}-{i}-seed{seed}"
+        model = ctx.ws.retrain(name, model, pool, ctx.budget.retrain_episodes, seed)
+        runs.append(name)
+    return model, runs
+
+
+BOOTSTRAP_CHAINS = {"estimated": "1 Retrain Estimated", "current": "2 Retrain Current Estimate",
+                    "truth": "3 Retrain Ground Truth"}
+BOOTSTRAP_TESTS = ("A", "F1", "F2", "F3")
+
+
+def bootstrap_seed(ctx: Context, seed: int) -> dict[str, Any]:
+    """Figure 8 for one seed: three bootstrap iterations (F1, F2, F3), three chains."""
+    tests = [load_spec(n) for n in BOOTSTRAP_TESTS]
+    lab, fields = tests[0], tests[1:]
+    lab_model = ctx.lab_model(seed)
+    makers = {"0 Lab only": ("lab-A", ctx.dan(lab_model))}
+    runs = []
+    for chain, label in BOOTSTRAP_CHAINS.items():
+        final, chain_runs = bootstrap_chain(ctx, chain, seed, fields, lab, lab_model)
+        makers[label] = (f"boot-{chain}-final", ctx.dan(final))
+        runs += chain_runs
+    makers["extra: expert, covering A, F1-F3 (rfdan)"] = (
+        "expert-cover-A-F", ctx.expert(cover_spec(tests, "A+F1+F2+F3")))
+    rows = {label: {spec.name: ctx.test(f"{model}-seed{seed}-on-{spec.name}", make, spec, seed,
+                                        label) for spec in tests}
+            for label, (model, make) in makers.items()}
+    return {"rows": rows, "runs": runs}
+
+
+def bootstrap_table(ctx: Context, per_seed: list[dict[str, Any]]) -> Path:
+    rows, runs = gather(per_seed)
+    tests = BOOTSTRAP_TESTS
+    table, data = _rows_table(rows, list(tests))
+    mean_rows = []
+    for label, per in data.items():
+        means = [per[s]["cumulative_iou"]["mean"] for s in tests]
+        per["mean of the four"] = sum(means) / len(means)
+        mean_rows.append([label, f"{per['mean of the four']:.3f}"])
+    table += "\nMean cumulative IoU over the four specs:\n\n" + markdown_table(
+        ["controller", "mean over A, F1, F2, F3"], mean_rows)
+    curves = {k: [sum(v[s]["block_iou_curve"][t] for s in tests) / len(tests)
+                  for t in range(len(v["A"]["block_iou_curve"]))] for k, v in data.items()}
+    return _write(ctx, "bootstrap", "Bootstrapping (Figure 8)", table, data, runs, curves,
+                  "Lab spec A, then fields F1, F2, F3; each iteration retrains the previous "
+                  "model on lab 0.3 + 0.7 shared by its field specs. Curves: block IoU "
+                  "averaged over the four test specs.")
+
+
+def run_bootstrap(lab_ref: str, field_refs: list[str], out: str | Path, budget: str = "default",
+                  agent: str = "convlstm", start: str | None = None, seed: int = 0,
+                  log: Callable[[str], None] = print) -> Path:
+    """The bootstrap loop for any lab and fields (``rfdan feedback bootstrap``): train on
+    the lab (or start from ``start``), then per field deploy, estimate, pool, retrain."""
+    b = pick_budget(BUDGETS, budget)
+    lab, fields = load_spec(lab_ref), [load_spec(f) for f in field_refs]
+    tests = [lab, *fields]
+    ws = Workspace(out, (0 if start else 1) + 2 * len(fields) + 2 * len(tests), log)
+    claim_workspace(ws.root, {"budget": budget, "agent": agent, **budget_settings(b), "lab": lab.name,
+                              "fields": [f.name for f in fields], "from": start})
+    ctx = Context(ws, FeedbackBudget(b.train_episodes, b.retrain_episodes, b.deploy_episodes,
+                                     b.test_episodes, (seed,), b.config), agent)
+    first = Path(start) if start else ws.train(f"lab-{lab.name}-seed{seed}", lab, ctx.config(seed))
+    final, runs = bootstrap_chain(ctx, "estimated", seed, fields, lab, first)
+    rows = {label: {s.name: [ctx.test(f"{tag}-on-{s.name}", ctx.dan(model), s, seed, label)]
+                    for s in tests}
+            for label, tag, model in (("start", "start", first), ("bootstrapped", "final", final))}
+    table, data = _rows_table(rows, [s.name for s in tests])
+    curves = {k: v[lab.name]["block_iou_curve"] for k, v in data.items()}
+    return _write(ctx, "bootstrap-loop", f"Bootstrap from {lab.name} through "
+                  + ", ".join(f.name for f in fields), table, data, runs, curves,
+                  "The start model and the model after the last retraining, on every spec.")
+
+
+EXPERIMENT_STEPS = {"estimate": (estimate_seed, estimate_table),
+                    "retrain": (retrain_seed, retrain_table),
+                    "bootstrap": (bootstrap_seed, bootstrap_table)}
+
+
+
+def lab_cell(root: str, seed: int, budget: FeedbackBudget, agent: str,
+             threads: int) -> dict[str, Any]:
+    """A grid cell: the lab model of a seed, which the three experiments share."""
+    ctx = Context(Workspace(root, 0, cell_log, threads), budget, agent)
+    return {"model": str(ctx.lab_model(seed))}
+
+
+def experiment_cell(root: str, experiment: str, seed: int, budget: FeedbackBudget, agent: str,
+                    threads: int) -> dict[str, Any]:
+    """A grid cell: one experiment for one seed, its steps in order."""
+    ctx = Context(Workspace(root, 0, cell_log, threads), budget, agent)
+    return EXPERIMENT_STEPS[experiment][0](ctx, seed)
+
+
+def run_feedback_experiments(names: list[str], budget: str = "default", out: str | Path =
+                             "results/feedback", agent: str = "convlstm",
+                             grid: Grid | None = None, log: Callable[[str], None] = print
+                             ) -> list[Path]:
+    """Run the named experiments (or ``all``) in one shared, resumable workspace: the lab
+    models first (one cell per seed), then one cell per experiment and seed."""
+    b = pick_budget(BUDGETS, budget)
+    grid = grid or Grid(jobs=1, log=log)
+    names = list(EXPERIMENTS) if names == ["all"] else names
+    for name in names:
+        if name not in EXPERIMENTS:
+            raise RfdanError(f"experiment: unknown experiment {name!r} "
+                             f"(choose from {', '.join(EXPERIMENTS)}, all)")
+    root = Path(out)
+    claim_workspace(root, {"budget": budget, "agent": agent, **budget_settings(b)})
+    settings = dict(budget=b, agent=agent, threads=grid.threads)
+    grid.run(root, [Cell(f"lab-A-seed{seed}", lab_cell, dict(seed=seed, **settings))
+                    for seed in b.seeds])
+    done = grid.run(root, [Cell(f"{name}-seed{seed}", experiment_cell,
+                                dict(experiment=name, seed=seed, **settings))
+                           for name in names for seed in b.seeds])
+    ctx = Context(Workspace(root, 0, log, grid.threads), b, agent)
+    written = []
+    for name in names:
+        path = EXPERIMENT_STEPS[name][1](ctx, [done[f"{name}-seed{seed}"] for seed in b.seeds])
+        log(f"wrote {path}")
+        written.append(path)
+    return written

@@ -1,0 +1,129 @@
+"""The grid runner: many independent cells, on this machine or on a Dask cluster.
+
+Not a paper concept but what every table and figure of the paper is made of: a grid of
+independent training-and-test runs (Table 3 alone is 36). An experiment lists its
+:class:`~rfdan.experiments.cells.Cell` s; a cell is a plain module-level function ``function(root, **kwargs)`` that
+writes what it makes under ``root`` (its run folder, its evaluations) and returns a
+JSON-able dict. :meth:`Grid.run` runs them and returns the dicts by cell name:
+
+- **Finished cells are read back, not rerun.** A cell's dict is written atomically to
+  ``ROOT/cells/NAME.json`` when it ends; that file is the mark that it is done.
+- **An interrupted cell resumes.** A cell is made of :class:`~rfdan.experiments.workspace.Workspace`
+  steps, and an unfinished training step resumes from its checkpoint.
+- **Results are gathered as cells complete**, not in submission order, and every start,
+  end and failure logs a progress line: cells done, running, failed, waiting.
+- **Backends**, behind one small interface (:class:`Backend`: ``open``, ``run``,
+  ``close``). ``local`` (default, ``grid_local.py``): a process pool (spawn), ``jobs`` at a time
+  (default: the cores), each worker with ``threads`` torch and numba threads (default 1:
+  two 1-thread cells use a 2-core machine better than one 2-thread cell); ``jobs == 1``
+  runs the cells in this process. ``dask`` (``grid_dask.py``): Dask distributed; with an ``address`` it joins
+  a running cluster (its workers must see ``root`` at the same path), without one it
+  starts a ``LocalCluster`` of ``jobs`` one-thread worker processes.
+- **Faults.** A worker that dies mid-cell (killed, out of memory) does not lose the grid:
+  its cell is run again (up to ``retries`` more times) and resumes from its checkpoint.
+  The local pool is rebuilt; Dask's scheduler reschedules the cell by itself. A cell that
+  *raises* is not retried (it would raise again): the others finish, then the grid
+  raises one error naming every failed cell.
+- **Refusals** in one line: an unreachable ``address`` (within ``connect_timeout``, 30 s),
+  a missing ``[cluster]`` extra, a cluster without workers, or workers whose rfdan (its
+  version and a hash of its source files) differs from this process's.
+"""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Protocol
+
+from rfdan.errors import RfdanError
+from rfdan.experiments.cells import Cell, Log, print_to_stderr, Progress, result_path
+from rfdan.experiments.grid_dask import DaskBackend
+from rfdan.experiments.grid_local import LocalBackend
+
+BACKENDS = ("local", "dask")
+
+
+class Backend(Protocol):
+    """Where a grid's cells run: ``run`` fills ``results`` (and ``failures``) by cell name."""
+
+    def open(self) -> None: ...
+
+    def run(self, root: str, todo: list[Cell], results: dict[str, dict[str, Any]],
+            failures: dict[str, str], progress: Progress) -> None: ...
+
+    def close(self) -> None: ...
+
+
+@dataclass
+class Grid:
+    """How to run a grid: backend, parallelism and threads; :meth:`run` runs one."""
+    backend: str = "local"
+    jobs: int | None = None        # default: the cores (local) or a LocalCluster's workers
+    address: str | None = None     # a running Dask scheduler, tcp://HOST:8786
+    threads: int = 1               # torch and numba threads per cell
+    retries: int = 2               # more runs of a cell whose worker died
+    connect_timeout: float = 30.0
+    log: Log = print_to_stderr
+    _backend: Backend = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        if self.backend not in BACKENDS:
+            raise RfdanError(f"--backend: unknown backend {self.backend!r} "
+                             f"(choose from {', '.join(BACKENDS)})")
+        if self.jobs is None:
+            self.jobs = os.cpu_count() or 1
+        if self.jobs < 1:
+            raise RfdanError(f"--jobs: must be at least 1, got {self.jobs}")
+        if self.threads < 1:
+            raise RfdanError(f"--threads: must be at least 1, got {self.threads}")
+        if self.address and self.backend != "dask":
+            raise RfdanError("--address: only with --backend dask")
+        self._backend = DaskBackend(self) if self.backend == "dask" else LocalBackend(self)
+
+    def run(self, root: str | Path, cells: Iterable[Cell]) -> dict[str, dict[str, Any]]:
+        """Every cell's result by name: finished ones read back, the rest run."""
+        root = str(Path(root).resolve())  # workers may start elsewhere
+        cells = list(cells)
+        names = [c.name for c in cells]
+        if len(set(names)) != len(names):
+            raise ValueError(f"grid: cell names repeat: {sorted(n for n in names if names.count(n) > 1)}")
+        results: dict[str, dict[str, Any]] = {}
+        todo = []
+        for cell in cells:
+            path = result_path(root, cell.name)
+            if path.is_file():
+                results[cell.name] = json.loads(path.read_text())
+            else:
+                todo.append(cell)
+        if not todo:
+            return results
+        progress = Progress(len(todo), self.log)
+        where = (f"dask at {self.address}" if self.address else
+                 f"{self.backend}, {self.jobs} at a time")
+        self.log(f"grid: {len(todo)} cells to run ({len(results)} read back), {where}, "
+                 f"{self.threads} thread(s) each, in {root}")
+        failures: dict[str, str] = {}
+        self._backend.run(root, todo, results, failures, progress)
+        if failures:
+            raise RfdanError(f"grid: {len(failures)} of {len(cells)} cells failed ("
+                             + "; ".join(f"{n}: {w.splitlines()[-1]}" for n, w in failures.items())
+                             + f"); the finished ones are kept in {root}/cells, run again to retry")
+        return results
+
+    # -- keeping workers between runs -----------------------------------------------------
+    def __enter__(self) -> "Grid":
+        self.open()
+        return self
+
+    def __exit__(self, *exc_info: Any) -> None:
+        self.close()
+
+    def open(self) -> None:
+        """Keep the workers between runs until :meth:`close` (a ``with`` block does both);
+        with Dask, connect now, so that a bad address or a wrong worker is refused before
+        any work."""
+        self._backend.open()
+
+    def close(self) -> None:
+        self._backend.close()

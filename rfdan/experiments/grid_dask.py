@@ -1,0 +1,128 @@
+"""The grid's Dask backend: the cells on a Dask distributed cluster.
+
+Not a paper concept. With an ``address`` the grid joins a running scheduler (its workers
+must see ``root`` at the same path); without one it starts a ``LocalCluster`` of ``jobs``
+one-thread worker processes. Refused in one line: an unreachable address (within
+``connect_timeout``), a missing ``[cluster]`` extra, a cluster without workers, or workers
+whose rfdan (its version and a hash of its source files) differs from this process's. A
+worker that dies mid-cell is Dask's to reschedule (``allowed-failures`` is the grid's
+``retries``); a cell stopped by a signal saved a checkpoint and is submitted again.
+"""
+from __future__ import annotations
+
+import time
+from typing import TYPE_CHECKING, Any
+
+from rfdan.errors import Interrupted, RfdanError
+from rfdan.experiments.cells import Cell, code_version, describe, Progress, timed_cell
+
+if TYPE_CHECKING:
+    from rfdan.experiments.grid import Grid
+
+
+class DaskBackend:
+    """A Dask client (and the LocalCluster it started, if any), kept while the grid is open."""
+
+    def __init__(self, grid: Grid):
+        self.grid = grid
+        self.client: Any = None
+        self._cluster: Any = None
+
+    def open(self) -> None:
+        """Connect now (or start the LocalCluster), so that a bad address or a wrong worker
+        is refused before any work; kept until :meth:`close`."""
+        if self.client is not None:
+            return
+        try:
+            import dask
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise RfdanError("--backend dask: needs the cluster extra "
+                             "(pip install -c constraints.txt 'rfdan[cluster]')") from None
+        # How often a cell may lose its worker before it fails; for a LocalCluster (an
+        # outside scheduler reads its own distributed.scheduler.allowed-failures).
+        with dask.config.set({"distributed.scheduler.allowed-failures": self.grid.retries}):
+            if self.grid.address:
+                try:
+                    client = Client(self.grid.address, timeout=self.grid.connect_timeout)
+                except Exception as exc:  # refused, timed out, malformed: one line each
+                    raise RfdanError(f"--address: no Dask scheduler answered at "
+                                     f"{self.grid.address} within "
+                                     f"{self.grid.connect_timeout:.0f} s ({exc})") from None
+            else:
+                self._cluster = LocalCluster(n_workers=self.grid.jobs, threads_per_worker=1,
+                                             processes=True, dashboard_address=None)
+                client = Client(self._cluster)
+        self.client = client
+        try:
+            self._check_workers()
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.client.close()
+            self.client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+    def _check_workers(self) -> None:
+        try:
+            self.client.wait_for_workers(1, timeout=self.grid.connect_timeout)
+        except Exception:
+            raise RfdanError(f"--address: the scheduler at {self.grid.address} has no "
+                             f"workers (none joined within {self.grid.connect_timeout:.0f} s)"
+                             ) from None
+        ours = code_version()
+        wrong = {w: v for w, v in self.client.run(code_version).items() if v != ours}
+        if wrong:
+            worker, version = next(iter(wrong.items()))
+            raise RfdanError(f"--address: {len(wrong)} worker(s) run another rfdan ({worker}: "
+                             f"{version}; this client: {ours}); install the same on every worker")
+
+    def run(self, root: str, todo: list[Cell], results: dict, failures: dict,
+            progress: Progress) -> None:
+        opened_here = self.client is None
+        self.open()  # first: it refuses a missing extra in one line
+        from distributed import as_completed  # the [cluster] extra, there since open()
+        try:
+            client = self.client
+            futures = {}
+            for cell in todo:
+                # A cell that joins late is checked by the worker itself (run_cell).
+                futures[self._submit(root, cell)] = cell
+            # Dask starts the cells as its worker threads free up; we see them end, so
+            # "running" is the smaller of the slots and the cells left.
+            slots = sum(client.nthreads().values())
+            progress.running = min(slots, len(todo))
+            progress.line(f"{len(todo)} cells submitted to {len(client.nthreads())} worker(s)")
+            runs = {cell.name: 1 for cell in todo}
+            completed = as_completed(futures)
+            for future in completed:
+                cell = futures.pop(future)
+                left = len(todo) - progress.done - progress.failed - 1
+                progress.running = min(slots, left) + 1
+                exc = future.exception() if future.status != "finished" else None
+                if exc is None:
+                    results[cell.name], seconds = future.result()
+                    progress.finish(cell.name, seconds)
+                elif isinstance(exc, Interrupted) and runs[cell.name] <= self.grid.retries:
+                    # Its worker alone was stopped and saved a checkpoint: it resumes.
+                    progress.requeue(cell.name, f"{exc}; it resumes")
+                    runs[cell.name] += 1
+                    again = self._submit(root, cell)
+                    futures[again] = cell
+                    completed.add(again)
+                else:
+                    failures[cell.name] = describe(exc)
+                    progress.fail(cell.name, failures[cell.name])  # a traceback whole
+        finally:
+            if opened_here:
+                self.close()
+
+    def _submit(self, root: str, cell: Cell) -> Any:
+        """One run of a cell, under a key of its own (Dask would reuse a finished key)."""
+        return self.client.submit(timed_cell, root, cell, self.grid.threads, code_version(),
+                                  pure=False, key=f"rfdan-cell-{cell.name}-{time.time_ns()}")

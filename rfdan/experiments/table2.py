@@ -1,0 +1,123 @@
+"""The paper's Table 2: the original dense DANs against the shared ConvLSTM-DAN (section 4.2).
+
+Paper section 4.2 ("ConvLSTM-DAN vs. original DAN") and Table 2: *Separate Dense* (M-net
+and Q-net are separate networks, dense layers followed by an LSTM), *Shared Dense* (shared
+initial layers, separate outputs; more layers than the separate one) and *Shared Conv.*
+(ConvLSTM-DAN), with their IoU and parameter counts (paper: 0.17 / 0.25 / 0.35 and
+82,216 / 89,858 / 39,234). The networks are ``rfdan/dan/networks.py``'s, sized by the presets in
+``configs/`` (``dense-separate``, ``dense-shared``, ``convlstm-39k``) to the paper's counts;
+the table prints ours beside the paper's.
+
+The paper does not say on which spec, for how long, or which IoU; rfdan trains each
+network on spec A (Table 1), for the budget's episodes, and scores the cumulative IoU on
+fresh test episodes (mean and standard deviation over seeds; ``docs/worlds.md``). Every
+row uses rfdan's all-action Q targets (``q_targets: all``). ``rfdan table 2`` runs its
+cells through the grid runner (``rfdan/experiments/grid.py``), so it is resumable.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+from rfdan.atomic import atomic_write_json, atomic_write_text
+from rfdan.dan.config import load_config, TrainConfig
+from rfdan.experiments.budgets import budget_settings, claim_workspace, overrides_text, pick_budget
+from rfdan.experiments.cells import Cell, cell_log
+from rfdan.experiments.grid import Grid
+from rfdan.experiments.report import fmt, markdown_table, summarise
+from rfdan.experiments.table3 import BUDGETS as TABLE3_BUDGETS, TableBudget
+from rfdan.experiments.workspace import read_curve, Workspace
+from rfdan.world.spec_file import load_spec
+
+MODELS = {"Sep. Dense": "dense-separate", "Shared Dense": "dense-shared",
+          "Shared Conv.": "convlstm-39k"}  # row -> preset in configs/
+PAPER = {"Sep. Dense": (0.17, 82_216), "Shared Dense": (0.25, 89_858),
+         "Shared Conv.": (0.35, 39_234)}
+SPEC = "A"
+BUDGETS: dict[str, TableBudget] = TABLE3_BUDGETS  # the 20-band budgets of Table 3
+
+
+def cell_config(budget: TableBudget, row: str, seed: int,
+                threads: int | None = None) -> TrainConfig:
+    config = load_config(MODELS[row]).replace(episodes=budget.episodes, seed=seed,
+                                              **dict(budget.config))
+    return config.replace(threads=threads) if threads else config
+
+
+def parameters(row: str, budget: TableBudget) -> int:
+    """The row's parameter count on spec A, as the budget builds it."""
+    from rfdan.dan.networks import build_network, parameter_count
+    from rfdan.dan.learner import net_config_for
+    config = cell_config(budget, row, 0, None)
+    return parameter_count(build_network(net_config_for(config, load_spec(SPEC))))
+
+
+def cell_name(row: str, seed: int) -> str:
+    return f"{SPEC}-{MODELS[row]}-seed{seed}"
+
+
+def train_and_test(root: str, row: str, seed: int, budget: TableBudget,
+                   threads: int) -> dict[str, Any]:
+    """One cell of the grid: train a row's network and test it (``rfdan/experiments/grid.py``)."""
+    from rfdan.dan.agent import load_agent
+    ws = Workspace(root, 0, log=cell_log)
+    spec = load_spec(SPEC)
+    model = ws.train(cell_name(row, seed), spec, cell_config(budget, row, seed, threads))
+    return ws.evaluate(f"{cell_name(row, seed)}-test", lambda: load_agent(model), spec,
+                       budget.test_episodes, seed, row)
+
+
+def run_table2(budget: str = "default", out: str | Path | None = None,
+               grid: Grid | None = None, log: Callable[[str], None] = print) -> Path:
+    """Train, test and tabulate every cell through ``grid``; returns the path of ``table.md``."""
+    b = pick_budget(BUDGETS, budget)
+    grid = grid or Grid(jobs=1, log=log)
+    root = Path(out or f"results/table2-{budget}")
+    claim_workspace(root, {"budget": budget, "table": 2, **budget_settings(b)})
+    cells = [Cell(cell_name(row, seed), train_and_test,
+                  dict(row=row, seed=seed, budget=b, threads=grid.threads))
+             for row in MODELS for seed in b.seeds]
+    start = time.perf_counter()
+    log(f"Table 2 ({budget} budget) in {root}")
+    done = grid.run(root, cells)
+    results = {(row, seed): done[cell_name(row, seed)] for row in MODELS for seed in b.seeds}
+    path = write_table(root, b, budget, results, time.perf_counter() - start)
+    log(f"wrote {path}")
+    return path
+
+
+def write_table(root: Path, b: TableBudget, budget: str, results: dict, seconds: float) -> Path:
+    rows, data = [], {}
+    for row in MODELS:
+        values = [results[row, s] for s in b.seeds]
+        cum = summarise([r["cumulative_iou"] for r in values])
+        count = parameters(row, b)
+        curves = {s: read_curve(root / "runs" / cell_name(row, s)) for s in b.seeds}
+        data[row] = {"cumulative_iou": cum, "parameters": count,
+                     "block_iou_late": summarise([r["block_iou_late"] for r in values]),
+                     "paper": {"iou": PAPER[row][0], "parameters": PAPER[row][1]},
+                     "learning_curves": curves}
+        marks = []
+        for q in (0.25, 0.5, 0.75, 1.0):  # validation IoU a quarter, half ... into training
+            points = [c[max(0, round(q * len(c)) - 1)]["eval_cumulative_iou"]
+                      for c in curves.values() if c]
+            marks.append(f"{sum(points) / len(points):.2f}" if points else "-")
+        rows.append([row, fmt(cum), f"{PAPER[row][0]:.2f}", f"{count:,}", f"{PAPER[row][1]:,}",
+                     " → ".join(marks)])
+    header = ["model", "cumulative IoU", "paper IoU", "parameters", "paper parameters",
+              "validation IoU at 1/4, 1/2, 3/4, end"]
+    seeds = ", ".join(map(str, b.seeds))
+    text = (f"# Table 2: the original dense DANs against the shared ConvLSTM-DAN\n\n"
+            f"Spec {SPEC} (the paper does not name its spec), budget {budget}: {b.episodes} "
+            f"training episodes per cell; cumulative IoU mean ± standard deviation over "
+            f"seeds {seeds}, {b.test_episodes} test episodes per seed. Q rule of every row: "
+            f"rfdan's all-action targets (q_targets: all). Trainer overrides: "
+            f"{overrides_text(b.config)}. Parameters on 20 bands. This "
+            f"invocation took {seconds:.0f} s (cells already finished are not rerun).\n\n"
+            + markdown_table(header, rows))
+    atomic_write_text(root / "table.md", text)
+    atomic_write_json(root / "results.json", {"budget": budget, "seeds": list(b.seeds),
+                                              "episodes": b.episodes, "spec": SPEC,
+                                              "rows": data})
+    return root / "table.md"

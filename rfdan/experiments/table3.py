@@ -1,0 +1,219 @@
+"""The paper's Table 3: four DAN configurations in three environments (section 4.2).
+
+Rows: ConvLSTM-DAN with the ``db_iou`` reward, ConvLSTM-DAN with ``in_iou``,
+Predictive-DAN and InfoMax-DAN, plus the scan and expert baselines. Columns: the
+stationary, non-stationary and multi-class environments (``specs/stationary.yaml``,
+``specs/nonstationary.yaml``, ``specs/multiclass.yaml``). A cell is trained for each seed
+and scored by cumulative IoU on fresh test episodes (in the multi-class world a detection
+counts only with the right class, ``rfdan/world/multiclass.py``); the table gives the mean and
+standard deviation over seeds. Each RL row is run twice, once per Q rule: rfdan's
+all-action targets (``q_targets: all``, ``rfdan/dan/counterfactual.py``, the presets' default)
+and the paper's one-step DQN on the taken action (``q_targets: taken``, ``rfdan/dan/dqn.py``);
+InfoMax-DAN has no RL, its Q is supervised. The ``Q rule`` column says which each row used.
+The 20-band cells use the agent's preset (``configs/``) and the multi-class cells
+``configs/multiclass.yaml`` with the row's agent and reward; a budget may override named
+keys, and the table says which.
+
+``rfdan table 3`` runs its cells through the grid runner (``rfdan/experiments/grid.py``: a local
+process pool or Dask), so it is resumable: finished cells are read back, an interrupted
+one resumes from its checkpoint. Every cell's learning curve (evaluation IoU against
+episodes and seconds) is kept in ``results.json``, to show how far from convergence the
+budget stopped it.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from rfdan.atomic import atomic_write_json, atomic_write_text
+from rfdan.dan.config import load_config, TrainConfig
+from rfdan.experiments.budgets import SHORT_BUDGET, budget_settings, claim_workspace, pick_budget
+from rfdan.experiments.cells import Cell, cell_log
+from rfdan.experiments.grid import Grid
+from rfdan.experiments.report import fmt, markdown_table, summarise
+from rfdan.experiments.workspace import read_curve, Workspace
+from rfdan.world.spec_file import load_spec
+
+ENVIRONMENTS = {"Stationary": "stationary", "Non-stationary": "nonstationary",
+                "Multi": "multiclass"}
+TAKEN = " (paper's DQN)"  # the label's suffix of a row trained by the paper's Q rule
+AGENTS = {  # row label -> (agent, reward, q_targets)
+    "ConvLSTM-DAN w/ db_iou": ("convlstm", "db_iou", "all"),
+    "ConvLSTM-DAN w/ in_iou": ("convlstm", "in_iou", "all"),
+    "Predictive-DAN": ("predictive", "in_iou", "all"),
+    "InfoMax-DAN": ("infomax", "in_iou", "all"),  # supervised: q_targets does not apply
+    "ConvLSTM-DAN w/ db_iou" + TAKEN: ("convlstm", "db_iou", "taken"),
+    "ConvLSTM-DAN w/ in_iou" + TAKEN: ("convlstm", "in_iou", "taken"),
+    "Predictive-DAN" + TAKEN: ("predictive", "in_iou", "taken"),
+}
+PAPER = {"ConvLSTM-DAN w/ db_iou": (0.62, 0.37, 0.50), "ConvLSTM-DAN w/ in_iou": (0.63, 0.38, 0.48),
+         "Predictive-DAN": (0.68, 0.45, 0.44), "InfoMax-DAN": (0.75, 0.39, 0.52)}
+RULE = {"all": "all-action (rfdan)", "taken": "taken-action DQN (paper)"}
+
+
+def paper_figure(row: str) -> tuple[float, ...] | None:
+    """The paper's number for a row: both Q rules' rows stand beside the same figure."""
+    return PAPER.get(row.removesuffix(TAKEN))
+
+
+def rule(row: str) -> str:
+    agent, _, q_targets = AGENTS[row]
+    return "supervised (no RL)" if agent == "infomax" else RULE[q_targets]
+BASELINES = ("scan", "expert")
+
+
+@dataclass(frozen=True)
+class TableBudget:
+    episodes: int            # training episodes per cell, 20-band environments
+    multiclass_episodes: int  # ... in the 100-band multi-class world
+    test_episodes: int
+    seeds: tuple[int, ...]
+    config: tuple[tuple[str, Any], ...] = ()             # overrides of the agents' presets
+    multiclass_config: tuple[tuple[str, Any], ...] = ()  # ... of configs/multiclass.yaml
+
+
+QUICK = (("replay_episodes", 64), ("channels", 8), ("layers", 1), ("eval_every", 1),
+         ("eval_episodes", 8), ("threads", 1))
+BUDGETS = {
+    "quick": TableBudget(32, 16, 16, (0,), (("batch_episodes", 16), ("learn_batch", 8), *QUICK),
+                         QUICK),
+    # 1,200 multi-class episodes: epsilon decays over half of them, validation every 25.
+    "default": TableBudget(2_000, 1_200, 100, (0, 1, 2), SHORT_BUDGET,
+                           (("epsilon_decay_episodes", 600), ("eval_every", 25))),
+    "long": TableBudget(40_000, 10_000, 100, (0, 1, 2)),
+}
+
+
+def cell_config(budget: TableBudget, row: str, env: str, seed: int,
+                threads: int | None = None) -> TrainConfig:
+    agent, reward, q_targets = AGENTS[row]
+    if env == "multiclass":
+        base, episodes, changes = load_config("multiclass"), budget.multiclass_episodes, \
+            budget.multiclass_config
+    else:
+        base, episodes, changes = load_config(None, agent), budget.episodes, budget.config
+    config = base.replace(agent=agent, reward=reward, q_targets=q_targets, episodes=episodes,
+                          seed=seed, **dict(changes))
+    return config.replace(threads=threads) if threads else config
+
+
+def cell_name(row: str, env: str, seed: int) -> str:
+    agent, reward, q_targets = AGENTS[row]
+    rule_part = "-taken" if q_targets == "taken" else ""  # rfdan's rule keeps its old names
+    return f"{env}-{agent}-{reward}{rule_part}-seed{seed}"
+
+
+
+def train_and_test(root: str, row: str, env: str, seed: int, budget: TableBudget,
+                   threads: int) -> dict[str, Any]:
+    """One cell of the grid: train a DAN and test it (``rfdan/experiments/grid.py`` runs it)."""
+    from rfdan.dan.agent import load_agent
+    ws = Workspace(root, 0, log=cell_log)
+    spec = load_spec(env)
+    name = cell_name(row, env, seed)
+    model = ws.train(name, spec, cell_config(budget, row, env, seed, threads))
+    return ws.evaluate(f"{name}-test", lambda: load_agent(model), spec, budget.test_episodes,
+                       seed, row)
+
+
+def test_baseline(root: str, name: str, env: str, seed: int, episodes: int) -> dict[str, Any]:
+    """One cell of the grid: a hand-coded baseline on the test episodes."""
+    from rfdan.registry import make_controller
+    spec = load_spec(env)
+    return Workspace(root, 0, log=cell_log).evaluate(
+        f"{name}-{env}-seed{seed}", lambda: make_controller(name, spec), spec, episodes, seed,
+        name)
+
+
+def grid_cells(root: Path, b: TableBudget, threads: int) -> list[Cell]:
+    """Every cell of the table: the DANs', then the baselines'."""
+    cells = [Cell(cell_name(row, env, seed), train_and_test,
+                  dict(row=row, env=env, seed=seed, budget=b, threads=threads))
+             for env in ENVIRONMENTS.values() for row in AGENTS for seed in b.seeds]
+    cells += [Cell(f"{name}-{env}-seed{seed}", test_baseline,
+                   dict(name=name, env=env, seed=seed, episodes=b.test_episodes))
+              for name in BASELINES for env in ENVIRONMENTS.values() for seed in b.seeds]
+    return cells
+
+
+def run_table3(budget: str = "default", out: str | Path | None = None,
+               grid: Grid | None = None, log: Callable[[str], None] = print) -> Path:
+    """Train, test and tabulate every cell through ``grid``; returns the path of ``table.md``."""
+    b = pick_budget(BUDGETS, budget)
+    grid = grid or Grid(jobs=1, log=log)
+    root = Path(out or f"results/table3-{budget}")
+    claim_workspace(root, {"budget": budget, "table": 3, **budget_settings(b)})
+    start = time.perf_counter()
+    log(f"Table 3 ({budget} budget) in {root}")
+    done = grid.run(root, grid_cells(root, b, grid.threads))
+    results = {}
+    for env in ENVIRONMENTS.values():
+        for seed in b.seeds:
+            for row in AGENTS:
+                results[row, env, seed] = done[cell_name(row, env, seed)]
+            for name in BASELINES:
+                results[name, env, seed] = done[f"{name}-{env}-seed{seed}"]
+    path = write_table(root, b, budget, results, time.perf_counter() - start)
+    log(f"wrote {path}")
+    return path
+
+
+def write_table(root: Path, b: TableBudget, budget: str, results: dict, seconds: float) -> Path:
+    rows, data = [], {}
+    envs = list(ENVIRONMENTS.values())
+    for row in [*AGENTS, *BASELINES]:
+        cells, data[row] = [row, rule(row) if row in AGENTS else "-"], {}
+        for env in envs:
+            values = [results[row, env, s] for s in b.seeds]
+            cum = summarise([r["cumulative_iou"] for r in values])
+            entry: dict[str, Any] = {"cumulative_iou": cum,
+                                     "block_iou_late": summarise([r["block_iou_late"] for r in values])}
+            if "objectness_cumulative_iou" in values[0]:
+                entry["objectness_cumulative_iou"] = summarise(
+                    [r["objectness_cumulative_iou"] for r in values])
+            if row in AGENTS:
+                entry["learning_curves"] = {s: read_curve(root / "runs" / cell_name(row, env, s))
+                                            for s in b.seeds}
+            data[row][env] = entry
+            figure = paper_figure(row)
+            paper = f" (paper {figure[envs.index(env)]:.2f})" if figure else ""
+            cells.append(fmt(cum) + paper)
+        rows.append(cells)
+    header = ["agent", "Q rule", *ENVIRONMENTS]
+    seeds = ", ".join(map(str, b.seeds))
+    progress_rows = []
+    for row in AGENTS:
+        cells = [row, rule(row)]
+        for env in envs:
+            curves = list(data[row][env]["learning_curves"].values())
+            marks = []
+            for q in (0.25, 0.5, 0.75, 1.0):  # validation IoU a quarter, half ... into training
+                points = [c[max(0, round(q * len(c)) - 1)]["eval_cumulative_iou"] for c in curves if c]
+                marks.append(f"{sum(points) / len(points):.2f}" if points else "-")
+            cells.append(" → ".join(marks))
+        progress_rows.append(cells)
+    overrides = "; ".join(f"{what}: " + ", ".join(f"{k} {v}" for k, v in changes)
+                          for what, changes in (("agent presets", b.config),
+                                                ("configs/multiclass.yaml", b.multiclass_config))
+                          if changes) or "none"
+    text = (f"# Table 3: cumulative IoU per environment\n\n"
+            f"Budget {budget}: {b.episodes} training episodes per cell ({b.multiclass_episodes} "
+            f"in the 100-band multi-class world); mean ± standard deviation over seeds "
+            f"{seeds}, {b.test_episodes} test episodes per seed; the paper's single numbers "
+            f"in brackets. Multi: a detection counts only with the right class. "
+            f"Q rule: the column says which each row used; the paper's figure stands beside "
+            f"both rules' rows. Config "
+            f"overrides of this budget: {overrides}. "
+            f"This invocation took {seconds:.0f} s (cells already finished are not rerun).\n\n"
+            + markdown_table(header, rows)
+            + "\nHow far from convergence: validation cumulative IoU (mean over seeds, "
+              "episodes of the training spec apart from the test seed) at a quarter, half, "
+              "three quarters and all of the budget:\n\n" + markdown_table(header, progress_rows))
+    atomic_write_text(root / "table.md", text)
+    atomic_write_json(root / "results.json", {"budget": budget, "seeds": list(b.seeds),
+                                              "episodes": b.episodes,
+                                              "multiclass_episodes": b.multiclass_episodes,
+                                              "rows": data, "paper": PAPER})
+    return root / "table.md"

@@ -1,0 +1,346 @@
+"""The paper's Table 4: field state estimation against its alternatives (section 4.4).
+
+Lab spec C1, field spec C2, Predictive-DAN in every row, every row scored on the same
+held-out field episodes by block IoU (block 5) over the last 33 steps. The pipeline of
+section 3.3.2 / Figure 4, with rfdan's pieces:
+
+1. *Lab only*: Predictive-DAN trained on ``unique`` stored episodes of C1 (the paper's
+   "1,000 unique episodes"; ``rfdan/world/episode_set.py``).
+2-4. The lab model is deployed in the field (100 episodes, its own looks); the partial
+   episodes go to the store (``rfdan/world/store.py``); the seed's reconstructor
+   (``rfdan/fieldstate/reconstructor.py``, trained offline on simulated C1 and search-space episodes
+   looked at by that lab model, scan and random in turn, never on the field: the issue's
+   "looks made the way field looks are made") turns each into a full state,
+   binarised at 0.5, also stored; the lab model is retrained on the first N = 25 / 50 /
+   100 reconstructed episodes, each set mixed with the first N stored lab episodes.
+5. *Field, ground truth*: trained on ``unique`` stored episodes of C2 with their truth.
+6. *Partial-observation fine-tuning*: the lab model fine-tuned in the field on 100
+   episodes with ``supervision: looked`` (M's loss and Q's reward on the band looked at
+   only; the taken-action DQN, as those need no truth elsewhere; ``rfdan/dan/learner.py``).
+G. rfdan's extra row, the paper's step (iv): a generator (``rfdan/fieldstate/generator.py``) trained
+   on the 100 reconstructed episodes, primed with each for 10 steps, emits ``generated``
+   episodes (sampled binarisation); the lab model is retrained on them mixed with as many
+   lab episodes.
+
+Scan and the expert assuming C2 are references. Rows 1-5 and G use rfdan's all-action Q
+targets; row 6 the taken-action DQN (the table says so). The reconstruction table scores
+the reconstructor on the deployed episodes (the truth used for scoring only) beside the
+persistent state and the elimination estimator under the broad search space. Cells run
+through the grid runner (``rfdan/experiments/grid.py``) and are resumable.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from rfdan.atomic import atomic_write_json, atomic_write_text
+from rfdan.dan.config import load_config, TrainConfig
+from rfdan.experiments.budgets import (SHORT_BUDGET, budget_settings, claim_workspace,
+                                       overrides_text, pick_budget)
+from rfdan.experiments.cells import Cell, cell_log
+from rfdan.experiments.grid import Grid
+from rfdan.experiments.report import fmt, markdown_table, summarise
+from rfdan.experiments.workspace import Workspace
+from rfdan.registry import make_controller, make_controllers
+from rfdan.world.spec_file import load_spec
+from rfdan.world.streams import DEPLOY_TAG, TEST_SEED
+
+LAB, FIELD = "C1", "C2"
+LAST = 33                     # block IoU over the last 33 steps
+PAPER = {"1 Lab spec only": 0.58, "2 Lab + 25 estimated field": 0.53,
+         "3 Lab + 50 estimated field": 0.70, "4 Lab + 100 estimated field": 0.72,
+         "5 Field spec, ground truth": 0.75, "6 Fine-tuned on partial field observations": 0.43}
+ROWS = list(PAPER)
+EXTRA = "G Lab + generated field"
+SLUG = dict(zip([*ROWS, EXTRA], ["lab-only", "est-25", "est-50", "est-100", "field-truth",
+                                 "partial-finetune", "generated"]))
+
+
+@dataclass(frozen=True)
+class Table4Budget:
+    unique: int                    # stored lab / field episodes of rows 1 and 5
+    train_episodes: int            # training episodes of rows 1 and 5
+    retrain_episodes: int          # fine-tuning episodes of rows 2-4 and G
+    finetune_episodes: int         # row 6: partially observed field episodes
+    estimated: tuple[int, ...]     # rows 2-4: N reconstructed (+ N lab) episodes
+    generated: int                 # row G: generated episodes
+    test_episodes: int
+    recon_iterations: int
+    generator_iterations: int
+    seeds: tuple[int, ...]
+    config: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def deployed(self) -> int:     # field episodes the lab model is deployed on
+        return max(self.estimated)
+
+
+BUDGETS = {
+    "quick": Table4Budget(16, 32, 16, 16, (4, 8, 16), 16, 8, 4, 4, (0,),
+                          (("batch_episodes", 8), ("learn_batch", 8), ("replay_episodes", 64),
+                           ("channels", 8), ("layers", 1), ("eval_every", 2),
+                           ("eval_episodes", 8))),
+    "default": Table4Budget(1000, 2000, 800, 100, (25, 50, 100), 1000, 100, 1500, 600,
+                            (0, 1, 2), SHORT_BUDGET),
+    "long": (LONG := Table4Budget(1000, 40_000, 10_000, 100, (25, 50, 100), 1000, 100, 4000,
+                                  1500, (0, 1, 2))),
+    # rfdan's M warm-up (not the paper's; docs/dan.md) in the training of rows 1 and 5: the
+    # expert, assuming the stored episodes' spec (lab C1, field C2, both full-truth
+    # settings), looks at the first 9,600 episodes while M alone learns; everything else is
+    # the long budget's. Retraining never warms up (results.md, "Table 4 at the long budget").
+    "long-warmup": replace(LONG, config=(("m_warmup_episodes", 9600),)),
+}
+
+
+def _set(root: str, collections: list[str], spec: str, first: int | None = None):
+    from rfdan.world.sources import source_from_dict
+    body = {"store": str(Path(root) / "episodes.sqlite"), "collections": collections,
+            "spec": spec, **({"first": first} if first else {})}
+    return source_from_dict({"name": "+".join(collections) + (f"-first{first}" if first else ""),
+                             "episodes": body})
+
+
+def config(b: Table4Budget, seed: int, threads: int) -> TrainConfig:
+    return load_config(None, "predictive").replace(episodes=b.train_episodes, seed=seed,
+                                                   threads=threads, **dict(b.config))
+
+
+# -- cells --------------------------------------------------------------------------------
+def data_cell(root: str, budget: Table4Budget) -> dict[str, Any]:
+    """The stored sets every row shares: lab and field unique episodes, the test episodes."""
+    from rfdan.world.episode_set import store_spec_episodes
+    from rfdan.world.store import EpisodeStore
+    path = Path(root) / "episodes.sqlite"
+    with EpisodeStore(path, create=True) as store:  # a rerun after an interrupt starts clean
+        store.delete(["lab-C1", "field-C2", "test-C2"])
+    for collection, spec, n, seed in (("lab-C1", LAB, budget.unique, 1),
+                                      ("field-C2", FIELD, budget.unique, 2),
+                                      ("test-C2", FIELD, budget.test_episodes, TEST_SEED)):
+        store_spec_episodes(path, collection, load_spec(spec), n, seed)
+    return {"store": str(path)}
+
+
+def train_seed_reconstructor(root: str, seed: int, lab_model: Path, budget: Table4Budget,
+                             threads: int) -> Path:
+    """The reconstructor of one seed, trained offline before its field records are read:
+    simulated C1 and search-space episodes looked at, in turn, by the deployed lab model
+    (as the field's looks are made), scan and random (for variety); never the field."""
+    from rfdan.fieldstate.train_reconstructor import train_reconstructor
+    from rfdan.fieldstate.reconstructor import ReconConfig
+    recon = ReconConfig(architecture="birnn", iterations=budget.recon_iterations, seed=seed,
+                        train_specs=((LAB, 0.5), ("search-space", 0.5)), threads=threads,
+                        looks=(str(lab_model), "scan", "random"))
+    return train_reconstructor(recon, Path(root) / f"reconstructor-seed{seed}",
+                               lambda geometry: make_controllers(recon.looks, geometry, "looks"),
+                               cell_log)
+
+
+def lab_cell(root: str, seed: int, budget: Table4Budget, threads: int) -> dict[str, Any]:
+    ws = Workspace(root, 0, log=cell_log)
+    return {"model": str(ws.train(f"lab-C1-seed{seed}", _set(root, ["lab-C1"], LAB),
+                                  config(budget, seed, threads)))}
+
+
+def field_data_cell(root: str, seed: int, budget: Table4Budget, threads: int) -> dict[str, Any]:
+    """Deploy the lab model in the field; store, reconstruct, generate; score the reconstruction."""
+    from rfdan.dan.agent import load_agent
+    from rfdan.fieldstate.generator import GeneratorConfig, emit, train_generator, load_generator
+    from rfdan.fieldstate.train_reconstructor import (elimination_state, load_reconstructor, looked_episodes,
+                                      persistent_state, reconstruct, score_reconstruction)
+    from rfdan.fieldstate.reconstructor import look_grid
+    from rfdan.world.streams import generators
+    from rfdan.world.store import EpisodeStore
+    field, n = load_spec(FIELD), budget.deployed
+    lab_model = Path(root) / "runs" / f"lab-C1-seed{seed}" / "best.pt"
+    env_rng, look_rng, emit_rng = generators(DEPLOY_TAG + seed, 3)
+    actions, observed, truth = looked_episodes(load_agent(lab_model), field, n, env_rng, look_rng)
+    recon_path = train_seed_reconstructor(root, seed, lab_model, budget, threads)
+    net, _ = load_reconstructor(recon_path)
+    p = reconstruct(net, actions, observed, field.bands)
+    with EpisodeStore(Path(root) / "episodes.sqlite", create=True) as store:
+        store.delete([f"{kind}-C2-seed{seed}" for kind in ("partial", "recon", "gen")])
+        ids = store.add_partial(f"partial-C2-seed{seed}", actions, observed, field.bands,
+                                [{"controller": str(lab_model), "field": FIELD, "seed": seed,
+                                  "episode": e} for e in range(n)])
+        store.add_states(f"recon-C2-seed{seed}", "reconstructed", (p >= 0.5).astype(np.uint8),
+                         [{"partial": i,
+                           "reconstructor": f"{recon_path.parent.name}/{recon_path.name}",
+                           "threshold": 0.5} for i in ids], p)
+    gen_dir = Path(root) / f"generator-seed{seed}"
+    states = (p >= 0.5).astype(np.uint8)
+    train_generator(states, GeneratorConfig(iterations=budget.generator_iterations, seed=seed,
+                                            threads=threads), gen_dir, cell_log)
+    primes = states[np.arange(budget.generated) % n]
+    generated = emit(load_generator(gen_dir / "generator.pt"), primes, 10, field.steps, emit_rng)
+    with EpisodeStore(Path(root) / "episodes.sqlite") as store:
+        store.add_states(f"gen-C2-seed{seed}", "generated", generated,
+                         [{"primed_with": ids[e % n], "prime_steps": 10, "rule": "sample",
+                           "generator": f"{gen_dir.name}/generator.pt"}
+                          for e in range(budget.generated)])
+    looked = look_grid(actions, observed, field.bands)[:, 0]
+    if seed == budget.seeds[0]:  # the figure's episode: its truth drawn for the picture only
+        np.savez_compressed(Path(root) / "example.npz", truth=truth[0], looked=looked[0],
+                            detected=look_grid(actions[:1], observed[:1], field.bands)[0, 1],
+                            reconstruction=p[0], generated=generated[0])
+    return {"reconstruction": {
+        "reconstructor (birnn)": score_reconstruction(p, truth, looked),
+        "persistent state": score_reconstruction(persistent_state(actions, observed, field.bands),
+                                                 truth, looked),
+        "elimination (search space)": score_reconstruction(
+            elimination_state(actions, observed, field), truth, looked)}}
+
+
+def row_cell(root: str, row: str, seed: int, budget: Table4Budget, threads: int) -> dict[str, Any]:
+    """One row of one seed: its training, then its test on the held-out field episodes."""
+    from rfdan.dan.agent import load_agent
+    from rfdan.dan.checkpoint import read_checkpoint
+    from rfdan.feedback.retrain import retrain_config
+    ws = Workspace(root, 0, log=cell_log)
+    lab_model = Path(root) / "runs" / f"lab-C1-seed{seed}" / "best.pt"
+    name = f"{SLUG[row]}-seed{seed}"
+    if row == ROWS[0]:
+        model = lab_model
+    elif row == ROWS[4]:
+        model = ws.train(name, _set(root, ["field-C2"], FIELD), config(budget, seed, threads))
+    elif row == ROWS[5]:
+        parent = read_checkpoint(lab_model, "model")["train_config"]
+        tune = retrain_config(parent, lab_model, budget.finetune_episodes, seed, threads).replace(
+            supervision="looked", q_targets="taken")
+        # Its last weights, not the best validated: validation would use the field's truth.
+        model = ws.train(name, load_spec(FIELD), tune).parent / "model.pt"
+    else:
+        if row == EXTRA:
+            source = _set(root, [f"gen-C2-seed{seed}", "lab-C1"], FIELD, budget.generated)
+        else:
+            n = budget.estimated[ROWS.index(row) - 1]
+            source = _set(root, [f"recon-C2-seed{seed}", "lab-C1"], FIELD, n)
+        model = ws.retrain(name, lab_model, source, budget.retrain_episodes, seed)
+    return _test(ws, root, f"{name}-test", lambda: load_agent(model), row, budget, seed)
+
+
+def reference_cell(root: str, name: str, budget: Table4Budget) -> dict[str, Any]:
+    ws = Workspace(root, 0, log=cell_log)
+    return _test(ws, root, f"{name}-test", lambda: make_controller(name, load_spec(FIELD)),
+                 name, budget, 0)
+
+
+def _test(ws: Workspace, root: str, name: str, make: Callable, label: str, budget: Table4Budget,
+          seed: int) -> dict[str, Any]:
+    result = ws.evaluate(name, make, _set(root, ["test-C2"], FIELD), budget.test_episodes,
+                         seed, label)
+    curve = result["block_iou"]
+    return {**result, "block_iou_last33": float(np.mean(curve[-LAST:]))}
+
+
+# -- the table ----------------------------------------------------------------------------
+def run_table4(budget: str = "default", out: str | Path | None = None, grid: Grid | None = None,
+               log: Callable[[str], None] = print) -> Path:
+    """Every stage through ``grid``, then the table; returns the path of ``table.md``."""
+    b = pick_budget(BUDGETS, budget)
+    grid = grid or Grid(jobs=1, log=log)
+    root = Path(out or f"results/table4-{budget}")
+    claim_workspace(root, {"budget": budget, "table": 4, **budget_settings(b)})
+    start = time.perf_counter()
+    log(f"Table 4 ({budget} budget) in {root}")
+    t = grid.threads
+    rows = [*ROWS, EXTRA]
+    row_cells = {r: [Cell(f"{SLUG[r]}-seed{s}", row_cell, dict(row=r, seed=s, budget=b, threads=t))
+                     for s in b.seeds] for r in rows}
+    references = [Cell(f"reference-{n}", reference_cell, dict(name=n, budget=b))
+                  for n in ("scan", "expert")]
+    # Four stages, each waiting only for what it reads: the stored episodes; then what needs
+    # only them (the lab models, row 5, the references); then each lab model's
+    # reconstructor (trained on its looks) and field records; then the rows that retrain.
+    grid.run(root, [Cell("data", data_cell, dict(budget=b))])
+    grid.run(root, [*[Cell(f"lab-seed{s}", lab_cell, dict(seed=s, budget=b, threads=t))
+                      for s in b.seeds], *row_cells[ROWS[4]], *references])
+    fields = grid.run(root, [Cell(f"field-data-seed{s}", field_data_cell,
+                                  dict(seed=s, budget=b, threads=t)) for s in b.seeds])
+    done = grid.run(root, [cell for r in rows for cell in row_cells[r]] + references)
+    path = write_table(root, b, budget, rows, done, fields, time.perf_counter() - start)
+    log(f"wrote {path}")
+    return path
+
+
+def write_table(root: Path, b: Table4Budget, budget: str, rows: list[str], done: dict,
+                fields: dict, seconds: float) -> Path:
+    lines, data = [], {}
+    for row in rows:
+        results = [done[f"{SLUG[row]}-seed{s}"] for s in b.seeds]
+        last = summarise([r["block_iou_last33"] for r in results])
+        data[row] = {"block_iou_last33": last,
+                     "cumulative_iou": summarise([r["cumulative_iou"] for r in results])}
+        rule = "taken-action DQN" if row == ROWS[5] else "all-action targets"
+        paper = f"{PAPER[row]:.2f}" if row in PAPER else "- (rfdan's extra row)"
+        lines.append([row, fmt(last), paper, rule])
+    for name in ("scan", "expert"):
+        r = done[f"reference-{name}"]
+        data[name] = {"block_iou_last33": r["block_iou_last33"]}
+        lines.append([f"{name} (reference{', assumes C2' if name == 'expert' else ''})",
+                      f"{r['block_iou_last33']:.3f}", "", ""])
+    recon_rows = []
+    methods = list(next(iter(fields.values()))["reconstruction"])
+    for method in methods:
+        per = [fields[f"field-data-seed{s}"]["reconstruction"][method] for s in b.seeds]
+        means = {k: float(np.mean([p[k] for p in per])) for k in per[0]}
+        data.setdefault("reconstruction", {})[method] = means
+        recon_rows.append([method] + [f"{means[k]:.3f}" for k in
+                                      ("iou_all", "iou_unobserved", "brier_all", "brier_unobserved")])
+    seeds = ", ".join(map(str, b.seeds))
+    text = (f"# Table 4: field state estimation (block IoU over the last {LAST} steps)\n\n"
+            f"Budget {budget}: lab C1, field C2, Predictive-DAN; rows 1 and 5 train on "
+            f"{b.train_episodes} episodes drawn from {b.unique} stored episodes; rows 2-4 and G "
+            f"retrain the lab model for {b.retrain_episodes} episodes, rows 2-4 on N = "
+            f"{' / '.join(map(str, b.estimated))} reconstructed + N lab episodes (the paper's "
+            f"25 / 50 / 100), row G on {b.generated} generated + {b.generated} lab episodes; "
+            f"row 6 fine-tunes it on "
+            f"{b.finetune_episodes} field episodes. Every row tested on the same "
+            f"{b.test_episodes} held-out field episodes; mean ± sd over seeds {seeds}. "
+            f"Trainer overrides of configs/predictive.yaml: "
+            f"{overrides_text(b.config)}"
+            + (" (rfdan's M warm-up, not the paper's: the expert looks at the first episodes "
+               "of rows 1 and 5; retraining has none)" if dict(b.config).get("m_warmup_episodes")
+               else "") + ". This "
+            f"invocation took {seconds:.0f} s.\n\n"
+            + markdown_table(["row", "block IoU, last 33 steps", "paper", "Q rule"], lines)
+            + f"\nReconstruction of the {b.deployed} deployed field episodes (the lab model's "
+              f"looks; mean over seeds; binarised at 0.5):\n\n"
+            + markdown_table(["estimate", "IoU, all cells", "IoU, unobserved cells",
+                              "Brier, all", "Brier, unobserved"], recon_rows))
+    if plot_example(root / "example.npz", root / "episode.png"):
+        text += ("\n![one field episode: truth, looks, reconstruction, generated](episode.png)\n")
+    atomic_write_text(root / "table.md", text)
+    atomic_write_json(root / "results.json", {"budget": budget, "seeds": list(b.seeds),
+                                              "rows": data, "paper": PAPER})
+    return root / "table.md"
+
+
+def plot_example(example: Path, png: Path) -> bool:
+    """Four panels of one field episode (bands across, time down): the truth, the looks
+    (detected / looked and nothing), the reconstruction P(signal), and a generated
+    episode primed with its first 10 steps. False without matplotlib."""
+    try:
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    from rfdan.experiments.report import save_png
+    with np.load(example) as data:
+        looks = data["looked"] * (1 + data["detected"])  # 0 unseen, 1 looked, 2 detected
+        panels = [("truth (for the picture only)", data["truth"], "Greys"),
+                  ("looks: grey looked, black detected", looks / 2, "Greys"),
+                  ("reconstruction P(signal)", data["reconstruction"], "viridis"),
+                  ("generated (primed with 10 steps)", data["generated"], "Greys")]
+    fig, axes = plt.subplots(1, 4, figsize=(10, 5), sharey=True)
+    for ax, (title, image, cmap) in zip(axes, panels):
+        ax.imshow(image, aspect="auto", cmap=cmap, vmin=0, vmax=1, interpolation="nearest")
+        ax.set_title(title, fontsize=8)
+        ax.set_xlabel("band")
+    axes[0].set_ylabel("time step")
+    save_png(fig, png)
+    return True

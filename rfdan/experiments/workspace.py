@@ -1,0 +1,132 @@
+"""The experiment runner: cached, resumable steps under one results folder.
+
+Not a paper concept but the machinery behind every figure and table command (``rfdan
+feedback experiment ...``, ``rfdan table 2``, ``rfdan table 3``, ``rfdan reproduce``).
+The grid runner (``rfdan/experiments/grid.py``) runs an experiment's independent cells; each cell is a
+plain function that asks a :class:`Workspace` for what it needs -- a trained model, an
+evaluation, a deployment's estimated spec -- by name. Each answer is a file under the workspace root:
+
+- ``runs/NAME/`` a training run (``rfdan/dan/train.py``); ``done.json`` marks it finished. An
+  unfinished one resumes from its checkpoint, so an interrupted experiment continues
+  where it stopped and, for the same seed, reaches the same result.
+- ``evals/NAME.json`` an evaluation (``rfdan/control/evaluate.py``).
+- ``estimates/NAME.yaml`` (+ ``NAME.records.npz``, ``NAME.json``) a deployment and the
+  spec estimated from it (``rfdan/feedback/deploy.py``).
+
+A step whose file exists is read back, not redone; the files are written atomically.
+Every step logs one line when it starts and one when it ends, with the time it took.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import time
+from pathlib import Path
+from typing import Any, Callable
+
+from rfdan.atomic import atomic_write_json, atomic_write_text
+from rfdan.control.controllers import Controller
+from rfdan.world.sources import Source
+
+Log = Callable[[str], None]
+
+
+def read_curve(run: Path) -> list[dict[str, float]]:
+    """A run's learning curve: evaluation IoU against episodes and wall-clock seconds."""
+    rows = {}
+    for name in ("metrics.csv", "timing.csv"):
+        with (run / name).open() as f:
+            for row in csv.DictReader(f):
+                if row.get("eval_cumulative_iou"):
+                    rows.setdefault(int(row["iteration"]), {}).update(row)
+    return [{"episodes": int(r["episodes"]), "wall_s": float(r["wall_s"]),
+             "eval_cumulative_iou": float(r["eval_cumulative_iou"]),
+             "eval_block_iou_late": float(r["eval_block_iou_late"])} for _, r in sorted(rows.items())]
+
+
+class Workspace:
+    """Named, cached steps of an experiment under ``root``; see the module docstring."""
+
+    def __init__(self, root: str | Path, total_steps: int, log: Log = print,
+                 threads: int | None = None):
+        self.root = Path(root)
+        self.total, self.done, self.log, self.threads = total_steps, 0, log, threads
+        self.started = time.perf_counter()
+
+    def _step(self, what: str) -> float:
+        self.done += 1
+        elapsed = time.perf_counter() - self.started
+        count = f"[{self.done}/{self.total}] " if self.total else ""
+        self.log(f"{count}{what} ({elapsed:.0f} s into this invocation)")
+        return time.perf_counter()
+
+    def _finished(self, what: str, start: float, detail: str = "") -> None:
+        self.log(f"      done: {what} in {time.perf_counter() - start:.1f} s{detail}")
+
+    # -- training ---------------------------------------------------------------------
+    def train(self, name: str, source: Source, config: Any) -> Path:
+        """A model trained on ``source`` with ``config`` (best.pt of ``runs/NAME``)."""
+        from rfdan.dan.train import train
+        out = self.root / "runs" / name
+        if (out / "done.json").is_file():
+            self.done += 1
+            return out / "best.pt"
+        if self.threads:
+            config = config.replace(threads=self.threads)
+        resume = (out / "checkpoint.pt").is_file()
+        start = self._step(f"{'resume' if resume else 'train'} {name}: {config.episodes} episodes"
+                           + (f" from {Path(config.parent).parent.name}" if config.parent else ""))
+        summary = train(source, config, out, resume=resume)
+        atomic_write_json(out / "done.json", summary)
+        self._finished(name, start, f", eval cumulative IoU {summary['eval_cumulative_iou']}")
+        return out / "best.pt"
+
+    def retrain(self, name: str, parent: Path, source: Source, episodes: int, seed: int) -> Path:
+        """``parent`` fine-tuned on ``source`` (``rfdan/feedback/deploy.py``)."""
+        from rfdan.dan.checkpoint import read_checkpoint
+        from rfdan.feedback.retrain import retrain_config
+        out = self.root / "runs" / name
+        if (out / "done.json").is_file():
+            self.done += 1
+            return out / "best.pt"
+        config = retrain_config(read_checkpoint(parent, "model")["train_config"], parent,
+                                episodes, seed)
+        return self.train(name, source, config)
+
+    # -- evaluation -------------------------------------------------------------------
+    def evaluate(self, name: str, make: Callable[[], Controller], source: Source,
+                 episodes: int, seed: int, label: str) -> dict[str, Any]:
+        """Evaluation ``name`` of the controller ``make()`` builds (cached JSON)."""
+        from rfdan.control.evaluate import evaluate
+        path = self.root / "evals" / f"{name}.json"
+        if path.is_file():
+            self.done += 1
+            return json.loads(path.read_text())
+        start = self._step(f"evaluate {name}")
+        result = evaluate(make(), source, episodes=episodes, seed=seed, label=label).to_json()
+        atomic_write_json(path, result)
+        self._finished(name, start, f", cumulative IoU {result['cumulative_iou']:.3f}")
+        return result
+
+    # -- deployment and estimation ----------------------------------------------------
+    def estimate(self, name: str, make: Callable[[], Controller], field: Source,
+                 episodes: int, seed: int) -> Path:
+        """Deploy ``make()`` on ``field``, estimate a spec from the records alone."""
+        from rfdan.feedback.estimate import field_estimate
+        path = self.root / "estimates" / f"{name}.yaml"
+        if path.is_file():
+            self.done += 1
+            return path
+        start = self._step(f"deploy and estimate {name}: {episodes} field episodes")
+        estimate, records, accuracy = field_estimate(
+            make(), field, episodes, seed, name, self.root / "estimates" / f"{name}.records.npz")
+        report: dict[str, Any] = {"pairs_found": estimate.tracks, "counts": estimate.counts,
+                                  "notes": estimate.notes, "controller": records.controller}
+        if accuracy is not None:  # the truth, for the report only
+            report["accuracy"] = accuracy
+        atomic_write_json(self.root / "estimates" / f"{name}.json", report)
+        atomic_write_text(path, estimate.spec.to_yaml())
+        self._finished(name, start)
+        return path
+
+

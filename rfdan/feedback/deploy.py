@@ -1,0 +1,110 @@
+"""Experience feedback by field spec estimation: deploy, record, estimate, retrain.
+
+Paper section 3.3 ("Field Spec Estimation": (i) deploy a controller in the field, (ii) use
+an expert system to estimate the field parameters from the resulting samples, (iii) add
+the estimated field spec to a pool of training specs, (iv) train from the pool, (v)
+deploy the result) and section 4.3.
+
+- :func:`deploy` runs any controller on field episodes and keeps only what a real
+  receiver has: its actions, the detector's reports in its window and its own
+  predictions (:class:`DeploymentRecords`). The field spec simulates the field and goes
+  no further.
+- :func:`estimate_spec` replays those records through the elimination estimator
+  (``rfdan/control/elimination.py``) under a broad :class:`SearchSpace`. Each pair it found leaves a
+  set of surviving values per parameter; across episodes, each parameter's range is the
+  maximum-likelihood uniform range for those (interval-censored) values, and the number
+  of pairs is the range of the per-episode track counts. The result is a valid spec.
+- :func:`retrain` continues a trained model on a spec or pool as a new run that names
+  its parent (``rfdan/dan/train.py``, ``config.parent``).
+
+The estimator's only input is the records (and the search space, which is the lab's
+prior knowledge, not the field's): :func:`estimate_spec` has no way to see the field spec.
+"""
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from rfdan.atomic import atomic_write_bytes
+from rfdan.control.controllers import Controller
+from rfdan.control.rollout import rollout
+from rfdan.errors import RfdanError
+from rfdan.world.sources import cover_of, sample_source, Source
+from rfdan.world.streams import generators
+
+RECORD_KEYS = ("actions", "observed", "predictions")
+
+
+@dataclass(frozen=True)
+class DeploymentRecords:
+    """What a fielded receiver keeps: no full state, no field parameters."""
+
+    actions: np.ndarray      # (n, steps) int64: lowest band of the window looked at
+    observed: np.ndarray     # (n, steps, receiver_bands) uint8: the detector's reports there
+    predictions: np.ndarray  # (n, steps, bands) float32: the controller's own predictions
+    bands: int
+    controller: str = ""
+
+    @property
+    def n(self) -> int:
+        return self.actions.shape[0]
+
+    @property
+    def steps(self) -> int:
+        return self.actions.shape[1]
+
+    @property
+    def receiver_bands(self) -> int:
+        return self.observed.shape[2]
+
+    def observed_bands(self, t: int, rows: slice = slice(None)) -> np.ndarray:
+        """``(n, bands)`` uint8: step ``t``'s reports at their bands, 0 elsewhere (for the
+        episodes ``rows``)."""
+        actions, observed = self.actions[rows, t], self.observed[rows, t]
+        full = np.zeros((len(actions), self.bands), np.uint8)
+        window = actions[:, None] + np.arange(self.receiver_bands)
+        full[np.arange(len(actions))[:, None], window] = observed
+        return full
+
+    def save(self, path: str | Path) -> Path:
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, bands=self.bands, controller=self.controller,
+                            **{k: getattr(self, k) for k in RECORD_KEYS})
+        return atomic_write_bytes(path, buffer.getvalue())
+
+    @classmethod
+    def load(cls, path: str | Path) -> "DeploymentRecords":
+        try:
+            with np.load(path) as data:
+                return cls(*(data[k] for k in RECORD_KEYS), bands=int(data["bands"]),
+                           controller=str(data["controller"]))
+        except (OSError, KeyError, ValueError) as exc:
+            raise RfdanError(f"{path}: not readable deployment records ({exc})") from None
+
+
+CHUNK = 64  # episodes deployed (and replayed through the estimator) at once: the
+# estimator's hypothesis sets under the broad search space take about 1.3 MB an episode
+
+
+def deploy(controller: Controller, field: Source, episodes: int, seed: int) -> DeploymentRecords:
+    """Run ``controller`` on ``episodes`` field episodes, ``CHUNK`` at a time; keep what a
+    receiver keeps."""
+    if episodes < 1:
+        raise RfdanError(f"--episodes: must be at least 1, got {episodes}")
+    env_rng, ctrl_rng = generators(seed, 2)
+    shape = cover_of(field)
+    parts = []
+    for lo in range(0, episodes, CHUNK):
+        batch = sample_source(field, min(CHUNK, episodes - lo), env_rng)
+        result = rollout(controller, batch, ctrl_rng)
+        window = result.actions[:, :, None] + np.arange(shape.receiver_bands)  # (n, T, k)
+        observed = np.take_along_axis(batch.detections, window, axis=2)  # (n, T, k)
+        parts.append((result.actions, observed.astype(np.uint8), result.predictions))
+    actions, observed, predictions = (np.concatenate(a) for a in zip(*parts))
+    return DeploymentRecords(actions, observed, predictions, bands=shape.bands,
+                             controller=controller.name)
+
+
