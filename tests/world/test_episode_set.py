@@ -15,7 +15,7 @@ from rfdan.world.streams import generators
 from rfdan.world.spec_file import load_spec, spec_from_dict
 from rfdan.dan.config import TrainConfig
 from rfdan.dan.train import train
-from test_train import QUICK, TINY, assert_same_run
+from tiny import QUICK, TINY, assert_same_run
 
 
 def write_set(path, store, collections, spec):

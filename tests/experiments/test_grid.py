@@ -74,7 +74,7 @@ def test_local_workers_compile_numba_when_the_main_module_imported_it(tmp_path):
         "    result = Grid(jobs=2).run(sys.argv[1], [Cell('c', grid_cells.compiles, {})])\n"
         "    print(result['c']['twice'])\n")
     env = {**os.environ, "NUMBA_NUM_THREADS": "2",
-           "PYTHONPATH": os.pathsep.join([os.path.dirname(__file__),
+           "PYTHONPATH": os.pathsep.join([os.path.dirname(grid_cells.__file__),
                                          os.environ.get("PYTHONPATH", "")])}
     done = subprocess.run([sys.executable, str(script), str(tmp_path / "grid")], env=env,
                           capture_output=True, text=True, timeout=120)

@@ -74,7 +74,10 @@ def check_semantics(batch):
             for i in range(len(after) - T + 1):
                 assert after[i:i + T].sum() == d
             # ... and the phase says where in its cycle the pair starts.
-            assert after[0] == (ph < d) if len(after) else True
+            if s < steps:
+                assert after[0] == (ph < d)
+            else:  # it starts after the episode's end: never on
+                assert not lower.any() and not upper.any()
         assert spans.max(initial=0) <= 1, "pairs share a band"
         assert not batch.state[e][:, ~members].any(), "a band outside every pair is on"
 
@@ -82,7 +85,7 @@ def check_semantics(batch):
 def test_semantics_on_every_shipped_spec():
     for name in shipped_specs():
         spec = load_spec(name)
-        if spec.changes is None and spec.classes is None:  # those: tests/test_worlds.py
+        if spec.changes is None and spec.classes is None:  # those: tests/world/test_worlds.py
             check_semantics(sample_episodes(spec, 300, np.random.default_rng(1)))
 
 

@@ -16,6 +16,7 @@ from rfdan.registry import make_controller
 from rfdan.world.metrics import class_intersection_union, per_class_cumulative_iou
 from rfdan.world.multiclass import score_table
 from rfdan.world.sim import sample_episodes
+from rfdan.world.streams import VALIDATION_TAG
 from rfdan.errors import SpecError
 from rfdan.world.spec_file import load_spec, spec_from_dict
 
@@ -158,12 +159,13 @@ def test_multiclass_encoding_step_equals_sequence_and_counterfactual_row():
         assert torch.allclose(every[rows], seq[:, t + 1]), t
 
 
-def test_baselines_run_in_every_world():
+def test_baselines_run_in_every_world_and_beat_random_looks():
     for name in ("stationary", "nonstationary", "multiclass"):
+        spec = load_spec(name)
+        random = evaluate(make_controller("random"), spec, episodes=10, seed=0).cumulative_iou
         for controller in ("scan", "expert"):
-            spec = load_spec(name)
             r = evaluate(make_controller(controller, spec), spec, episodes=10, seed=0)
-            assert 0 <= r.cumulative_iou <= 1
+            assert r.cumulative_iou > random, (name, controller)
             if name == "multiclass":
                 assert set(r.extra["class_cumulative_iou"]) == {"pair", "burst", "hopper"}
                 assert r.cumulative_iou <= r.extra["objectness_cumulative_iou"] + 1e-9
@@ -181,15 +183,19 @@ def test_agents_train_on_the_multiclass_world_and_resume(tmp_path, agent, extra)
     from rfdan.dan.train import train
     spec = spec_from_dict(MULTI)
     config = TrainConfig().replace(agent=agent, **{**QUICK, "episodes": 64}, **extra)
-    train(spec, config, tmp_path / "full")
+    summary = train(spec, config, tmp_path / "full")
     train(spec, config.replace(episodes=32), tmp_path / "half")  # stopped at an evaluation
     train(spec, config, tmp_path / "half", resume=True, extend_to=64)
     full = (tmp_path / "full" / "metrics.csv").read_text()
     assert full == (tmp_path / "half" / "metrics.csv").read_text()
     header, first = full.splitlines()[:2]
     assert first.split(",")[header.split(",").index("loss_c")] != ""  # the class loss ran
-    r = evaluate(load_agent(tmp_path / "full" / "model.pt"), spec, episodes=8, seed=0)
-    assert 0 <= r.cumulative_iou <= 1 and "class_cumulative_iou" in r.extra
+    # model.pt holds the final network: on the run's validation episodes it scores what the
+    # run's last validation said
+    r = evaluate(load_agent(tmp_path / "full" / "model.pt"), spec,
+                 episodes=config.eval_episodes, seed=VALIDATION_TAG + config.seed)
+    assert round(r.cumulative_iou, 6) == summary["eval_cumulative_iou"]
+    assert "class_cumulative_iou" in r.extra
 
 
 @pytest.mark.slow

@@ -13,7 +13,12 @@ from rfdan.dan.inputs import window_mask
 from rfdan.dan.learner import DANLearner
 from rfdan.dan.rewards import wbce
 from rfdan.world.spec_file import spec_from_dict
-from test_train import QUICK, TINY
+from tiny import learner
+
+
+def taken_learner(**changes) -> DANLearner:
+    """The paper's Q rule, which partial supervision needs."""
+    return learner(**{"q_targets": "taken", **changes})
 
 
 def test_masked_wbce_by_hand():
@@ -29,14 +34,9 @@ def test_window_mask_by_hand():
     assert mask.tolist() == [[[1, 1, 0, 0], [0, 0, 1, 1]]]
 
 
-def learner(**changes) -> DANLearner:
-    config = TrainConfig().replace(**{**QUICK, "q_targets": "taken", **changes})
-    return DANLearner(spec_from_dict(TINY), config)
-
-
 @pytest.mark.parametrize("agent", ["convlstm", "predictive"])
 def test_looked_supervision_never_reads_the_state(agent):
-    looked, full = learner(agent=agent, supervision="looked"), learner(agent=agent)
+    looked, full = taken_learner(agent=agent, supervision="looked"), taken_learner(agent=agent)
     for lr in (looked, full):
         lr.iterate()
         index = np.arange(8)

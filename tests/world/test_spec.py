@@ -24,7 +24,7 @@ GOOD = {"number": 2, "width": 2, "period": [8, 9], "duty_cycle": 4, "freq": "ran
 
 
 def test_shipped_specs_are_table_1():
-    worlds = {"stationary", "nonstationary", "multiclass"}  # section 4.2 (tests/test_worlds.py)
+    worlds = {"stationary", "nonstationary", "multiclass"}  # section 4.2 (tests/world/test_worlds.py)
     assert shipped_specs() == sorted(set(TABLE_1) | worlds)
     for name, ranges in TABLE_1.items():
         spec = load_spec(f"specs/{name}.yaml")

@@ -156,7 +156,7 @@ def test_feedback_cli_estimate_retrain_and_errors(run_cli, tmp_path):
 
 def test_train_on_a_pool_and_retrain_from_a_parent(run_cli, tmp_path):
     import torch
-    from tests.test_train import QUICK, TINY
+    from tiny import QUICK, TINY
     from rfdan.dan.checkpoint import read_checkpoint
     from rfdan.dan.config import TrainConfig
     from rfdan.feedback.retrain import retrain

@@ -238,7 +238,7 @@ def test_the_sb3_example_runs(tmp_path):
     import subprocess
     import sys
     from pathlib import Path
-    script = Path(__file__).parent.parent / "examples" / "sb3_dqn.py"
+    script = Path(__file__).parents[2] / "examples" / "sb3_dqn.py"
     out = subprocess.run([sys.executable, str(script), "--timesteps", "3000", "--episodes", "5",
                           "--eval-every", "2000", "--out", str(tmp_path / "m.zip")],
                          capture_output=True, text=True, timeout=300)

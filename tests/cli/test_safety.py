@@ -21,7 +21,8 @@ from rfdan.control.evaluate import evaluate
 from rfdan.registry import make_controller
 from rfdan.world.spec import Geometry
 from rfdan.world.spec_file import load_spec, spec_from_dict
-from tests.test_train import QUICK, TINY
+from rfdan.world.streams import VALIDATION_TAG
+from tiny import QUICK, TINY
 
 RFDAN = [sys.executable, "-m", "rfdan.cli"]
 
@@ -91,6 +92,49 @@ def test_a_spec_file_that_is_not_utf8(run_cli, tmp_path):
     bad.write_bytes("name: caf\xe9\nnumber: 1\n".encode("latin-1"))
     for command in (["eval", "--spec", bad], ["spec", "check", bad], ["train", "--spec", bad]):
         one_line_exit_2(run_cli(*command), f"{bad}: not a UTF-8 text file")
+
+
+def yaml_files(tmp_path):
+    """One file of each kind rfdan reads as YAML: spec, pool, episode set, training config."""
+    from rfdan.world.episode_set import store_spec_episodes
+    store_spec_episodes(tmp_path / "s.sqlite", "lab-A", load_spec("A"), 4, seed=0)
+    return {"spec": (load_spec("A").to_yaml(), "eval", "--spec"),
+            "pool": ("pool:\n  - {spec: A, weight: 0.5}\n  - {spec: B1, weight: 0.5}\n",
+                     "eval", "--spec"),
+            "set": ("episodes:\n  store: s.sqlite\n  collections: [lab-A]\n  spec: A\n",
+                    "eval", "--spec"),
+            "config": ("agent: convlstm\nreward: in_iou\n", "train", "--config")}
+
+
+@pytest.mark.parametrize("kind", ["spec", "pool", "set", "config"])
+def test_every_yaml_file_refuses_a_key_written_twice_and_non_utf8(run_cli, tmp_path, kind):
+    text, command, option = yaml_files(tmp_path)[kind]
+    good = tmp_path / f"{kind}.yaml"
+    good.write_text(text)
+    def extra(out):
+        return ["--episodes", "1", "--out", tmp_path / out] if command == "train" else [
+            "--episodes", "2"]
+    assert run_cli(command, option, good, *extra("run")).code == 0  # the file itself is good
+    first = text.splitlines()[0]
+    twice = tmp_path / f"{kind}-twice.yaml"
+    twice.write_text(text + (first if ":" in first.split()[0] else first + ": 1") + "\n")
+    one_line_exit_2(run_cli(command, option, twice, *extra("never")),
+                    f"{twice}: duplicated key at line")
+    latin = tmp_path / f"{kind}-latin1.yaml"
+    latin.write_bytes(("# caf\xe9\n" + text).encode("latin-1"))
+    one_line_exit_2(run_cli(command, option, latin, *extra("never")),
+                    f"{latin}: not a UTF-8 text file")
+    assert not (tmp_path / "never").exists()
+
+
+def test_a_key_written_twice_inside_a_nested_mapping_is_refused(tmp_path):
+    from rfdan.shipped import parse_yaml
+    path = tmp_path / "nested.yaml"
+    path.write_text("pool:\n  - {spec: A, weight: 0.5, weight: 0.3}\n")
+    with pytest.raises(RfdanError, match=r"line 2, column 28: key 'weight' is written twice"):
+        parse_yaml(path)
+    path.write_text("a: {b: 1}\nc: [1, 1]\n")  # equal values in a list are not keys
+    assert parse_yaml(path) == {"a": {"b": 1}, "c": [1, 1]}
 
 
 def test_unwritable_outputs_are_refused_before_the_work(run_cli, tmp_path):
@@ -164,6 +208,7 @@ def test_devices_pipes_and_links_are_written_through(tmp_path):
 
 
 def test_a_pool_of_multiclass_specs_is_scored_class_aware(tmp_path):
+    from rfdan.dan.agent import load_agent
     from rfdan.dan.config import TrainConfig
     from rfdan.world.pool import make_pool
     from rfdan.dan.train import train
@@ -174,7 +219,10 @@ def test_a_pool_of_multiclass_specs_is_scored_class_aware(tmp_path):
     assert "class_cumulative_iou" in r.extra
     config = TrainConfig().replace(**{**QUICK, "episodes": 16, "counterfactual_actions": 4})
     summary = train(pool, config, tmp_path / "run")
-    assert 0 <= summary["eval_cumulative_iou"] <= 1
+    final = evaluate(load_agent(tmp_path / "run" / "model.pt"), pool,
+                     episodes=config.eval_episodes, seed=VALIDATION_TAG + config.seed)
+    assert round(final.cumulative_iou, 6) == summary["eval_cumulative_iou"]
+    assert "class_cumulative_iou" in final.extra
     wide = spec_from_dict({**load_spec("A").to_dict(), "bands": 100, "receiver_bands": 5})
     with pytest.raises(RfdanError, match="n_classes"):
         make_pool([multi, wide], [1, 1], "mixed")
@@ -248,7 +296,7 @@ def test_sigterm_saves_a_resumable_checkpoint(tmp_path):
     assert last.startswith("rfdan train: interrupted after") and "saved a resumable" in last
     resumed = _start(["train", "--resume", "--out", tmp_path / "cut"], tmp_path)
     assert resumed.wait(120) == 0, resumed.communicate()
-    from tests.test_train import assert_same_run
+    from tiny import assert_same_run
     assert_same_run(tmp_path / "whole", tmp_path / "cut")
 
 
@@ -256,7 +304,7 @@ def test_sigterm_saves_a_resumable_checkpoint(tmp_path):
 def test_sigkill_at_random_moments_then_resume(tmp_path):
     """Killed at three moments drawn from a seeded generator, the run resumes each time
     with no corrupt file, and ends with the uninterrupted run's files."""
-    from tests.test_train import assert_same_run
+    from tiny import assert_same_run
     spec, config = tiny_files(tmp_path, episodes=192, eval_every=2)
     args = ["train", "--spec", spec, "--config", config]
     assert _start(args + ["--out", tmp_path / "whole"], tmp_path).wait(120) == 0

@@ -12,26 +12,21 @@ from rfdan.registry import make_controller
 from rfdan.errors import RfdanError
 from rfdan.world.spec_file import spec_from_dict
 from rfdan.dan.train import train
-
-TINY = {"number": 1, "width": 2, "period": 4, "duty_cycle": 2, "freq": "rand", "start": 0,
-        "phase": 0, "bands": 8, "steps": 24}
-QUICK = dict(episodes=64, batch_episodes=16, learn_batch=8, replay_episodes=64,
-             channels=8, layers=1, eval_every=2, eval_episodes=16, threads=1)
-
-
-def quick(**changes) -> TrainConfig:
-    return TrainConfig().replace(**{**QUICK, **changes})
+from rfdan.world.streams import VALIDATION_TAG
+from tiny import QUICK, TINY, assert_same_run, quick
 
 
 @pytest.mark.parametrize("agent", ["convlstm", "predictive", "infomax", "dense-shared",
                                    "dense-separate"])
 def test_every_agent_trains_and_evaluates(tmp_path, agent):
     spec = spec_from_dict(TINY)
-    summary = train(spec, quick(agent=agent, episodes=32), tmp_path / agent)
-    assert summary["episodes"] == 32 and 0 <= summary["eval_cumulative_iou"] <= 1
+    config = quick(agent=agent, episodes=32)
+    summary = train(spec, config, tmp_path / agent)
+    assert summary["episodes"] == 32
+    # model.pt is the final network: on the validation episodes it scores the run's figure
     agent_ctrl = load_agent(tmp_path / agent / "model.pt")
-    r = evaluate(agent_ctrl, spec, episodes=10, seed=0)
-    assert 0 <= r.cumulative_iou <= 1
+    r = evaluate(agent_ctrl, spec, episodes=config.eval_episodes, seed=VALIDATION_TAG + config.seed)
+    assert round(r.cumulative_iou, 6) == summary["eval_cumulative_iou"]
 
 
 def test_taken_action_dqn_and_db_iou_train(tmp_path):
@@ -63,15 +58,6 @@ def test_resume_gives_the_uninterrupted_result(tmp_path):
     assert read_checkpoint(tmp_path / "cut" / "checkpoint.pt")["counters"][0] == 2
     train(spec, quick(), tmp_path / "cut", resume=True)
     assert_same_run(tmp_path / "whole", tmp_path / "cut")
-
-
-def assert_same_run(a, b):
-    """Two run directories hold the same logs, config and weights."""
-    for name in ("metrics.csv", "config.yaml"):
-        assert (a / name).read_bytes() == (b / name).read_bytes()
-    weights_a = torch.load(a / "model.pt", weights_only=True)["state_dict"]
-    weights_b = torch.load(b / "model.pt", weights_only=True)["state_dict"]
-    assert all(torch.equal(weights_a[k], weights_b[k]) for k in weights_a)
 
 
 @pytest.mark.parametrize("first", [32, 48])  # 48: the first run ends off the validation schedule

@@ -67,7 +67,7 @@ def test_reproduce_refusals_are_one_line(run_cli, tmp_path):
 
 def test_the_cli_waits_30_s_for_a_scheduler(tmp_path):
     # The refusal itself is tested with a 2 s timeout in test_grid.py; the CLI's is 30 s.
-    from rfdan.cli import make_grid
+    from rfdan.cli.options import make_grid
     grid = make_grid("dask", "tcp://127.0.0.1:1", None, 1)
     assert grid.connect_timeout == 30
 

@@ -1,21 +1,22 @@
-"""Expert looks (``expert_looks``): a share of each collected batch looked at by the expert."""
+"""Whose looks the learner collects and replays (rfdan/dan/learner.py; opt-in, not the
+paper's): expert looks (``expert_looks``: a share of each collected batch looked at by the
+expert) and relabelled looks (``relabel_looks``: replayed episodes looked at anew, at random)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from rfdan.dan.config import TrainConfig
-from rfdan.errors import ConfigError, RfdanError
+
 from rfdan.control.expert import ExpertController
-from rfdan.dan.learner import DANLearner, training_generators
-from rfdan.world.sources import sample_source
 from rfdan.control.rollout import rollout
+from rfdan.dan.config import TrainConfig
+from rfdan.dan.learner import DANLearner, training_generators
+from rfdan.errors import ConfigError, RfdanError
+from rfdan.world.sources import sample_source
 from rfdan.world.spec_file import load_spec, spec_from_dict
-from test_train import QUICK, TINY
+from tiny import learner, QUICK
 
 
-def learner(**changes) -> DANLearner:
-    return DANLearner(spec_from_dict(TINY), TrainConfig().replace(**{**QUICK, **changes}))
-
+# -- Expert looks (``expert_looks``): a share of each collected batch looked at by the expert.
 
 def test_the_first_share_of_a_batch_is_the_experts_episodes_and_the_rest_the_agents():
     lr = learner(expert_looks=0.25)                   # 16 episodes a batch: 4 the expert's
@@ -64,3 +65,36 @@ def test_bad_shares_and_the_multiclass_world_are_refused():
         TrainConfig().replace(expert_looks=-0.1)
     with pytest.raises(RfdanError, match="expert_looks: the expert is for the binary world"):
         DANLearner(load_spec("multiclass"), TrainConfig().replace(**{**QUICK, "expert_looks": 0.5}))
+
+
+# -- Relabelled looks (``relabel_looks``): replayed episodes looked at anew, at random.
+
+def test_relabelled_episodes_are_whole_and_the_rest_untouched():
+    lr = learner(relabel_looks=0.5)
+    taken = np.zeros((400, 24), dtype=np.int64) + 3
+    out = lr.relabelled(taken)
+    changed = (out != taken).any(axis=1)
+    assert 150 < changed.sum() < 250                      # about half the episodes
+    assert (out[~changed] == 3).all()                     # the others keep their looks
+    assert out.min() >= 0 and out.max() == 8 - 1          # every action of 8 bands, k = 1
+    assert (out[changed] != 3).mean() > 0.8               # random looks, not shifted ones
+    assert out.dtype == taken.dtype
+
+
+def test_relabelling_is_seeded_and_reaches_the_losses():
+    a, b, plain = learner(relabel_looks=1.0), learner(relabel_looks=1.0), learner()
+    for lr in (a, b, plain):
+        lr.iterate()
+    index = np.arange(8)
+    la = {k: v.item() for k, v in a.losses(index).items()}
+    lb = {k: v.item() for k, v in b.losses(index).items()}
+    lp = {k: v.item() for k, v in plain.losses(index).items()}
+    assert la == lb                     # same seed, same draws, same losses
+    assert la["loss_m"] != lp["loss_m"]           # M is trained on other looks than the taken ones
+
+
+def test_config_refuses_bad_relabel_looks():
+    with pytest.raises(ConfigError, match="relabel_looks: must be in"):
+        TrainConfig().replace(relabel_looks=1.5)
+    with pytest.raises(ConfigError, match="relabel_looks: needs supervision: full"):
+        TrainConfig().replace(relabel_looks=0.5, supervision="looked", q_targets="taken")
