@@ -213,7 +213,7 @@ def counterfactual_losses(online, target, inputs: torch.Tensor, truth: torch.Ten
                           rng=None) -> dict[str, torch.Tensor]:
     """M's (and P's) WBCE, and Q's regression on every action's counterfactual target.
 
-    ``inputs`` (B, T+1, C, F) as built by ``rfdan.world.observation.episode_inputs``: position
+    ``inputs`` (B, T+1, C, F) as built by ``rfdan.dan.inputs.episode_inputs``: position
     ``t``'s Q values the action of step ``t``; position ``t+1`` holds what step ``t``
     observed. To save CPU only every ``config.counterfactual_stride``-th step (from
     ``offset``) gets targets (:func:`target_steps`)."""

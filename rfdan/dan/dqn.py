@@ -41,7 +41,7 @@ def dqn_losses(online, target, inputs: torch.Tensor, truth: torch.Tensor,
     """M's WBCE, Q's one-step TD loss (and P's WBCE for Predictive-DAN; the class loss in
     the multi-class world) on whole episodes.
 
-    ``inputs`` (B, T+1, C, F) as built by ``rfdan.world.observation.episode_inputs``: position ``t``
+    ``inputs`` (B, T+1, C, F) as built by ``rfdan.dan.inputs.episode_inputs``: position ``t``
     holds what was seen up to step ``t-1``, so its Q values the action of step ``t``.
     ``looked`` (B, T, F), for ``supervision: looked``: 1 at the bands looked at; M's and P's
     losses and the reward then cover those bands only (``truth`` is what was seen there)."""

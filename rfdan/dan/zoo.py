@@ -6,12 +6,12 @@ reader can evaluate and watch a learned controller without training one. Each en
 ``metrics.csv`` beside it (its learning curve) and the exact command that made it. The
 command reproduces the weights byte for byte on the CPU (same seed, same thread count;
 budgets are in episodes): :func:`weights_digest` is the SHA-256 of the weights' bytes,
-recorded in the entry, and ``tests/test_zoo.py`` reruns the first iterations of every
+recorded in the entry, and ``tests/dan/test_zoo.py`` reruns the first iterations of every
 command and checks them against the shipped ``metrics.csv``.
 
 ``--controller zoo:NAME`` in ``rfdan eval`` and ``rfdan show`` loads one
 (``rfdan/registry.py``); ``rfdan zoo`` lists them. Their measured figures are in
-``docs/results.md`` ("The model zoo").
+``docs/notebook/zoo.md``.
 """
 from __future__ import annotations
 
@@ -54,8 +54,7 @@ class ZooEntry:
 
 
 # Trained with commit d534dda's code (the trainer's default lr 0.005), three runs side by
-# side on this project's 2-core machine, beside other jobs; figures: docs/results.md,
-# "The model zoo".
+# side on this project's 2-core machine, beside other jobs; figures: docs/notebook/zoo.md.
 ENTRIES: tuple[ZooEntry, ...] = (
     ZooEntry("A-convlstm", "A", "convlstm", 40_000, 0, 1,
              "70a934c9bd8c9294cbbc13662e2abe2549cb26b2695b85560861150f4bb80c26",

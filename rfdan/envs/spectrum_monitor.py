@@ -280,7 +280,7 @@ class SpectrumMonitorVectorEnv(VectorEnv):
 
     Equal, seed for seed, to a ``SyncVectorEnv`` of :class:`SpectrumMonitorEnv` in the
     ``NEXT_STEP`` autoreset mode: the call after an episode's last step starts the next
-    episode (its action is ignored, its reward 0) (test ``tests/test_envs.py``).
+    episode (its action is ignored, its reward 0) (test ``tests/envs/test_envs.py``).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}

@@ -22,7 +22,8 @@ BUDGET_NAMES = ("quick", "default", "long")  # every experiment command has thes
 # The trainer's overrides at the experiments' default budgets (2,000 episodes a cell): at
 # budgets this short, 16-episode batches learn more per CPU second than 64, and lr 0.005
 # lets M leave the all-off prior within the budget's 125 gradient steps, where 0.002 left
-# 2 of 3 seeds staring at one band (results.md, "learning rate"). lr 0.005 is now the
+# 2 of 3 seeds staring at one band (docs/notebook/learning-per-cpu-minute.md,
+# "learning rate"). lr 0.005 is now the
 # trainer's default too; it stays named here so the budgets' headers and workspaces keep it.
 SHORT_BUDGET = (("batch_episodes", 16), ("learn_batch", 16), ("eval_every", 25),
                 ("epsilon_decay_episodes", 1000), ("lr", 0.005))

@@ -66,7 +66,7 @@ BUDGETS = {
                             ("eval_every", 2), ("eval_episodes", 8), ("threads", 1))),
     # All three experiments in about an hour on one core (measured: docs/results.md).
     # At budgets this short, 16-episode batches learn more per CPU second than the
-    # trainer's default 64 (docs/results.md, "short budgets").
+    # trainer's default 64 (docs/notebook/table3.md, "short budgets").
     "default": FeedbackBudget(2_000, 800, 50, 100, (0, 1, 2), SHORT_BUDGET),
     "long": FeedbackBudget(40_000, 10_000, 50, 100, (0, 1, 2)),
 }

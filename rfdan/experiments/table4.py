@@ -91,7 +91,7 @@ BUDGETS = {
     # rfdan's M warm-up (not the paper's; docs/dan.md) in the training of rows 1 and 5: the
     # expert, assuming the stored episodes' spec (lab C1, field C2, both full-truth
     # settings), looks at the first 9,600 episodes while M alone learns; everything else is
-    # the long budget's. Retraining never warms up (results.md, "Table 4 at the long budget").
+    # the long budget's. Retraining never warms up (docs/notebook/table4.md, "Table 4 at the long budget").
     "long-warmup": replace(LONG, config=(("m_warmup_episodes", 9600),)),
 }
 

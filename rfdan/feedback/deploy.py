@@ -1,24 +1,13 @@
-"""Experience feedback by field spec estimation: deploy, record, estimate, retrain.
+"""Deployment: a controller in the field, and what a receiver keeps of it.
 
-Paper section 3.3 ("Field Spec Estimation": (i) deploy a controller in the field, (ii) use
-an expert system to estimate the field parameters from the resulting samples, (iii) add
-the estimated field spec to a pool of training specs, (iv) train from the pool, (v)
-deploy the result) and section 4.3.
+Paper section 3.3.1, step (i) ("deploy a controller in the field") and section 4.3. The
+loop of experience feedback by field spec estimation is: (i) deploy (this file), (ii)
+estimate the field's spec from the samples (``estimate.py``), (iii)-(iv) add the estimate
+to a pool of training specs and train from it (``retrain.py``), (v) deploy the result.
 
-- :func:`deploy` runs any controller on field episodes and keeps only what a real
-  receiver has: its actions, the detector's reports in its window and its own
-  predictions (:class:`DeploymentRecords`). The field spec simulates the field and goes
-  no further.
-- :func:`estimate_spec` replays those records through the elimination estimator
-  (``rfdan/control/elimination.py``) under a broad :class:`SearchSpace`. Each pair it found leaves a
-  set of surviving values per parameter; across episodes, each parameter's range is the
-  maximum-likelihood uniform range for those (interval-censored) values, and the number
-  of pairs is the range of the per-episode track counts. The result is a valid spec.
-- :func:`retrain` continues a trained model on a spec or pool as a new run that names
-  its parent (``rfdan/dan/train.py``, ``config.parent``).
-
-The estimator's only input is the records (and the search space, which is the lab's
-prior knowledge, not the field's): :func:`estimate_spec` has no way to see the field spec.
+:func:`deploy` runs any controller on field episodes and keeps only what a real receiver
+has: its actions, the detector's reports in its window and its own predictions
+(:class:`DeploymentRecords`). The field spec simulates the field and goes no further.
 """
 from __future__ import annotations
 

@@ -102,7 +102,7 @@ class ReconConfig:
     seed: int = 0
     threads: int = 1
     # Training episodes: (spec reference, weight); "search-space" is the spec estimator's
-    # broad space (rfdan/feedback/deploy.py's SearchSpace) in the lab spec's geometry.
+    # broad space (rfdan/feedback/estimate.py's SearchSpace) in the lab spec's geometry.
     train_specs: tuple[tuple[str, float], ...] = (("C1", 0.5), ("search-space", 0.5))
     # Controllers whose looks the training episodes get, in turn: names, or model.pt paths
     # (the deployed controller).

@@ -16,7 +16,7 @@ them). A set file is YAML::
       spec: C2                            # the geometry (a shipped name, a file, a mapping)
       first: 100                          # optional: the first N of each collection
 
-Wherever rfdan takes a spec it takes a set file (``load_source`` in ``rfdan/world/pool.py``):
+Wherever rfdan takes a spec it takes a set file (``load_source`` in ``rfdan/world/sources.py``):
 
 - **training** draws each batch's episodes uniformly, with replacement, from the set, with
   the trainer's generator: "N + N episodes" is a union of two collections;

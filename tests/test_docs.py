@@ -1,0 +1,40 @@
+"""The documentation: the results page says what its results.json files say, and every
+relative link of docs/ and the README points at a file that exists."""
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+LINK = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
+
+
+def test_the_results_page_is_generated_from_its_results_files():
+    out = subprocess.run([sys.executable, str(ROOT / "docs" / "make_results.py"), "--check"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr
+
+
+def test_the_check_sees_a_changed_figure(tmp_path):
+    page = (ROOT / "docs" / "results.md").read_text()
+    assert "| Shared Conv. | 0.363 ± 0.074 |" in page  # the check compares this cell ...
+    sys.path.insert(0, str(ROOT / "docs"))
+    try:
+        import make_results
+    finally:
+        sys.path.pop(0)
+    changed = page.replace("| Shared Conv. | 0.363 ± 0.074 |", "| Shared Conv. | 0.500 ± 0.074 |")
+    assert make_results.render(changed) == make_results.render(page)  # ... and rewrites it
+
+
+def test_every_relative_link_in_the_docs_points_at_a_file():
+    broken = []
+    for page in [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]:
+        for target in LINK.findall(page.read_text()):
+            if re.match(r"[a-z]+:", target):
+                continue
+            if not (page.parent / target).exists():
+                broken.append(f"{page.relative_to(ROOT)} -> {target}")
+    assert not broken, "broken links:\n" + "\n".join(broken)
