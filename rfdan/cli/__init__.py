@@ -9,8 +9,7 @@ import sys
 
 import click
 
-from rfdan.cli.agents import (eval_command, show_command, spec_group, train_command,
-                              zoo_command)
+from rfdan.cli.agents import eval_command, show_command, spec_group, train_command, zoo_command
 from rfdan.cli.experiments import demo_command, reproduce_command, table_command
 from rfdan.cli.feedback import feedback_group
 from rfdan.cli.field import reconstruct_group, store_group

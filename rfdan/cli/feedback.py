@@ -9,7 +9,9 @@ import click
 
 from rfdan.cli.options import SEED, grid_options, make_grid
 from rfdan.dan.config import AGENTS
+from rfdan.feedback.estimate import deploy_and_estimate
 from rfdan.registry import make_controller
+from rfdan.world.pool import parse_pool_args
 
 
 @click.group("feedback")
@@ -36,7 +38,6 @@ def feedback_estimate_command(controller_name: str, field_ref: str, assume_ref: 
                               episodes: int, seed: int, out: Path, records: Path | None,
                               force: bool) -> None:
     """Deploy a controller in the field and estimate the field spec from what it saw."""
-    from rfdan.feedback.estimate import deploy_and_estimate
     click.echo(deploy_and_estimate(lambda assume: make_controller(controller_name, assume),
                                    field_ref, assume_ref, episodes, seed, out, records, force))
 
@@ -58,7 +59,6 @@ def feedback_retrain_command(parent: Path, pool_items: tuple[str, ...],
                              threads: int | None, out: Path | None, resume: bool) -> None:
     """Fine-tune a trained model on a weighted pool of specs, as a new run naming its parent."""
     from rfdan.feedback.retrain import retrain
-    from rfdan.world.pool import parse_pool_args
     pool = parse_pool_args([*pool_items, *more_pool_items])
     out = out or Path("runs") / f"{parent.parent.name}-retrained-seed{seed}"
     summary = retrain(parent, pool, out, episodes, seed, threads, resume)

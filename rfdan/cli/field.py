@@ -12,8 +12,11 @@ from rfdan.atomic import check_writable
 from rfdan.cli.options import SEED, SPEC_HELP
 from rfdan.errors import RfdanError
 from rfdan.registry import make_controller, make_controllers
+from rfdan.world.episode_set import store_spec_episodes
 from rfdan.world.sources import cover_of, load_source
 from rfdan.world.spec_file import load_spec
+from rfdan.world.store import (EpisodeStore, add_export, episode_text, export_npz, listing,
+                               read_export)
 
 
 @click.group("store")
@@ -25,7 +28,6 @@ def store_group() -> None:
 @click.argument("store", type=click.Path(path_type=Path))
 def store_ls_command(store: Path) -> None:
     """List a store's collections: kind, episodes, shape, ids."""
-    from rfdan.world.store import EpisodeStore, listing
     with EpisodeStore(store) as s:
         click.echo(listing(s))
 
@@ -35,7 +37,6 @@ def store_ls_command(store: Path) -> None:
 @click.argument("episode_id", type=int, metavar="ID")
 def store_show_command(store: Path, episode_id: int) -> None:
     """One stored episode as a time x band picture, with its provenance."""
-    from rfdan.world.store import EpisodeStore, episode_text
     with EpisodeStore(store) as s:
         click.echo(episode_text(s.episode(episode_id)))
 
@@ -49,7 +50,6 @@ def store_show_command(store: Path, episode_id: int) -> None:
 def store_sample_command(store: Path, collection: str, spec_ref: str, episodes: int,
                          seed: int) -> None:
     """Store episodes of a spec with their truth: a finite set ("1,000 unique episodes")."""
-    from rfdan.world.episode_set import store_spec_episodes
     ids = store_spec_episodes(store, collection, load_spec(spec_ref), episodes, seed)
     click.echo(f"stored {len(ids)} episodes of {spec_ref} as {collection} (ids {ids[0]}-{ids[-1]}) "
                f"in {store}")
@@ -61,7 +61,6 @@ def store_sample_command(store: Path, collection: str, spec_ref: str, episodes: 
 @click.option("--collection", default=None, help="only this collection [default: all]")
 def store_export_command(store: Path, npz: Path, collection: str | None) -> None:
     """Write a store's episodes (or one collection's) to an .npz."""
-    from rfdan.world.store import EpisodeStore, export_npz
     check_writable(npz, "NPZ")
     with EpisodeStore(store) as s:
         click.echo(f"exported {export_npz(s, npz, collection)} episodes to {npz}")
@@ -72,7 +71,6 @@ def store_export_command(store: Path, npz: Path, collection: str | None) -> None
 @click.argument("npz", type=click.Path(exists=True, dir_okay=False, path_type=Path))
 def store_import_command(store: Path, npz: Path) -> None:
     """Add the episodes of an exported .npz to a store (made if missing)."""
-    from rfdan.world.store import EpisodeStore, add_export, read_export
     export = read_export(npz)  # a bad file is refused before the store is made
     with EpisodeStore(store, create=True) as s:
         click.echo(f"imported {add_export(s, export)} episodes into {store}")

@@ -21,7 +21,8 @@ from rfdan.errors import RfdanError
 from rfdan.world import metrics
 from rfdan.world.episode_set import EpisodeSet
 from rfdan.world.sim import EpisodeBatch
-from rfdan.world.sources import cover_of, sample_source, Source
+from rfdan.world.sources import Source, cover_of, sample_source
+from rfdan.world.spec import CLASS_NAMES
 from rfdan.world.streams import generators
 
 CHUNK = 1024  # episodes rendered and run together; bounds memory on long evaluations
@@ -154,7 +155,6 @@ def evaluate(controller: Controller, source: Source, episodes: int = 100, seed: 
             progress(batch.n)
     extra: dict[str, Any] = {"band_coverage": float(np.concatenate(coverage).mean())}
     if objectness:
-        from rfdan.world.spec import CLASS_NAMES
         extra["objectness_cumulative_iou"] = float(np.concatenate(objectness).mean())
         extra["class_cumulative_iou"] = dict(zip(
             CLASS_NAMES, (float(x) for x in np.concatenate(per_class).mean(axis=0))))

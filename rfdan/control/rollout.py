@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rfdan.control.controllers import Controller
+from rfdan.world.multiclass import score_table
 from rfdan.world.sim import EpisodeBatch
 
 
@@ -38,7 +39,6 @@ def rollout(controller: Controller, batch: EpisodeBatch, rng: np.random.Generato
     values = None
     classes = batch.spec.n_classes if batch.classes is not None else 0
     if classes:
-        from rfdan.world.multiclass import score_table
         table = score_table(batch.spec)
         class_predictions = np.empty((n, steps, bands, classes), np.float32)
     for t in range(steps):

@@ -14,7 +14,7 @@ from typing import Any
 import torch
 
 from rfdan.atomic import atomic_write_bytes
-from rfdan.dan.networks import build_network, NetConfig
+from rfdan.dan.networks import NetConfig, build_network
 from rfdan.errors import RfdanError
 from rfdan.world.spec import Spec
 

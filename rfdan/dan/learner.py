@@ -45,6 +45,7 @@ import numpy as np
 import torch
 
 from rfdan.control.controllers import EpsilonGreedy
+from rfdan.control.expert import ExpertController
 from rfdan.control.rollout import rollout
 from rfdan.dan import rewards
 from rfdan.dan.agent import DANController
@@ -53,11 +54,12 @@ from rfdan.dan.config import TrainConfig
 from rfdan.dan.counterfactual import counterfactual_losses
 from rfdan.dan.dqn import dqn_losses, large_margin_loss
 from rfdan.dan.inputs import episode_inputs, window_mask
-from rfdan.dan.networks import build_network, NetConfig, unroll
+from rfdan.dan.networks import NetConfig, build_network, unroll
 from rfdan.dan.replay import Replay
 from rfdan.errors import RfdanError
 from rfdan.world import metrics
-from rfdan.world.sources import cover_of, sample_source, Source
+from rfdan.world.multiclass import score_table
+from rfdan.world.sources import Source, cover_of, sample_source
 from rfdan.world.spec import Spec
 from rfdan.world.streams import TRAIN_TAG, generators
 
@@ -115,7 +117,6 @@ class DANLearner:
                                    multiclass=spec.n_classes > 0)
         self.score_table = None
         if spec.n_classes:
-            from rfdan.world.multiclass import score_table
             self.score_table = torch.from_numpy(score_table(spec)).to(self.device)  # (C + 1, C)
         self.expert = None
         uses = [k for k in ("expert_looks", "m_warmup_episodes", "q_warmup_episodes")
@@ -124,7 +125,6 @@ class DANLearner:
             if spec.n_classes:
                 raise RfdanError(f"{uses[0]}: the expert is for the binary world; "
                                  f"{spec.name} has signal classes")
-            from rfdan.control.expert import ExpertController
             self.expert = ExpertController(spec)  # assumes the training spec (its cover)
         self.iteration = self.episodes = self.updates = 0
 

@@ -34,6 +34,7 @@ from rfdan.dan.config import TrainConfig
 from rfdan.dan.learner import DANLearner, resolve_device
 from rfdan.dan.rundir import RunDirectory
 from rfdan.errors import Interrupted, RfdanError
+from rfdan.world.episode_set import EpisodeSet
 from rfdan.world.sources import Source, source_from_dict
 from rfdan.world.streams import VALIDATION_TAG
 
@@ -44,7 +45,6 @@ def validate(learner: DANLearner) -> tuple[float, float]:
     """Cumulative and late block IoU of the online network on the validation episodes."""
     c = learner.config
     # An episode set has no episodes apart from its own: validate on (up to) all of them.
-    from rfdan.world.episode_set import EpisodeSet
     fixed = isinstance(learner.source, EpisodeSet)
     episodes = min(c.eval_episodes, learner.source.n) if fixed else c.eval_episodes
     r = evaluate(DANController(learner.net), learner.source, episodes=episodes,

@@ -24,6 +24,7 @@ import numpy as np
 
 from rfdan.control.controllers import Controller, PersistentState
 from rfdan.errors import RfdanError
+from rfdan.world.observation import StepEncoder, channels
 from rfdan.world.spec import Geometry
 
 Policy = Callable[[np.ndarray], np.ndarray]  # observations (n, 4 [+ C], F) -> looks (n,)
@@ -39,7 +40,6 @@ class PolicyController(Controller):
         self.observation_shape = observation_shape  # what the policy was trained on, if known
 
     def reset(self, geometry: Geometry, n: int, rng: np.random.Generator) -> None:
-        from rfdan.world.observation import StepEncoder, channels
         super().reset(geometry, n, rng)
         shape = (channels(geometry.n_classes), geometry.bands)
         if self.observation_shape is not None and tuple(self.observation_shape) != shape:

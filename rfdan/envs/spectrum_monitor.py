@@ -68,8 +68,9 @@ from gymnasium.vector.utils import batch_space
 from rfdan.errors import RfdanError
 from rfdan.world import metrics
 from rfdan.world.backend import check_backend
-from rfdan.world.observation import channels, StepEncoder
-from rfdan.world.sources import cover_of, load_source, sample_source, Source
+from rfdan.world.multiclass import score_table
+from rfdan.world.observation import StepEncoder, channels
+from rfdan.world.sources import Source, cover_of, load_source, sample_source
 
 ENV_ID = "rfdan/SpectrumMonitor-v0"
 REWARDS = ("in_iou", "db_iou")
@@ -109,7 +110,6 @@ class SpectrumMonitor:
         self.classes = self.spec.n_classes
         self.windows = window_table(self.spec.bands, self.spec.receiver_bands)
         if self.classes:
-            from rfdan.world.multiclass import score_table
             self.table = score_table(self.spec)
 
     @property

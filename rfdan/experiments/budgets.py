@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from rfdan.atomic import atomic_write_json
 from rfdan.errors import RfdanError
+from rfdan.experiments.grid import Grid
 
 
 BUDGET_NAMES = ("quick", "default", "long")  # every experiment command has these three
@@ -57,3 +58,16 @@ def claim_workspace(root: Path, settings: dict[str, Any]) -> None:
                              f"asks for {settings} (choose another --out)")
     else:
         atomic_write_json(path, settings)
+
+
+def open_experiment(budgets: dict[str, Any], name: str, out: str | Path | None,
+                    default_out: str, grid: Grid | None, log: Callable[[str], None],
+                    **claim: Any) -> tuple[Any, Grid, Path]:
+    """What every table and figure runner does first: the named budget (an unknown name is
+    one line), the grid (one job in this process unless given), the results folder, and
+    the workspace's claim on the budget's numbers and ``claim``."""
+    budget = pick_budget(budgets, name)
+    grid = grid or Grid(jobs=1, log=log)
+    root = Path(out or default_out)
+    claim_workspace(root, {"budget": name, **claim, **budget_settings(budget)})
+    return budget, grid, root

@@ -26,11 +26,11 @@ from pathlib import Path
 from typing import Any, Callable
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
-from rfdan.dan.config import load_config, TrainConfig
+from rfdan.dan.config import TrainConfig, load_config
 from rfdan.errors import RfdanError
 from rfdan.experiments.budgets import claim_workspace
 from rfdan.experiments.report import markdown_table, plot_curves
-from rfdan.experiments.workspace import read_curve, Workspace
+from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.world.spec_file import load_spec
 
 SPEC = "A"

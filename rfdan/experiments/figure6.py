@@ -20,13 +20,12 @@ from pathlib import Path
 from typing import Any, Callable
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
-from rfdan.dan.config import load_config, TrainConfig
-from rfdan.experiments.budgets import (SHORT_BUDGET, budget_settings, claim_workspace,
-                                       overrides_text, pick_budget)
+from rfdan.dan.config import TrainConfig, load_config
+from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment, overrides_text
 from rfdan.experiments.cells import Cell, cell_log
 from rfdan.experiments.grid import Grid
 from rfdan.experiments.report import fmt, markdown_table, mean_curve, plot_curves, summarise
-from rfdan.experiments.workspace import read_curve, Workspace
+from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.world.spec_file import load_spec
 
 TRAIN, TESTS = "A", ("A", "B1")
@@ -81,10 +80,8 @@ def baseline_cell(root: str, name: str, seed: int, episodes: int) -> dict[str, A
 def run_figure6(budget: str = "default", out: str | Path | None = None,
                 grid: Grid | None = None, log: Callable[[str], None] = print) -> Path:
     """Train, test and plot every cell through ``grid``; returns the path of ``table.md``."""
-    b = pick_budget(BUDGETS, budget)
-    grid = grid or Grid(jobs=1, log=log)
-    root = Path(out or f"results/figure6-{budget}")
-    claim_workspace(root, {"budget": budget, "figure": 6, **budget_settings(b)})
+    b, grid, root = open_experiment(BUDGETS, budget, out, f"results/figure6-{budget}", grid,
+                                    log, figure=6)
     cells = [Cell(f"{DAN}-seed{seed}", dan_cell, dict(seed=seed, budget=b, threads=grid.threads))
              for seed in b.seeds]
     cells += [Cell(f"{name}-seed{seed}", baseline_cell,

@@ -31,17 +31,17 @@ from pathlib import Path
 from typing import Any, Callable
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
-from rfdan.dan.config import load_config, TrainConfig
+from rfdan.dan.config import TrainConfig, load_config
 from rfdan.errors import RfdanError
 from rfdan.experiments.budgets import (SHORT_BUDGET, budget_settings, claim_workspace,
                                        overrides_text, pick_budget)
 from rfdan.experiments.cells import Cell, cell_log
 from rfdan.experiments.grid import Grid
 from rfdan.experiments.report import fmt, markdown_table, mean_curve, plot_curves, summarise
-from rfdan.experiments.workspace import read_curve, Workspace
+from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.feedback.estimate import SearchSpace
 from rfdan.world.pool import cover_spec, make_pool
-from rfdan.world.sources import load_source, Source
+from rfdan.world.sources import Source, load_source
 from rfdan.world.spec import Spec
 from rfdan.world.spec_file import load_spec
 from rfdan.world.streams import DEPLOY_TAG

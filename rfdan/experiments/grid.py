@@ -37,7 +37,7 @@ from pathlib import Path
 from typing import Any, Iterable, Protocol
 
 from rfdan.errors import RfdanError
-from rfdan.experiments.cells import Cell, Log, print_to_stderr, Progress, result_path
+from rfdan.experiments.cells import Cell, Log, Progress, print_to_stderr, result_path
 from rfdan.experiments.grid_dask import DaskBackend
 from rfdan.experiments.grid_local import LocalBackend
 

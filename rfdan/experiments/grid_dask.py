@@ -14,7 +14,7 @@ import time
 from typing import TYPE_CHECKING, Any
 
 from rfdan.errors import Interrupted, RfdanError
-from rfdan.experiments.cells import Cell, code_version, describe, Progress, timed_cell
+from rfdan.experiments.cells import Cell, Progress, code_version, describe, timed_cell
 
 if TYPE_CHECKING:
     from rfdan.experiments.grid import Grid

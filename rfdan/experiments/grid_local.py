@@ -13,7 +13,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from rfdan.errors import Interrupted
-from rfdan.experiments.cells import Cell, describe, logging_to, Progress, timed_cell, worker_init
+from rfdan.experiments.cells import Cell, Progress, describe, logging_to, timed_cell, worker_init
 
 if TYPE_CHECKING:
     from rfdan.experiments.grid import Grid

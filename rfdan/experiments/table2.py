@@ -21,13 +21,13 @@ from pathlib import Path
 from typing import Any, Callable
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
-from rfdan.dan.config import load_config, TrainConfig
-from rfdan.experiments.budgets import budget_settings, claim_workspace, overrides_text, pick_budget
+from rfdan.dan.config import TrainConfig, load_config
+from rfdan.experiments.budgets import open_experiment, overrides_text
 from rfdan.experiments.cells import Cell, cell_log
 from rfdan.experiments.grid import Grid
 from rfdan.experiments.report import fmt, markdown_table, summarise
 from rfdan.experiments.table3 import BUDGETS as TABLE3_BUDGETS, TableBudget
-from rfdan.experiments.workspace import read_curve, Workspace
+from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.world.spec_file import load_spec
 
 MODELS = {"Sep. Dense": "dense-separate", "Shared Dense": "dense-shared",
@@ -71,10 +71,8 @@ def train_and_test(root: str, row: str, seed: int, budget: TableBudget,
 def run_table2(budget: str = "default", out: str | Path | None = None,
                grid: Grid | None = None, log: Callable[[str], None] = print) -> Path:
     """Train, test and tabulate every cell through ``grid``; returns the path of ``table.md``."""
-    b = pick_budget(BUDGETS, budget)
-    grid = grid or Grid(jobs=1, log=log)
-    root = Path(out or f"results/table2-{budget}")
-    claim_workspace(root, {"budget": budget, "table": 2, **budget_settings(b)})
+    b, grid, root = open_experiment(BUDGETS, budget, out, f"results/table2-{budget}", grid,
+                                    log, table=2)
     cells = [Cell(cell_name(row, seed), train_and_test,
                   dict(row=row, seed=seed, budget=b, threads=grid.threads))
              for row in MODELS for seed in b.seeds]

@@ -28,12 +28,12 @@ from pathlib import Path
 from typing import Any, Callable
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
-from rfdan.dan.config import load_config, TrainConfig
-from rfdan.experiments.budgets import SHORT_BUDGET, budget_settings, claim_workspace, pick_budget
+from rfdan.dan.config import TrainConfig, load_config
+from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
 from rfdan.experiments.cells import Cell, cell_log
 from rfdan.experiments.grid import Grid
 from rfdan.experiments.report import fmt, markdown_table, summarise
-from rfdan.experiments.workspace import read_curve, Workspace
+from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.world.spec_file import load_spec
 
 ENVIRONMENTS = {"Stationary": "stationary", "Non-stationary": "nonstationary",
@@ -141,10 +141,8 @@ def grid_cells(root: Path, b: TableBudget, threads: int) -> list[Cell]:
 def run_table3(budget: str = "default", out: str | Path | None = None,
                grid: Grid | None = None, log: Callable[[str], None] = print) -> Path:
     """Train, test and tabulate every cell through ``grid``; returns the path of ``table.md``."""
-    b = pick_budget(BUDGETS, budget)
-    grid = grid or Grid(jobs=1, log=log)
-    root = Path(out or f"results/table3-{budget}")
-    claim_workspace(root, {"budget": budget, "table": 3, **budget_settings(b)})
+    b, grid, root = open_experiment(BUDGETS, budget, out, f"results/table3-{budget}", grid,
+                                    log, table=3)
     start = time.perf_counter()
     log(f"Table 3 ({budget} budget) in {root}")
     done = grid.run(root, grid_cells(root, b, grid.threads))

@@ -38,16 +38,18 @@ from typing import Any, Callable
 import numpy as np
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
-from rfdan.dan.config import load_config, TrainConfig
-from rfdan.experiments.budgets import (SHORT_BUDGET, budget_settings, claim_workspace,
-                                       overrides_text, pick_budget)
+from rfdan.dan.config import TrainConfig, load_config
+from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment, overrides_text
 from rfdan.experiments.cells import Cell, cell_log
 from rfdan.experiments.grid import Grid
-from rfdan.experiments.report import fmt, markdown_table, summarise
+from rfdan.experiments.report import fmt, markdown_table, save_png, summarise
 from rfdan.experiments.workspace import Workspace
 from rfdan.registry import make_controller, make_controllers
+from rfdan.world.episode_set import store_spec_episodes
+from rfdan.world.sources import source_from_dict
 from rfdan.world.spec_file import load_spec
-from rfdan.world.streams import DEPLOY_TAG, TEST_SEED
+from rfdan.world.store import EpisodeStore
+from rfdan.world.streams import DEPLOY_TAG, TEST_SEED, generators
 
 LAB, FIELD = "C1", "C2"
 LAST = 33                     # block IoU over the last 33 steps
@@ -97,7 +99,6 @@ BUDGETS = {
 
 
 def _set(root: str, collections: list[str], spec: str, first: int | None = None):
-    from rfdan.world.sources import source_from_dict
     body = {"store": str(Path(root) / "episodes.sqlite"), "collections": collections,
             "spec": spec, **({"first": first} if first else {})}
     return source_from_dict({"name": "+".join(collections) + (f"-first{first}" if first else ""),
@@ -112,8 +113,6 @@ def config(b: Table4Budget, seed: int, threads: int) -> TrainConfig:
 # -- cells --------------------------------------------------------------------------------
 def data_cell(root: str, budget: Table4Budget) -> dict[str, Any]:
     """The stored sets every row shares: lab and field unique episodes, the test episodes."""
-    from rfdan.world.episode_set import store_spec_episodes
-    from rfdan.world.store import EpisodeStore
     path = Path(root) / "episodes.sqlite"
     with EpisodeStore(path, create=True) as store:  # a rerun after an interrupt starts clean
         store.delete(["lab-C1", "field-C2", "test-C2"])
@@ -152,8 +151,6 @@ def field_data_cell(root: str, seed: int, budget: Table4Budget, threads: int) ->
     from rfdan.fieldstate.train_reconstructor import (elimination_state, load_reconstructor, looked_episodes,
                                       persistent_state, reconstruct, score_reconstruction)
     from rfdan.fieldstate.reconstructor import look_grid
-    from rfdan.world.streams import generators
-    from rfdan.world.store import EpisodeStore
     field, n = load_spec(FIELD), budget.deployed
     lab_model = Path(root) / "runs" / f"lab-C1-seed{seed}" / "best.pt"
     env_rng, look_rng, emit_rng = generators(DEPLOY_TAG + seed, 3)
@@ -240,10 +237,8 @@ def _test(ws: Workspace, root: str, name: str, make: Callable, label: str, budge
 def run_table4(budget: str = "default", out: str | Path | None = None, grid: Grid | None = None,
                log: Callable[[str], None] = print) -> Path:
     """Every stage through ``grid``, then the table; returns the path of ``table.md``."""
-    b = pick_budget(BUDGETS, budget)
-    grid = grid or Grid(jobs=1, log=log)
-    root = Path(out or f"results/table4-{budget}")
-    claim_workspace(root, {"budget": budget, "table": 4, **budget_settings(b)})
+    b, grid, root = open_experiment(BUDGETS, budget, out, f"results/table4-{budget}", grid,
+                                    log, table=4)
     start = time.perf_counter()
     log(f"Table 4 ({budget} budget) in {root}")
     t = grid.threads
@@ -329,7 +324,6 @@ def plot_example(example: Path, png: Path) -> bool:
         import matplotlib.pyplot as plt
     except ImportError:
         return False
-    from rfdan.experiments.report import save_png
     with np.load(example) as data:
         looks = data["looked"] * (1 + data["detected"])  # 0 unseen, 1 looked, 2 detected
         panels = [("truth (for the picture only)", data["truth"], "Greys"),

@@ -26,6 +26,8 @@ from typing import Any, Callable
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.control.controllers import Controller
+from rfdan.control.evaluate import evaluate
+from rfdan.feedback.estimate import field_estimate
 from rfdan.world.sources import Source
 
 Log = Callable[[str], None]
@@ -97,7 +99,6 @@ class Workspace:
     def evaluate(self, name: str, make: Callable[[], Controller], source: Source,
                  episodes: int, seed: int, label: str) -> dict[str, Any]:
         """Evaluation ``name`` of the controller ``make()`` builds (cached JSON)."""
-        from rfdan.control.evaluate import evaluate
         path = self.root / "evals" / f"{name}.json"
         if path.is_file():
             self.done += 1
@@ -112,7 +113,6 @@ class Workspace:
     def estimate(self, name: str, make: Callable[[], Controller], field: Source,
                  episodes: int, seed: int) -> Path:
         """Deploy ``make()`` on ``field``, estimate a spec from the records alone."""
-        from rfdan.feedback.estimate import field_estimate
         path = self.root / "estimates" / f"{name}.yaml"
         if path.is_file():
             self.done += 1

@@ -21,7 +21,7 @@ from rfdan.atomic import atomic_write_bytes
 from rfdan.control.controllers import Controller
 from rfdan.control.rollout import rollout
 from rfdan.errors import RfdanError
-from rfdan.world.sources import cover_of, sample_source, Source
+from rfdan.world.sources import Source, cover_of, sample_source
 from rfdan.world.streams import generators
 
 RECORD_KEYS = ("actions", "observed", "predictions")

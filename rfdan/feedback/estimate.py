@@ -25,8 +25,8 @@ from rfdan.atomic import atomic_write_text, check_writable
 from rfdan.control.controllers import Controller
 from rfdan.control.elimination import EliminationEstimator
 from rfdan.errors import RfdanError
-from rfdan.feedback.deploy import CHUNK, deploy, DeploymentRecords
-from rfdan.world.sources import cover_of, load_source, Source
+from rfdan.feedback.deploy import CHUNK, DeploymentRecords, deploy
+from rfdan.world.sources import Source, cover_of, load_source
 from rfdan.world.spec import IntRange, Spec
 from rfdan.world.spec_file import load_spec, spec_from_dict
 

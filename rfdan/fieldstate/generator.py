@@ -28,6 +28,7 @@ from torch import nn
 from torch.nn import functional as tf
 
 from rfdan.atomic import atomic_write_bytes
+from rfdan.dan.checkpoint import read_checkpoint
 from rfdan.dan.convlstm import ConvLSTM
 from rfdan.errors import ConfigError, RfdanError
 
@@ -95,7 +96,6 @@ def train_generator(states: np.ndarray, config: GeneratorConfig, out: str | Path
 
 
 def load_generator(path: str | Path) -> StateGenerator:
-    from rfdan.dan.checkpoint import read_checkpoint  # the one reader of rfdan's torch files
     data = read_checkpoint(path, "generator", FORMAT)
     net = StateGenerator(GeneratorConfig(**data["config"]).channels)
     net.load_state_dict(data["state_dict"])

@@ -30,13 +30,17 @@ from torch.nn import functional as tf
 
 from rfdan.atomic import atomic_write_bytes
 from rfdan.control.controllers import Controller
+from rfdan.control.expert import EliminationBelief
 from rfdan.control.rollout import rollout
+from rfdan.dan.checkpoint import read_checkpoint
 from rfdan.errors import RfdanError
-from rfdan.fieldstate.reconstructor import build_reconstructor, look_grid, ReconConfig
+from rfdan.feedback.estimate import SearchSpace
+from rfdan.fieldstate.reconstructor import ReconConfig, build_reconstructor, look_grid
 from rfdan.world.metrics import THRESHOLD, iou_ratio
 from rfdan.world.pool import make_pool
-from rfdan.world.sources import sample_source, Source
+from rfdan.world.sources import Source, cover_of, sample_source
 from rfdan.world.spec import Spec
+from rfdan.world.spec_file import load_spec
 from rfdan.world.streams import generators
 
 FORMAT = "rfdan-reconstructor-1"
@@ -46,8 +50,6 @@ CHECKPOINT_EVERY = 50
 def training_source(config: ReconConfig) -> Source:
     """The config's training specs as a pool (``search-space``: the estimator's space in
     the geometry of the first named spec)."""
-    from rfdan.feedback.estimate import SearchSpace
-    from rfdan.world.spec_file import load_spec
     named = [load_spec(ref) for ref, _ in config.train_specs if ref != "search-space"]
     if not named:
         raise RfdanError("train_specs: name at least one spec besides search-space")
@@ -132,7 +134,6 @@ def _save(path: Path, data: dict[str, Any]) -> None:
 
 
 def _read(path: Path, what: str) -> dict[str, Any]:
-    from rfdan.dan.checkpoint import read_checkpoint  # the one reader of rfdan's torch files
     return read_checkpoint(path, what, FORMAT)
 
 
@@ -170,8 +171,6 @@ def persistent_state(actions: np.ndarray, observed: np.ndarray, bands: int) -> n
 
 def elimination_state(actions: np.ndarray, observed: np.ndarray, geometry: Spec) -> np.ndarray:
     """The elimination estimator's P(signal) under the broad search space, step by step."""
-    from rfdan.control.expert import EliminationBelief
-    from rfdan.feedback.estimate import SearchSpace
     space = SearchSpace().as_spec(geometry.bands, geometry.steps, geometry.receiver_bands)
     n, steps = actions.shape
     belief = EliminationBelief(space, geometry.geometry, n, "numba")
@@ -203,7 +202,6 @@ def score_against_baselines(model: str | Path, field: Source, looks: Controller,
                             seed: int) -> dict[str, dict[str, float]]:
     """The reconstructor of ``model`` beside the persistent state and the elimination
     estimator, on ``episodes`` held-out episodes of ``field`` looked at by ``looks``."""
-    from rfdan.world.sources import cover_of
     net, _ = load_reconstructor(model)
     geometry = cover_of(field)
     env_rng, look_rng = generators(seed, 2)

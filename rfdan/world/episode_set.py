@@ -36,8 +36,11 @@ import numpy as np
 import yaml
 
 from rfdan.errors import SpecError
-from rfdan.world.sim import EpisodeBatch, PairParams, detect
+from rfdan.world.sim import EpisodeBatch, PairParams, detect, sample_episodes
 from rfdan.world.spec import Spec
+from rfdan.world.spec_file import load_spec, spec_from_dict
+from rfdan.world.store import EpisodeStore
+from rfdan.world.streams import generators
 
 
 @dataclass(frozen=True)
@@ -94,7 +97,6 @@ class EpisodeSet:
 
 
 def _read_states(store: str, collections: tuple[str, ...], first: int | None) -> np.ndarray:
-    from rfdan.world.store import EpisodeStore
     with EpisodeStore(store) as s:
         parts = [s.states(c) for c in collections]
     if first is not None:
@@ -106,7 +108,6 @@ def _read_states(store: str, collections: tuple[str, ...], first: int | None) ->
 
 def set_from_dict(data: Any, source: str = "<dict>", base: Path | None = None) -> EpisodeSet:
     """An episode set from its YAML data (the mapping with an ``episodes`` key)."""
-    from rfdan.world.spec_file import load_spec, spec_from_dict
     unknown = set(data) - {"name", "description", "episodes"}
     if unknown:
         raise SpecError(f"{source}: {sorted(unknown)[0]}: unknown key in an episode set file "
@@ -150,9 +151,6 @@ def set_from_dict(data: Any, source: str = "<dict>", base: Path | None = None) -
 def store_spec_episodes(store_path: str | Path, collection: str, spec: Spec, n: int,
                         seed: int) -> list[int]:
     """``n`` episodes of ``spec`` (with their truth) into a store as a ``full`` collection."""
-    from rfdan.world.sim import sample_episodes
-    from rfdan.world.streams import generators
-    from rfdan.world.store import EpisodeStore
     (rng,) = generators(seed, 1)
     batch = sample_episodes(spec, n, rng)
     with EpisodeStore(store_path, create=True) as store:

@@ -17,7 +17,7 @@ import numpy as np
 
 from rfdan.shipped import parse_yaml
 from rfdan.world.episode_set import EpisodeSet, set_from_dict
-from rfdan.world.pool import pool_from_dict, SpecPool
+from rfdan.world.pool import SpecPool, pool_from_dict
 from rfdan.world.sim import EpisodeBatch, sample_episodes
 from rfdan.world.spec import Spec
 from rfdan.world.spec_file import load_spec, resolve_spec_path, spec_from_dict

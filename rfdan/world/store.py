@@ -37,6 +37,7 @@ from typing import Any, Iterator
 
 import numpy as np
 
+from rfdan.atomic import atomic_write_bytes
 from rfdan.errors import RfdanError
 
 FORMAT, VERSION = "rfdan-episode-store", 1
@@ -266,7 +267,6 @@ class EpisodeStore:
 # -- moving episodes: .npz export and import ----------------------------------------------
 def export_npz(store: EpisodeStore, path: str | Path, collection: str | None = None) -> int:
     """Every episode (of one collection) to an ``.npz``, written atomically; returns the count."""
-    from rfdan.atomic import atomic_write_bytes
     arrays: dict[str, np.ndarray] = {}
     index = []
     for i, e in enumerate(store.episodes(collection)):
