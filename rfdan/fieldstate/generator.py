@@ -31,6 +31,7 @@ from rfdan.atomic import atomic_write_bytes
 from rfdan.dan.checkpoint import read_checkpoint
 from rfdan.dan.convlstm import ConvLSTM
 from rfdan.errors import ConfigError, RfdanError
+from rfdan.world.streams import generators
 
 FORMAT = "rfdan-generator-1"
 RULES = ("sample", "threshold")
@@ -73,7 +74,7 @@ def train_generator(states: np.ndarray, config: GeneratorConfig, out: str | Path
         raise RfdanError(f"generator: needs (episodes, steps, bands) states, got {states.shape}")
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    rng = np.random.default_rng(np.random.SeedSequence(config.seed).spawn(1)[0])
+    (rng,) = generators(config.seed, 1)
     net = StateGenerator(config.channels)
     optimizer = torch.optim.Adam(net.parameters(), lr=config.lr)
     data = torch.from_numpy(np.ascontiguousarray(states, np.float32))
