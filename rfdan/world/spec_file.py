@@ -17,6 +17,7 @@ from rfdan.shipped import SPEC_DIR, parse_yaml, shipped_names
 from rfdan.world.spec import (CLASS_NAMES, OPTIONAL_KEYS, PAIR_KEYS, REDRAWABLE, Changes, Classes,
                               IntRange, Spec)
 
+
 def shipped_specs() -> list[str]:
     """Names of the specs that ship with rfdan (``specs/*.yaml``)."""
     return shipped_names(SPEC_DIR)

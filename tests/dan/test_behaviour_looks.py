@@ -13,7 +13,7 @@ from rfdan.dan.learner import DANLearner, training_generators
 from rfdan.errors import ConfigError, RfdanError
 from rfdan.world.sources import sample_source
 from rfdan.world.spec_file import load_spec, spec_from_dict
-from tiny import learner, QUICK
+from tiny import QUICK, learner
 
 
 # -- Expert looks (``expert_looks``): a share of each collected batch looked at by the expert.

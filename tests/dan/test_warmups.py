@@ -23,7 +23,7 @@ from rfdan.errors import ConfigError, RfdanError
 from rfdan.feedback.retrain import retrain_config
 from rfdan.world.sources import sample_source
 from rfdan.world.spec_file import load_spec, spec_from_dict
-from tiny import assert_same_run, learner, q_head, Q_WARM, QUICK, quick, TINY, WARM
+from tiny import Q_WARM, QUICK, TINY, WARM, assert_same_run, learner, q_head, quick
 
 
 # -- The M warm-up (``m_warmup_episodes``): the expert looks and only M (and P) learn, then Q.
