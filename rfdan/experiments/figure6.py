@@ -51,7 +51,6 @@ BUDGETS = {
 }
 
 
-
 def dan_config(budget: FigureBudget, seed: int, threads: int) -> TrainConfig:
     return load_config(None, "convlstm").replace(episodes=budget.episodes, seed=seed,
                                                  threads=threads, **dict(budget.config))

@@ -333,7 +333,6 @@ EXPERIMENT_STEPS = {"estimate": (estimate_seed, estimate_table),
                     "bootstrap": (bootstrap_seed, bootstrap_table)}
 
 
-
 def lab_cell(root: str, seed: int, budget: FeedbackBudget, agent: str,
              threads: int) -> dict[str, Any]:
     """A grid cell: the lab model of a seed, which the three experiments share."""

@@ -105,7 +105,6 @@ def cell_name(row: str, env: str, seed: int) -> str:
     return f"{env}-{agent}-{reward}{rule_part}-seed{seed}"
 
 
-
 def train_and_test(root: str, row: str, env: str, seed: int, budget: TableBudget,
                    threads: int) -> dict[str, Any]:
     """One cell of the grid: train a DAN and test it (``rfdan/experiments/grid.py`` runs it)."""

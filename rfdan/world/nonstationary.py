@@ -66,7 +66,6 @@ def render_changing(spec: Spec, params, draws: ChangeDraws, backend: str = "numb
     return _render_changing_python(*args)
 
 
-
 @njit(cache=True)
 def _clear(g, w, p, k, f, width):
     """Whether span g..g+w-1 for pair p meets no other pair's current span."""

@@ -16,11 +16,9 @@ from rfdan.dan.checkpoint import read_checkpoint
 from rfdan.dan.config import TrainConfig
 from rfdan.dan.learner import DANLearner, resolve_device
 from rfdan.world.spec_file import load_spec, spec_from_dict
+from tiny import QUICK as TINY_QUICK, TINY
 
-TINY = {"number": 1, "width": 2, "period": 4, "duty_cycle": 2, "freq": "rand", "start": 0,
-        "phase": 0, "bands": 8, "steps": 24}
-QUICK = dict(episodes=32, batch_episodes=16, learn_batch=8, replay_episodes=64,
-             channels=8, layers=1, eval_every=2, eval_episodes=16, threads=1)
+QUICK = {**TINY_QUICK, "episodes": 32}  # tiny.py's config, half its episodes
 HERE = "cuda" if torch.cuda.is_available() else "cpu"
 
 
