@@ -1,5 +1,5 @@
-"""The commands that run, train and look at controllers: ``rfdan eval``, ``train``, ``show``,
-``zoo`` and ``spec check``. Each parses its options and calls one library function.
+"""The commands that run, train and look at controllers (paper sections 3.1 and 3.2): ``rfdan eval``,
+``train``, ``show``, ``zoo`` and ``spec check``. Each parses its options and calls one library function.
 """
 from __future__ import annotations
 
