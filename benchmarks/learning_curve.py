@@ -2,8 +2,12 @@
 for two configs side by side in one run.
 
 Run: .venv/bin/python benchmarks/learning_curve.py [--config convlstm] [--against CONFIG]
-         [--spec A] [--seeds 0 1 2] [--threads 2] [--episodes N] [--max-seconds S]
-         [--looks CONTROLLER]
+         [--engines step sequence] [--spec A] [--seeds 0 1 2] [--threads 2]
+         [--episodes N] [--max-seconds S] [--episode-marks N ...] [--looks CONTROLLER]
+
+``--engines step sequence`` runs the one config once per training engine instead
+(``engine`` in ``rfdan/dan/config.py``): the step-by-step twin against the sequence engine,
+side by side, seed by seed.
 
 Each (config, seed) trains with ``rfdan/dan/learner.py`` exactly as ``rfdan train`` does (same
 config, same generators; budgets in episodes, so a run is deterministic) and is evaluated on
@@ -16,7 +20,9 @@ its episode budget (the config's, or ``--episodes``) or, with ``--max-seconds``,
 first iteration past that much training time.
 
 It prints every curve, then per config and mark the median and the worst seed, and the
-training time at which each seed first reached 0.5 / 0.62 / 0.8 cumulative IoU. Runs are
+training time at which each seed first reached 0.5 / 0.62 / 0.8 cumulative IoU and the
+median of those times. ``--episode-marks`` adds evaluations when a run's episodes first
+reach each mark, and a table by episodes (learning per episode, whatever the speed). Runs are
 sequential (the two configs take turns, seed by seed), so both see the same machine; do not
 run anything else beside it.
 
@@ -50,12 +56,17 @@ LEVELS = (0.5, 0.62, 0.8)
 
 def curve(config_ref: str, source, seed: int, threads: int, episodes: int | None,
           max_seconds: float | None, marks: list[float], test_episodes: int,
-          looks: str | None = None) -> list[dict]:
+          looks: str | None = None, engine: str | None = None,
+          episode_marks: list[int] = ()) -> list[dict]:
     """Evaluation points of one training run: train_s, episodes, cumulative and late IoU."""
     config = resolve_train_config(config_ref, None, None, "default", episodes, seed, threads)
+    if engine is not None:
+        config = config.replace(engine=engine)
+    label = Path(config_ref).stem + (f" [{engine}]" if engine else "")
     torch.set_num_threads(threads)
     learner = DANLearner(source, config)
     pending = sorted(marks)
+    pending_episodes = sorted(episode_marks)
     points, train_s = [], 0.0
     controller = DANController(learner.net)  # reads the live weights at every evaluation
     if looks is not None:  # M predicts from another controller's looks
@@ -65,7 +76,7 @@ def curve(config_ref: str, source, seed: int, threads: int, episodes: int | None
         r = evaluate(controller, source, episodes=test_episodes, seed=0)
         points.append({"train_s": train_s, "episodes": learner.episodes,
                        "cum": r.cumulative_iou, "late": r.block_iou_late})
-        print(f"  {Path(config_ref).stem:>14} seed {seed}: {train_s:>7.0f} s {learner.episodes:>7,} eps"
+        print(f"  {label:>14} seed {seed}: {train_s:>7.0f} s {learner.episodes:>7,} eps"
               f"  cum {r.cumulative_iou:.3f}  late {r.block_iou_late:.3f}", flush=True)
 
     while learner.episodes < config.episodes:
@@ -75,6 +86,9 @@ def curve(config_ref: str, source, seed: int, threads: int, episodes: int | None
         crossed = False
         while pending and train_s >= pending[0]:
             pending.pop(0)
+            crossed = True
+        while pending_episodes and learner.episodes >= pending_episodes[0]:
+            pending_episodes.pop(0)
             crossed = True
         stop = max_seconds is not None and train_s >= max_seconds
         if crossed and not stop and learner.episodes < config.episodes:
@@ -89,7 +103,8 @@ def first_reaching(points: list[dict], level: float) -> float | None:
     return next((p["train_s"] for p in points if p["cum"] >= level), None)
 
 
-def summary(label: str, runs: dict[int, list[dict]], marks: list[float]) -> None:
+def summary(label: str, runs: dict[int, list[dict]], marks: list[float],
+            episode_marks: list[int] = ()) -> None:
     print(f"\n{label}: cumulative IoU at training-time marks (median / worst of "
           f"{len(runs)} seeds)")
     for mark in [*marks, None]:
@@ -100,16 +115,30 @@ def summary(label: str, runs: dict[int, list[dict]], marks: list[float]) -> None
             name = "end" if mark is None else f"{mark:.0f} s"
             print(f"  {name:>7}: {np.median(values):.3f} / {min(values):.3f}   "
                   f"({', '.join(f'{v:.3f}' for v in values)})")
+    if episode_marks:
+        print("  by episodes (median / worst, each seed's evaluation at the first iteration "
+              "past the mark):")
+    for mark in episode_marks:
+        values = [next((p["cum"] for p in points if p["episodes"] >= mark), None)
+                  for points in runs.values()]
+        if all(v is not None for v in values):
+            print(f"  {mark:>7,} eps: {np.median(values):.3f} / {min(values):.3f}   "
+                  f"({', '.join(f'{v:.3f}' for v in values)})")
     for level in LEVELS:
         times = [first_reaching(p, level) for p in runs.values()]
         shown = ", ".join("never" if t is None else f"{t:.0f} s" for t in times)
-        print(f"  first at >= {level}: {shown}")
+        median = np.median([np.inf if t is None else t for t in times])
+        print(f"  first at >= {level}: {shown}   (median "
+              f"{'never' if np.isinf(median) else f'{median:.0f} s'})")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--config", default="convlstm", help="a config file or preset")
     parser.add_argument("--against", default=None, help="a second config, run side by side")
+    parser.add_argument("--engines", nargs="+", default=None,
+                        help="run --config once per engine (step, sequence) instead")
+    parser.add_argument("--episode-marks", type=int, nargs="+", default=[])
     parser.add_argument("--spec", default="A")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--threads", type=int, default=2)
@@ -121,18 +150,22 @@ def main() -> None:
                         help="diagnostic: evaluate M on this controller's looks")
     args = parser.parse_args()
     source = load_source(args.spec)
-    configs = [args.config] + ([args.against] if args.against else [])
+    if args.engines:  # (label, config, engine): one config, each engine
+        configs = [(f"{Path(args.config).stem} [{e}]", args.config, e) for e in args.engines]
+    else:
+        configs = [(Path(c).stem, c, None)
+                   for c in [args.config] + ([args.against] if args.against else [])]
     print(f"spec {args.spec}, seeds {args.seeds}, {args.threads} torch threads, "
           f"{args.test_episodes} test episodes (rfdan eval seed 0)"
           + (f", M on {args.looks}'s looks" if args.looks else ""))
-    runs: dict[str, dict[int, list[dict]]] = {c: {} for c in configs}
+    runs: dict[str, dict[int, list[dict]]] = {label: {} for label, _, _ in configs}
     for seed in args.seeds:
-        for c in configs:
-            runs[c][seed] = curve(c, source, seed, args.threads, args.episodes,
-                                  args.max_seconds, args.marks, args.test_episodes,
-                                  args.looks)
-    for c in configs:
-        summary(Path(c).stem, runs[c], args.marks)
+        for label, c, engine in configs:
+            runs[label][seed] = curve(c, source, seed, args.threads, args.episodes,
+                                      args.max_seconds, args.marks, args.test_episodes,
+                                      args.looks, engine, args.episode_marks)
+    for label, _, _ in configs:
+        summary(label, runs[label], args.marks, args.episode_marks)
 
 
 if __name__ == "__main__":

@@ -43,7 +43,7 @@ class DANController(Controller):
         self.encoder = StepEncoder(n, g.bands, config.classes, config.on_off_ages)
         self.scores = None
         self.class_logits = None
-        with torch.no_grad():
+        with torch.inference_mode():  # acting records no graph and no version counters
             self.state = self.net.initial_state(n)
             out, self.state = self.net.step(torch.from_numpy(self.encoder.blank_features()).to(self.device), self.state)
         self.q = out.q.cpu().numpy()  # (n, A): values of the first action
@@ -53,7 +53,7 @@ class DANController(Controller):
 
     def observe(self, t: int, actions: np.ndarray, sampled: np.ndarray,
                 observed: np.ndarray) -> np.ndarray:
-        with torch.no_grad():
+        with torch.inference_mode():
             x = torch.from_numpy(self.encoder.features(sampled, observed, self.scores)).to(self.device)
             out, self.state = self.net.step(x, self.state)
         self.q = out.q.cpu().numpy()

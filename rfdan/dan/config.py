@@ -20,6 +20,7 @@ AGENTS = ("convlstm", "predictive", "infomax", "dense-separate", "dense-shared")
 REWARDS = ("db_iou", "in_iou")
 DEVICES = ("auto", "cpu", "cuda")
 SUPERVISION = ("full", "looked")
+ENGINES = ("sequence", "step")  # as rfdan/dan/networks.py's unroll takes them (no torch here)
 
 
 @dataclass(frozen=True)
@@ -29,6 +30,8 @@ class TrainConfig:
     q_targets: str = "all"           # all: every action's counterfactual target; taken: DQN
     counterfactual_stride: int = 4   # all-action targets at every n-th step only (saves CPU)
     counterfactual_actions: int = 0  # 0: every action; N: N random actions per such step
+    engine: str = "sequence"         # sequence: whole sequences batched (rfdan/dan/networks.py);
+                                     # step: one network step at a time, the reference twin
     episodes: int = 40_000           # training episodes of the default budget
     long_episodes: int = 180_000     # ... of --budget long
     batch_episodes: int = 64         # episodes collected per iteration, side by side
@@ -101,6 +104,7 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
         ("agent", config.agent in AGENTS, f"must be one of {', '.join(AGENTS)}"),
         ("reward", config.reward in REWARDS, f"must be one of {', '.join(REWARDS)}"),
         ("q_targets", config.q_targets in ("all", "taken"), "must be all or taken"),
+        ("engine", config.engine in ENGINES, f"must be one of {', '.join(ENGINES)}"),
         ("supervision", config.supervision in SUPERVISION, f"must be one of {', '.join(SUPERVISION)}"),
         ("supervision", config.supervision == "full" or (
             config.q_targets == "taken" and config.agent not in ("infomax",)),

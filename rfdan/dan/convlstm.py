@@ -5,15 +5,42 @@ computed by a 1-D convolution over the band axis instead of a matrix product, so
 small kernel serves every band: the layer learns frequency-translation-invariant time
 patterns, and its parameter count does not grow with the number of bands.
 
+Two ways to run it, held equal by ``tests/dan/test_sequence_engine.py``:
+
+- :meth:`ConvLSTM.step`, one step at a time (acting, and the reference twin): the gate
+  convolution reads ``[input, hidden]`` concatenated;
+- :meth:`ConvLSTM.sequence`, a whole sequence layer by layer (training): the gate
+  convolution is split into its input half and its hidden half (the same weights: a
+  convolution over concatenated channels is the sum of one per part), and the input half
+  runs once over every step as one batched call, as cuDNN's LSTM does with its input
+  projection. Only the hidden half and the gate arithmetic stay in the time loop.
+
+:meth:`ConvLSTM.step_branches` takes one step from one state for several inputs at once
+(the counterfactual actions, ``rfdan/dan/counterfactual.py``): the hidden half is computed
+once per state and shared by its branches.
+
 Shapes: ``B`` episodes, ``C`` input channels, ``H`` hidden channels, ``F`` bands,
-``T`` steps.
+``T`` steps, ``A`` branches. :meth:`ConvLSTM.sequence` is time-major: (T, B, ...).
 """
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F_
 from torch import nn
 
 State = tuple[torch.Tensor, torch.Tensor]  # (h, c), each (B, H, F)
+# Rows (steps x episodes) per call of the input half of the gate convolution: one call
+# over a whole long batch runs slower per row on a CPU than a few of cache size
+# (benchmarks/train_breakdown.py measured 512 level with 256 and 1,024, ahead of one call).
+INPUT_CHUNK_ROWS = 512
+
+
+def lstm_update(gates: torch.Tensor, c: torch.Tensor, dim: int = -2) -> State:
+    """The LSTM's gate arithmetic: gates (..., 4H, F) in the order i, f, g, o and the cell
+    (..., H, F) -> the new (h, c). ``dim``: the gates' axis (-1 for a dense LSTM's (..., 4D))."""
+    i, f, g, o = gates.chunk(4, dim=dim)
+    c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
+    return torch.sigmoid(o) * torch.tanh(c), c
 
 
 class ConvLSTMCell(nn.Module):
@@ -23,7 +50,7 @@ class ConvLSTMCell(nn.Module):
         super().__init__()
         if kernel_size % 2 != 1:
             raise ValueError(f"kernel_size must be odd for 'same' padding, got {kernel_size}")
-        self.hidden_channels = hidden_channels
+        self.in_channels, self.hidden_channels = in_channels, hidden_channels
         self.gates = nn.Conv1d(in_channels + hidden_channels, 4 * hidden_channels,
                                kernel_size, padding=kernel_size // 2)
         with torch.no_grad():  # forget-gate bias +1: remember by default early in training
@@ -31,19 +58,27 @@ class ConvLSTMCell(nn.Module):
 
     def initial_state(self, batch: int, bands: int) -> State:
         # On the layer's own device, so the state follows the network (--device).
-        zeros = torch.zeros(batch, self.hidden_channels, bands, device=self.gates.weight.device)
+        w = self.gates.weight
+        zeros = torch.zeros(batch, self.hidden_channels, bands, device=w.device, dtype=w.dtype)
         return zeros, zeros.clone()
 
     def forward(self, x: torch.Tensor, state: State) -> State:
         h, c = state                                               # (B, H, F) each
-        i, f, g, o = self.gates(torch.cat([x, h], dim=1)).chunk(4, dim=1)  # (B, H, F) each
-        c = torch.sigmoid(f) * c + torch.sigmoid(i) * torch.tanh(g)
-        h = torch.sigmoid(o) * torch.tanh(c)
-        return h, c
+        return lstm_update(self.gates(torch.cat([x, h], dim=1)), c)
+
+    def input_gates(self, x: torch.Tensor) -> torch.Tensor:
+        """The input half of the gate convolution, with the bias: (N, C, F) -> (N, 4H, F)."""
+        w = self.gates.weight[:, :self.in_channels]
+        return F_.conv1d(x, w, self.gates.bias, padding=self.gates.padding)
+
+    def hidden_gates(self, h: torch.Tensor) -> torch.Tensor:
+        """The hidden half of the gate convolution: (N, H, F) -> (N, 4H, F)."""
+        w = self.gates.weight[:, self.in_channels:]
+        return F_.conv1d(h, w, padding=self.gates.padding)
 
 
 class ConvLSTM(nn.Module):
-    """A stack of ConvLSTM cells, usable one step at a time or over a whole sequence."""
+    """A stack of ConvLSTM cells: one step at a time, a whole sequence, or branches."""
 
     def __init__(self, in_channels: int, hidden_channels: int, layers: int = 1,
                  kernel_size: int = 3):
@@ -64,9 +99,44 @@ class ConvLSTM(nn.Module):
             x = s[0]
         return x, new_state
 
+    def sequence(self, x: torch.Tensor, state: list[State] | None = None,
+                 keep_states: bool = False):
+        """``x`` (T, B, C, F), time-major -> the top layer's outputs (T, B, H, F), the final
+        state and, with ``keep_states``, every step's state: per layer (h, c), each
+        (T, B, H, F) (else None)."""
+        steps, batch, _, bands = x.shape
+        state = self.initial_state(batch, bands) if state is None else state
+        final, kept = [], []
+        for cell, (h, c) in zip(self.cells, state):
+            parts = x.split(max(1, INPUT_CHUNK_ROWS // batch))          # a few steps each
+            gates_in = torch.cat([cell.input_gates(part.flatten(0, 1)) for part in parts])
+            gates_in = gates_in.view(steps, batch, -1, bands)          # (T, B, 4H, F)
+            hs, cs = [], []
+            # unbind, not gates_in[t]: the backward of T selections would write T
+            # full-size gradients; unbind's is one stack.
+            for gates_t in gates_in.unbind(0):        # only this loop is recurrent
+                h, c = lstm_update(gates_t + cell.hidden_gates(h), c)
+                hs.append(h)
+                if keep_states:
+                    cs.append(c)
+            x = torch.stack(hs)                       # (T, B, H, F): the next layer's input
+            final.append((h, c))
+            if keep_states:
+                kept.append((x, torch.stack(cs)))
+        return x, final, kept if keep_states else None
+
+    def step_branches(self, x: torch.Tensor, state: list[State]) -> torch.Tensor:
+        """One step from each of N states for A inputs each: ``x`` (N, A, C, F), ``state``
+        per layer (h, c) of (N, H, F) -> the top layer's ``h`` (N, A, H, F)."""
+        n, branches, _, bands = x.shape
+        for cell, (h, c) in zip(self.cells, state):
+            gates = cell.input_gates(x.flatten(0, 1)).view(n, branches, -1, bands)
+            x, _ = lstm_update(gates + cell.hidden_gates(h)[:, None], c[:, None])
+        return x
+
     def forward(self, x: torch.Tensor, state: list[State] | None = None
                 ) -> tuple[torch.Tensor, list[State]]:
-        """``x`` (B, T, C, F) -> outputs (B, T, H, F) and the final state."""
+        """``x`` (B, T, C, F) -> outputs (B, T, H, F) and the final state, step by step."""
         batch, steps, _, bands = x.shape
         state = self.initial_state(batch, bands) if state is None else state
         outputs = []

@@ -52,10 +52,11 @@ def action_inputs(detections_t: torch.Tensor, previous: torch.Tensor, k: int,
     """Inputs of every action (or of the actions in ``subset``) at one step
     (``rfdan/world/observation.py``'s channels): detections of the step (B, F), the previous step's
     input (B, 4 [+ C] [+ 2], F) and, multi-class, the step's score vectors (B, F, C)
-    -> (B*A, 4 [+ C] [+ 2], F); ``on_off``: the input carries the on and off ages."""
+    -> (B*A, 4 [+ C] [+ 2], F); ``on_off``: the input carries the on and off ages.
+    ``subset`` is (A',) for every row or (B, A'), a subset per row."""
     batch, bands = detections_t.shape
     chosen = torch.arange(bands - k + 1, device=detections_t.device) if subset is None else subset
-    actions = len(chosen)
+    actions = chosen.shape[-1]   # subset (A',) for every row, or (B, A') one per row
     sampled = window_mask(chosen, bands, k).expand(batch, actions, bands)
     observed = sampled * detections_t[:, None].float()                     # (B, A, F)
     last = torch.where(sampled > 0, observed, previous[:, None, 2])
@@ -120,25 +121,21 @@ def _correct(config, class_logits, classes_t):
 
 
 def action_rewards(config, truth_t: torch.Tensor, m_after: torch.Tensor, p_before,
-                   history: list[tuple[torch.Tensor, torch.Tensor]],
+                   past: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None,
                    correct: torch.Tensor | None = None) -> torch.Tensor:
     """The reward of each action at one step: truth (B, F), M'_a (B, A', F) -> (B, A').
 
-    ``in_iou``: the IoU of M'_a. ``db_iou``: ``BIoU(t-N..t) - BIoU(t-N..t-1)`` with the
-    earlier steps' intersections and unions ``history`` of the taken trajectory. Predictive-
-    DAN adds ``infogain_weight * mean|P_t - M'_a|``; InfoMax-DAN's reward is the gain alone.
+    ``in_iou``: the IoU of M'_a. ``db_iou``: ``BIoU(t-N..t) - BIoU(t-N..t-1)``, with
+    ``past`` = (I, U, BIoU(t-N..t-1)), each (B,), of the taken trajectory's last N steps
+    (:func:`past_block`). Predictive-DAN adds ``infogain_weight * mean|P_t - M'_a|``;
+    InfoMax-DAN's reward is the gain alone.
     """
     if config.agent == "infomax":
         return rewards.information_gain(p_before[:, None], m_after)
     inter, union = rewards.intersection_union(truth_t[:, None], m_after, config.soft_reward,
                                               correct)                       # (B, A')
     if config.reward == "db_iou":
-        batch = truth_t.shape[0]
-        past = history[-config.block:]
-        zero = torch.zeros(batch, device=truth_t.device)
-        pi = sum((i for i, _ in past), zero)[:, None]
-        pu = sum((u for _, u in past), zero)[:, None]
-        before = rewards.iou_ratio(pi, pu) if past else torch.zeros_like(pi)
+        pi, pu, before = (x[:, None] for x in past)
         reward = rewards.iou_ratio(pi + inter, pu + union) - before
     else:
         reward = rewards.iou_ratio(inter, union)
@@ -148,15 +145,27 @@ def action_rewards(config, truth_t: torch.Tensor, m_after: torch.Tensor, p_befor
     return reward
 
 
+def past_block(history: list[tuple[torch.Tensor, torch.Tensor]], block: int, batch: int,
+               device) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The (I, U) sums of the last ``block`` steps of ``history`` and their block IoU
+    (0 before the first step), each (B,): ``db_iou``'s past."""
+    past = history[-block:]
+    zero = torch.zeros(batch, device=device)
+    pi = sum((i for i, _ in past), zero)
+    pu = sum((u for _, u in past), zero)
+    return pi, pu, rewards.iou_ratio(pi, pu) if past else torch.zeros_like(pi)
+
+
 @torch.no_grad()
-def counterfactual_targets(target, inputs: torch.Tensor, truth: torch.Tensor,
+def counterfactual_targets_stepwise(target, inputs: torch.Tensor, truth: torch.Tensor,
                            detections: torch.Tensor, actions: torch.Tensor, config, k: int,
                            steps: list[int], classes: torch.Tensor | None = None,
                            scores: torch.Tensor | None = None, rng=None
                            ) -> tuple[torch.Tensor, list[torch.Tensor | None]]:
-    """The target network walks the taken trajectory; at each of ``steps`` it also steps
-    every action (or a random subset of ``counterfactual_actions``), giving the targets
-    ``r(a) + gamma * max Q'_a`` (``gamma = 0`` for InfoMax-DAN, and at the last step).
+    """The step-by-step twin of :func:`counterfactual_targets` (``engine: step``): the
+    target network walks the taken trajectory one step at a time; at each of ``steps`` it
+    also steps every action (or a random subset of ``counterfactual_actions``), giving the
+    targets ``r(a) + gamma * max Q'_a`` (``gamma = 0`` for InfoMax-DAN, and at the last step).
 
     Returns the targets (B, S, A') and each step's subset (None: every action)."""
     batch, n_steps, bands = truth.shape
@@ -182,7 +191,9 @@ def counterfactual_targets(target, inputs: torch.Tensor, truth: torch.Tensor,
             scores_t = scores[:, t] if scores is not None else None
             m_after, q_after, p_after, c_after, states = every_action(
                 target, state, detections[:, t], inputs[:, t], k, scores_t, subset)
-            reward = action_rewards(config, truth[:, t], m_after, p_now, history,
+            past = (past_block(history, config.block, batch, truth.device)
+                    if config.reward == "db_iou" else None)
+            reward = action_rewards(config, truth[:, t], m_after, p_now, past,
                                     _correct(config, c_after, classes_t))
             if t < n_steps - 1 and gamma > 0:
                 reward = reward + gamma * q_after.max(dim=2).values
@@ -206,6 +217,103 @@ def counterfactual_targets(target, inputs: torch.Tensor, truth: torch.Tensor,
     return torch.stack(targets, 1), subsets
 
 
+# Rows (steps x episodes x actions) per call when the target network steps the
+# counterfactual actions: a few calls of this size run faster per row on a CPU than one
+# call over every step (cache), and they bound the memory of the 100-band world.
+BRANCH_ROWS = 1280
+
+
+def _states_at(kept, steps: torch.Tensor):
+    """Every position's states (time-major (T+1, B, ...), nested) at ``steps`` (S,) ->
+    rows (S*B, ...), row ``s * B + b``."""
+    if isinstance(kept, torch.Tensor):
+        return kept[steps].flatten(0, 1)
+    return type(kept)(_states_at(s, steps) for s in kept)
+
+
+def _rows(x: torch.Tensor | None, steps: torch.Tensor) -> torch.Tensor | None:
+    """``x`` (B, T, ...) at ``steps`` (S,) -> rows (S*B, ...), row ``s * B + b``."""
+    return None if x is None else x[:, steps].transpose(0, 1).flatten(0, 1)
+
+
+def _past_blocks(inter: torch.Tensor, union: torch.Tensor, block: int, steps: torch.Tensor):
+    """``db_iou``'s past at every step of ``steps``: the (I, U) sums over the taken
+    trajectory's ``block`` steps before each, and their block IoU (0 at step 0):
+    inter, union (B, T) -> each (B, S). Summed in the step-wise walk's order."""
+    pi, pu = (F_.pad(x, (block, 0)) for x in (inter, union))   # position t + block = step t
+    zero = torch.zeros(inter.shape[0], len(steps), device=inter.device)
+    pi_sum = sum((pi[:, steps + j] for j in range(block)), zero)
+    pu_sum = sum((pu[:, steps + j] for j in range(block)), zero)
+    before = torch.where(steps > 0, rewards.iou_ratio(pi_sum, pu_sum), torch.zeros(()))
+    return pi_sum, pu_sum, before
+
+
+@torch.no_grad()
+def counterfactual_targets(target, inputs: torch.Tensor, truth: torch.Tensor,
+                           detections: torch.Tensor, actions: torch.Tensor, config, k: int,
+                           steps: list[int], classes: torch.Tensor | None = None,
+                           scores: torch.Tensor | None = None, rng=None
+                           ) -> tuple[torch.Tensor, list[torch.Tensor | None]]:
+    """Every action's target ``r(a) + gamma * max Q'_a`` at each of ``steps`` (``gamma =
+    0`` for InfoMax-DAN, and at the last step), for every action or, with
+    ``counterfactual_actions``, a random subset per step (drawn in step order from ``rng``).
+
+    The target network runs the taken trajectory once as a sequence, keeping every step's
+    state; the counterfactual steps depend only on those states, so they all run in a few
+    batched :meth:`step_branches` calls, each state's hidden half of the gates computed once
+    for all its actions. ``engine: step`` runs :func:`counterfactual_targets_stepwise`,
+    the step-by-step twin that the tests hold equal to this.
+
+    Returns the targets (B, S, A') and each step's subset (None: every action)."""
+    batch, n_steps, bands = truth.shape
+    gamma = 0.0 if config.agent == "infomax" else config.gamma
+    n_actions = bands - k + 1
+    subsets: list[torch.Tensor | None] = [None] * len(steps)
+    if 0 < config.counterfactual_actions < n_actions:
+        subsets = [torch.from_numpy(rng.choice(n_actions, config.counterfactual_actions,
+                                               replace=False)).sort().values.to(truth.device)
+                   for _ in steps]
+    out, _, kept = target.sequence(inputs, keep_states=True)    # positions 0..T
+    at = torch.tensor(steps, device=truth.device)               # (S,)
+    m_taken = torch.sigmoid(out.m[:, 1:])                       # (B, T, F): after step t
+    p_before = torch.sigmoid(out.p[:, :-1]) if out.p is not None else None  # P of step t
+    past = None
+    if config.reward == "db_iou" and config.agent != "infomax":
+        taken_correct = (None if out.c is None else
+                         rewards.class_correct(out.c[:, 1:], classes, config.soft_reward))
+        inter, union = rewards.intersection_union(truth, m_taken, config.soft_reward,
+                                                  taken_correct)  # (B, T) each
+        past = _past_blocks(inter, union, config.block, at)      # (B, S) each
+    per_call = max(1, BRANCH_ROWS // (batch * (n_actions if subsets[0] is None
+                                               else len(subsets[0]))))
+    targets = []
+    for first in range(0, len(steps), per_call):
+        chunk = at[first:first + per_call]                        # (S',) steps
+        rows = len(chunk) * batch                                 # row s * B + b
+        subset = None if subsets[0] is None else torch.stack(
+            subsets[first:first + per_call]).repeat_interleave(batch, 0)   # (S'*B, A')
+        x = action_inputs(_rows(detections, chunk), _rows(inputs, chunk), k,
+                          _rows(scores, chunk), subset, config.on_off_ages)
+        branches = n_actions if subset is None else subset.shape[1]
+        x = x.view(rows, branches, *x.shape[1:])                  # (S'*B, A', X, F)
+        o = target.step_branches(x, _states_at(kept, chunk))      # StepOut of (S'*B*A', ...)
+        m_after = torch.sigmoid(o.m).view(rows, branches, bands)
+        correct = None
+        if o.c is not None:
+            c_after = o.c.view(rows, branches, bands, -1)
+            correct = _correct(config, c_after, _rows(classes, chunk))
+        past_rows = None if past is None else tuple(
+            x[:, first:first + per_call].transpose(0, 1).flatten() for x in past)
+        reward = action_rewards(config, _rows(truth, chunk), m_after,
+                                _rows(p_before, chunk), past_rows, correct)  # (S'*B, A')
+        if gamma > 0:
+            last = (chunk == n_steps - 1).repeat_interleave(batch)[:, None]  # no bootstrap
+            q_next = o.q.view(rows, branches, -1).max(dim=2).values
+            reward = torch.where(last, reward, reward + gamma * q_next)
+        targets.append(reward.view(len(chunk), batch, branches).transpose(0, 1))
+    return torch.cat(targets, 1), subsets
+
+
 def counterfactual_losses(online, target, inputs: torch.Tensor, truth: torch.Tensor,
                           detections: torch.Tensor, actions: torch.Tensor, config,
                           k: int, offset: int = 0, classes: torch.Tensor | None = None,
@@ -217,10 +325,12 @@ def counterfactual_losses(online, target, inputs: torch.Tensor, truth: torch.Ten
     ``t``'s Q values the action of step ``t``; position ``t+1`` holds what step ``t``
     observed. To save CPU only every ``config.counterfactual_stride``-th step (from
     ``offset``) gets targets (:func:`target_steps`)."""
-    out, _ = unroll(online, inputs)                              # (B, T+1, ...)
+    out, _ = unroll(online, inputs, engine=config.engine)        # (B, T+1, ...)
     steps = target_steps(truth.shape[1], config.counterfactual_stride, offset)
-    targets, subsets = counterfactual_targets(target, inputs, truth, detections, actions,
-                                              config, k, steps, classes, scores, rng)
+    walk = counterfactual_targets if config.engine == "sequence" else \
+        counterfactual_targets_stepwise
+    targets, subsets = walk(target, inputs, truth, detections, actions, config, k, steps,
+                            classes, scores, rng)
     q = torch.stack([out.q[:, t] if subset is None else out.q[:, t, subset]
                      for t, subset in zip(steps, subsets)], 1)   # (B, S, A')
     losses = {"loss_m": rewards.wbce(out.m[:, 1:], truth, config.empty_weight)}

@@ -45,7 +45,7 @@ def dqn_losses(online, target, inputs: torch.Tensor, truth: torch.Tensor,
     holds what was seen up to step ``t-1``, so its Q values the action of step ``t``.
     ``looked`` (B, T, F), for ``supervision: looked``: 1 at the bands looked at; M's and P's
     losses and the reward then cover those bands only (``truth`` is what was seen there)."""
-    out, _ = unroll(online, inputs)                     # m, q, p: (B, T+1, ...)
+    out, _ = unroll(online, inputs, engine=config.engine)  # m, q, p: (B, T+1, ...)
     m_logits = out.m[:, 1:]                             # (B, T, F): M after observing step t
     losses = {"loss_m": rewards.wbce(m_logits, truth, config.empty_weight, looked)}
     correct = None
@@ -63,7 +63,7 @@ def dqn_losses(online, target, inputs: torch.Tensor, truth: torch.Tensor,
             torch.sigmoid(p_logits).detach(), prob)
     q_taken = out.q[:, :-1].gather(2, actions[..., None]).squeeze(2)   # (B, T)
     with torch.no_grad():
-        q_next = unroll(target, inputs)[0].q[:, 1:-1]   # (B, T-1, A): after steps 0..T-2
+        q_next = unroll(target, inputs, engine=config.engine)[0].q[:, 1:-1]  # (B, T-1, A)
         target_q = td_targets(reward, q_next, config.gamma)
     losses["loss_q"] = F_.smooth_l1_loss(q_taken, target_q)
     return losses

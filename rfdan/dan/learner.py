@@ -168,7 +168,8 @@ class DANLearner:
         detections, actions, truth = (torch.from_numpy(a[index]).to(self.device) for a in
                                       (self.replay.detections, self.replay.actions,
                                        self.replay.state))
-        out, _ = unroll(self.net, episode_inputs(detections, actions, k, on_off=c.on_off_ages))
+        inputs = episode_inputs(detections, actions, k, on_off=c.on_off_ages)
+        out, _ = unroll(self.net, inputs, engine=c.engine)
         losses = {"loss_m": rewards.wbce(out.m[:, 1:], truth, c.empty_weight)}  # (B, T, F)
         if out.p is not None:
             losses["loss_p"] = rewards.wbce(out.p[:, :-1], truth, c.empty_weight)

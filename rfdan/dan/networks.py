@@ -31,9 +31,10 @@ from dataclasses import asdict, dataclass
 from typing import Any, NamedTuple
 
 import torch
+import torch.nn.functional as F_
 from torch import nn
 
-from rfdan.dan.convlstm import ConvLSTM
+from rfdan.dan.convlstm import INPUT_CHUNK_ROWS, ConvLSTM, lstm_update
 from rfdan.world.observation import channels
 
 KINDS = ("convlstm", "dense-shared", "dense-separate")
@@ -109,13 +110,35 @@ class ConvLSTMDAN(nn.Module):
     def initial_state(self, batch: int) -> Any:
         return self.trunk.initial_state(batch, self.config.bands)
 
+    def heads(self, h: torch.Tensor) -> StepOut:
+        """The heads on the trunk's output and the input, (N, H + X, F) -> StepOut of (N, ...)."""
+        p = self.p_head(h).squeeze(1) if self.p_head is not None else None
+        m = self.m_head(h)                                               # (N, 1 + C, F)
+        c = m[:, 1:].transpose(1, 2) if self.config.classes else None    # (N, F, C)
+        return StepOut(m[:, 0], self.q_head(h), p, c)
+
     def step(self, x: torch.Tensor, state: Any) -> tuple[StepOut, Any]:
         h, state = self.trunk.step(torch.relu(self.encoder(x)), state)  # (B, H, F)
-        h = torch.cat([h, x], dim=1)                                     # (B, H + 4, F)
-        p = self.p_head(h).squeeze(1) if self.p_head is not None else None
-        m = self.m_head(h)                                               # (B, 1 + C, F)
-        c = m[:, 1:].transpose(1, 2) if self.config.classes else None    # (B, F, C)
-        return StepOut(m[:, 0], self.q_head(h), p, c), state
+        return self.heads(torch.cat([h, x], dim=1)), state              # (B, H + X, F)
+
+    def sequence(self, inputs: torch.Tensor, state: Any = None, keep_states: bool = False):
+        """A whole sequence: ``inputs`` (B, T, X, F) -> StepOut of (B, T, ...), the final
+        state and (``keep_states``) every step's state, time-major (see :func:`unroll`)."""
+        x = inputs.transpose(0, 1)                                       # (T, B, X, F)
+        steps, batch, _, bands = x.shape
+        e = in_chunks(lambda part: torch.relu(self.encoder(part)), x)   # (T*B, H, F)
+        h, final, kept = self.trunk.sequence(e.view(steps, batch, -1, bands), state,
+                                             keep_states)                # (T, B, H, F)
+        out = in_chunks(self.heads, torch.cat([h, x], dim=2))           # (T*B, ...)
+        return batch_major(out, steps, batch), final, kept
+
+    def step_branches(self, x: torch.Tensor, state: Any) -> StepOut:
+        """One step from each of N states for A inputs: ``x`` (N, A, X, F) -> StepOut of
+        (N*A, ...), row ``n * A + a``."""
+        n, branches, _, bands = x.shape
+        e = torch.relu(self.encoder(x.flatten(0, 1))).view(n, branches, -1, bands)
+        h = self.trunk.step_branches(e, state)                           # (N, A, H, F)
+        return self.heads(torch.cat([h, x], dim=2).flatten(0, 1))
 
 
 class DenseLSTM(nn.Module):
@@ -130,12 +153,37 @@ class DenseLSTM(nn.Module):
         self.units = units
 
     def initial_state(self, batch: int) -> tuple[torch.Tensor, torch.Tensor]:
-        zeros = torch.zeros(batch, self.units, device=self.lstm.weight_ih.device)
+        w = self.lstm.weight_ih
+        zeros = torch.zeros(batch, self.units, device=w.device, dtype=w.dtype)
         return zeros, zeros.clone()
 
     def forward(self, x: torch.Tensor, state):
         h, c = self.lstm(self.dense(x.flatten(1)), state)
         return h, (h, c)
+
+    def sequence(self, x: torch.Tensor, state=None, keep_states: bool = False):
+        """``x`` (T, B, C, F) -> h (T, B, D), the final state and (``keep_states``) every
+        step's (h, c), each (T, B, D). The dense layers and the LSTM's input projection run
+        once over every step; only the hidden projection and the gates loop."""
+        h, c = self.initial_state(x.shape[1]) if state is None else state
+        lstm = self.lstm
+        gates_in = F_.linear(self.dense(x.flatten(2)), lstm.weight_ih, lstm.bias_ih)  # (T, B, 4D)
+        hs, cs = [], []
+        for gates_t in gates_in.unbind(0):  # unbind: see ConvLSTM.sequence
+            h, c = lstm_update(gates_t + F_.linear(h, lstm.weight_hh, lstm.bias_hh), c, -1)
+            hs.append(h)
+            if keep_states:
+                cs.append(c)
+        out = torch.stack(hs)
+        return out, (h, c), (out, torch.stack(cs)) if keep_states else None
+
+    def step_branches(self, x: torch.Tensor, state) -> torch.Tensor:
+        """One step from each of N states for A inputs: ``x`` (N, A, C, F) -> h (N, A, D)."""
+        h, c = state
+        lstm = self.lstm
+        gates = F_.linear(self.dense(x.flatten(2)), lstm.weight_ih, lstm.bias_ih)  # (N, A, 4D)
+        hidden = F_.linear(h, lstm.weight_hh, lstm.bias_hh)[:, None]             # (N, 1, 4D)
+        return lstm_update(gates + hidden, c[:, None], -1)[0]
 
 
 class DuelingDenseHead(nn.Module):
@@ -174,10 +222,21 @@ class SharedDenseDAN(nn.Module):
     def initial_state(self, batch: int) -> Any:
         return self.trunk.initial_state(batch)
 
+    def heads(self, h: torch.Tensor) -> StepOut:                      # h (N, D)
+        p = self.p_head(h) if self.p_head is not None else None
+        return StepOut(self.m_head(h), self.q_head(h), p)
+
     def step(self, x: torch.Tensor, state: Any) -> tuple[StepOut, Any]:
         h, state = self.trunk(x, state)                                # (B, D)
-        p = self.p_head(h) if self.p_head is not None else None
-        return StepOut(self.m_head(h), self.q_head(h), p), state
+        return self.heads(h), state
+
+    def sequence(self, inputs: torch.Tensor, state: Any = None, keep_states: bool = False):
+        batch, steps = inputs.shape[:2]
+        h, final, kept = self.trunk.sequence(inputs.transpose(0, 1), state, keep_states)
+        return batch_major(self.heads(h.flatten(0, 1)), steps, batch), final, kept
+
+    def step_branches(self, x: torch.Tensor, state: Any) -> StepOut:
+        return self.heads(self.trunk.step_branches(x, state).flatten(0, 1))
 
 
 class SeparateDenseDAN(nn.Module):
@@ -196,11 +255,28 @@ class SeparateDenseDAN(nn.Module):
     def initial_state(self, batch: int) -> Any:
         return self.m_trunk.initial_state(batch), self.q_trunk.initial_state(batch)
 
+    def heads(self, hm: torch.Tensor, hq: torch.Tensor) -> StepOut:   # (N, D) each
+        p = self.p_head(hm) if self.p_head is not None else None
+        return StepOut(self.m_head(hm), self.q_head(hq), p)
+
     def step(self, x: torch.Tensor, state: Any) -> tuple[StepOut, Any]:
         hm, m_state = self.m_trunk(x, state[0])
         hq, q_state = self.q_trunk(x, state[1])
-        p = self.p_head(hm) if self.p_head is not None else None
-        return StepOut(self.m_head(hm), self.q_head(hq), p), (m_state, q_state)
+        return self.heads(hm, hq), (m_state, q_state)
+
+    def sequence(self, inputs: torch.Tensor, state: Any = None, keep_states: bool = False):
+        batch, steps = inputs.shape[:2]
+        x = inputs.transpose(0, 1)
+        state = (None, None) if state is None else state
+        hm, m_final, m_kept = self.m_trunk.sequence(x, state[0], keep_states)
+        hq, q_final, q_kept = self.q_trunk.sequence(x, state[1], keep_states)
+        out = batch_major(self.heads(hm.flatten(0, 1), hq.flatten(0, 1)), steps, batch)
+        return out, (m_final, q_final), (m_kept, q_kept) if keep_states else None
+
+    def step_branches(self, x: torch.Tensor, state: Any) -> StepOut:
+        hm = self.m_trunk.step_branches(x, state[0]).flatten(0, 1)
+        hq = self.q_trunk.step_branches(x, state[1]).flatten(0, 1)
+        return self.heads(hm, hq)
 
 
 def build_network(config: NetConfig) -> nn.Module:
@@ -218,8 +294,40 @@ def parameter_count(net: nn.Module) -> int:
     return sum(p.numel() for p in net.parameters())
 
 
-def unroll(net: nn.Module, inputs: torch.Tensor, state: Any = None) -> tuple[StepOut, Any]:
-    """Run ``net`` over a sequence: ``inputs`` (B, T, 4, F) -> StepOut of (B, T, ...)."""
+def in_chunks(fn, x: torch.Tensor):
+    """``fn`` over time-major ``x`` (T, B, ...) flattened to rows (T*B, ...), a few steps
+    per call (``INPUT_CHUNK_ROWS`` rows, ``rfdan/dan/convlstm.py``); the results joined."""
+    parts = [fn(part.flatten(0, 1)) for part in x.split(max(1, INPUT_CHUNK_ROWS // x.shape[1]))]
+    if isinstance(parts[0], torch.Tensor):
+        return torch.cat(parts)
+    return type(parts[0])(*(None if f[0] is None else torch.cat(f) for f in zip(*parts)))
+
+
+def batch_major(out: StepOut, steps: int, batch: int) -> StepOut:
+    """Time-major rows (T*B, ...) -> views (B, T, ...)."""
+    def each(x):
+        return None if x is None else x.view(steps, batch, *x.shape[1:]).transpose(0, 1)
+    return StepOut(*(each(x) for x in out))
+
+
+ENGINES = ("sequence", "step")
+
+
+def unroll(net: nn.Module, inputs: torch.Tensor, state: Any = None,
+           engine: str = "sequence") -> tuple[StepOut, Any]:
+    """Run ``net`` over a sequence: ``inputs`` (B, T, X, F) -> StepOut of (B, T, ...) and
+    the final state. ``engine``: ``sequence`` (the network's batched :meth:`sequence`) or
+    ``step`` (one :meth:`step` per position, the reference twin :func:`unroll_steps`)."""
+    if engine == "step":
+        return unroll_steps(net, inputs, state)
+    if engine != "sequence":
+        raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
+    out, state, _ = net.sequence(inputs, state)
+    return out, state
+
+
+def unroll_steps(net: nn.Module, inputs: torch.Tensor, state: Any = None) -> tuple[StepOut, Any]:
+    """The step-by-step twin of :func:`unroll`: one ``net.step`` per position."""
     state = net.initial_state(inputs.shape[0]) if state is None else state
     outs = []
     for t in range(inputs.shape[1]):

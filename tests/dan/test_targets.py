@@ -31,6 +31,9 @@ class ScriptedNet:
     def step(self, x, t):
         return StepOut(self.m_logits[t][None], self.q[t][None], None), t + 1
 
+    def sequence(self, x, t=None, keep_states=False):
+        return StepOut(self.m_logits[None], self.q[None], None), len(self.q), None
+
 
 def test_td_target_by_hand():
     reward = torch.tensor([[1.0, 0.5, 0.25]])
@@ -40,7 +43,8 @@ def test_td_target_by_hand():
                                [[1 + 0.9 * 0.7, 0.5 + 0.9 * 0.4, 0.25]], rtol=1e-6)
 
 
-def test_dqn_loss_by_hand():
+@pytest.mark.parametrize("engine", ["sequence", "step"])
+def test_dqn_loss_by_hand(engine):
     """Two steps, two bands, thresholded in_iou. M predicts [1, 0] after step 0 (truth
     [1, 0]: IoU 1) and [1, 1] after step 1 (truth [0, 1]: IoU 1/2). Q at positions 0, 1, 2
     is [0.2, 0.4], [0.1, 0.7], [0.3, 0.0]; actions taken 0, 1. TD targets: 1 + 0.9 * 0.7
@@ -49,7 +53,8 @@ def test_dqn_loss_by_hand():
     q = [[0.2, 0.4], [0.1, 0.7], [0.3, 0.0]]
     net = ScriptedNet(m, q)
     truth = torch.tensor([[[1, 0], [0, 1]]], dtype=torch.uint8)
-    config = TrainConfig(reward="in_iou", soft_reward=False, gamma=0.9, q_targets="taken")
+    config = TrainConfig(reward="in_iou", soft_reward=False, gamma=0.9, q_targets="taken",
+                         engine=engine)
     losses = dqn_losses(net, net, torch.zeros(1, 3, 4, 2), truth, torch.tensor([[0, 1]]), config)
     assert losses["loss_q"].item() == pytest.approx(((1.63 - 0.2) - 0.5 + 0.5 * 0.2 ** 2) / 2)
 
