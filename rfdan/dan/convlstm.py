@@ -31,7 +31,7 @@ from torch import nn
 State = tuple[torch.Tensor, torch.Tensor]  # (h, c), each (B, H, F)
 # Rows (steps x episodes) per call of the input half of the gate convolution: one call
 # over a whole long batch runs slower per row on a CPU than a few of cache size
-# (benchmarks/train_breakdown.py measured 512 level with 256 and 1,024, ahead of one call).
+# (256 and 1,024 rows measured ahead of one call; 512 lies between: docs/notebook/engine.md).
 INPUT_CHUNK_ROWS = 512
 
 

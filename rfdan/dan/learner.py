@@ -30,6 +30,9 @@ Paper section 3.2 (DAN: M supervised on the full state, Q rewarded when M predic
    action's counterfactual target (``q_targets: all``, the default, and InfoMax-DAN
    always; ``rfdan/dan/counterfactual.py``). The target network is copied every
    ``target_update`` gradient steps. Dueling yes, double DQN no, as the paper says.
+   ``engine`` picks how the unrolls run: ``sequence`` (default) batches everything that
+   is not recurrent over the whole episode, ``step`` is the step-by-step twin (the same
+   values to float round-off, ``tests/dan/test_sequence_engine.py``).
 
 Every random draw comes from three generators seeded from the config's ``seed`` (and
 ``stream``, so a fine-tuning run does not replay its parent's draws); :meth:`state_dict`
