@@ -26,6 +26,11 @@ separately.
 In the multi-class world the counterfactual inputs carry the class score channels too,
 and a hit counts towards the IoU reward only as far as M's class is right.
 
+Two implementations, held equal by ``tests/dan/test_sequence_engine.py``:
+:func:`counterfactual_targets` (``engine: sequence``, the default) runs the taken
+trajectory once and all counterfactual steps in a few batched calls;
+:func:`counterfactual_targets_stepwise` (``engine: step``) walks step by step.
+
 Shapes: ``B`` episodes, ``T`` steps, ``F`` bands, ``A`` actions, ``C`` classes.
 """
 from __future__ import annotations

@@ -22,6 +22,12 @@ A sequence starts from a blank input (nothing seen yet), whose Q chooses the fir
   Q (and P) heads, so that it has more layers than the separate one ("Both shared models
   have more layers than Sep.Dense").
 
+Each network runs three ways: ``step`` (one position: acting, and the reference twin),
+``sequence`` (a whole episode, everything that is not recurrent batched over its steps:
+training, ``engine: sequence``) and ``step_branches`` (one step from each state for
+several inputs: the counterfactual actions); ``tests/dan/test_sequence_engine.py`` holds
+them equal.
+
 The shipped presets size them to the paper's parameter counts on 20 bands
 (``configs/dense-*.yaml``; ``rfdan table 2`` prints ours beside the paper's).
 """
