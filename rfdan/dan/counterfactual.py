@@ -308,7 +308,7 @@ def counterfactual_targets(target, inputs: torch.Tensor, truth: torch.Tensor,
             c_after = o.c.view(rows, branches, bands, -1)
             correct = _correct(config, c_after, _rows(classes, chunk))
         past_rows = None if past is None else tuple(
-            x[:, first:first + per_call].transpose(0, 1).flatten() for x in past)
+            each[:, first:first + per_call].transpose(0, 1).flatten() for each in past)
         reward = action_rewards(config, _rows(truth, chunk), m_after,
                                 _rows(p_before, chunk), past_rows, correct)  # (S'*B, A')
         if gamma > 0:
