@@ -4,6 +4,7 @@ for two configs side by side in one run.
 Run: .venv/bin/python benchmarks/learning_curve.py [--config convlstm] [--against CONFIG]
          [--engines step sequence] [--spec A] [--seeds 0 1 2] [--threads 2]
          [--episodes N] [--max-seconds S] [--episode-marks N ...] [--looks CONTROLLER]
+         [--jobs 2] [--out curves.json]
 
 ``--engines step sequence`` runs the one config once per training engine instead
 (``engine`` in ``rfdan/dan/config.py``): the step-by-step twin against the sequence engine,
@@ -24,7 +25,10 @@ training time at which each seed first reached 0.5 / 0.62 / 0.8 cumulative IoU a
 median of those times. ``--episode-marks`` adds evaluations when a run's episodes first
 reach each mark, and a table by episodes (learning per episode, whatever the speed). Runs are
 sequential (the two configs take turns, seed by seed), so both see the same machine; do not
-run anything else beside it.
+run anything else beside it. ``--jobs 2`` runs two (config, seed) runs at a time in spawned
+processes instead, in the same order (the configs still take turns, so the two running side
+by side are most often one of each and share the machine alike): each run is the same as
+alone, but its times are those of a busy machine. ``--out`` writes every curve as JSON.
 
 ``--looks expert`` (a diagnostic, like ``rfdan eval --looks``) evaluates each model's M on
 another controller's looks instead of its own Q's: with a config whose
@@ -36,6 +40,8 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 from pathlib import Path
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
@@ -43,6 +49,7 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+from rfdan.atomic import atomic_write_json  # noqa: E402
 from rfdan.dan.agent import DANController  # noqa: E402
 from rfdan.control.controllers import BorrowedLooks  # noqa: E402
 from rfdan.dan.config import resolve_train_config  # noqa: E402
@@ -99,6 +106,11 @@ def curve(config_ref: str, source, seed: int, threads: int, episodes: int | None
     return points
 
 
+def curve_by_name(config_ref: str, spec: str, seed: int, *args) -> list[dict]:
+    """:func:`curve` in a spawned worker, which loads the spec itself."""
+    return curve(config_ref, load_source(spec), seed, *args)
+
+
 def first_reaching(points: list[dict], level: float) -> float | None:
     return next((p["train_s"] for p in points if p["cum"] >= level), None)
 
@@ -146,6 +158,9 @@ def main() -> None:
     parser.add_argument("--max-seconds", type=float, default=None)
     parser.add_argument("--marks", type=float, nargs="+", default=[60, 120, 180, 300, 600])
     parser.add_argument("--test-episodes", type=int, default=100)
+    parser.add_argument("--jobs", type=int, default=1,
+                        help="runs at a time, each in its own process (default 1)")
+    parser.add_argument("--out", default=None, help="write every curve to this JSON file")
     parser.add_argument("--looks", default=None,
                         help="diagnostic: evaluate M on this controller's looks")
     args = parser.parse_args()
@@ -159,11 +174,23 @@ def main() -> None:
           f"{args.test_episodes} test episodes (rfdan eval seed 0)"
           + (f", M on {args.looks}'s looks" if args.looks else ""))
     runs: dict[str, dict[int, list[dict]]] = {label: {} for label, _, _ in configs}
-    for seed in args.seeds:
-        for label, c, engine in configs:
-            runs[label][seed] = curve(c, source, seed, args.threads, args.episodes,
-                                      args.max_seconds, args.marks, args.test_episodes,
-                                      args.looks, engine, args.episode_marks)
+    order = [(seed, label, c, engine) for seed in args.seeds for label, c, engine in configs]
+    rest = (args.threads, args.episodes, args.max_seconds, args.marks, args.test_episodes,
+            args.looks)
+    if args.jobs == 1:
+        for seed, label, c, engine in order:
+            runs[label][seed] = curve(c, source, seed, *rest, engine, args.episode_marks)
+    else:
+        with ProcessPoolExecutor(args.jobs, mp_context=get_context("spawn")) as pool:
+            futures = [(label, seed, pool.submit(curve_by_name, c, args.spec, seed, *rest,
+                                                 engine, args.episode_marks))
+                       for seed, label, c, engine in order]
+            for label, seed, future in futures:
+                runs[label][seed] = future.result()
+    if args.out:
+        atomic_write_json(Path(args.out), {"spec": args.spec, "threads": args.threads,
+                                           "jobs": args.jobs, "seeds": args.seeds,
+                                           "test_episodes": args.test_episodes, "runs": runs})
     for label, _, _ in configs:
         summary(label, runs[label], args.marks, args.episode_marks)
 
