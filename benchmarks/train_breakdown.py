@@ -76,13 +76,17 @@ def breakdown(source, c, iterations: int) -> dict[str, float]:
         replay = learner.replay
         detections = torch.from_numpy(replay.detections[index])
         actions = torch.from_numpy(replay.actions[index])
-        inputs = episode_inputs(detections, actions, k, on_off=c.on_off_ages)
+        classes = scores = None
+        if learner.score_table is not None:  # the multi-class world, as DANLearner.losses
+            classes = torch.from_numpy(replay.classes[index])
+            scores = learner.score_table[torch.from_numpy(replay.reports[index]).long()]
+        inputs = episode_inputs(detections, actions, k, scores, c.on_off_ages)
         t7 = time.perf_counter()
         with torch.no_grad():
             if c.agent == "infomax" or c.q_targets == "all":
                 walk(learner.target, inputs, torch.from_numpy(replay.state[index]), detections,
                      actions, c, k, target_steps(learner.spec.steps, c.counterfactual_stride, 0),
-                     rng=learner.replay_rng)
+                     classes, scores, rng=learner.replay_rng)
             else:
                 unroll(learner.target, inputs, engine=c.engine)
         targets = time.perf_counter() - t7
