@@ -29,10 +29,17 @@ import torch.nn.functional as F_
 from torch import nn
 
 State = tuple[torch.Tensor, torch.Tensor]  # (h, c), each (B, H, F)
-# Rows (steps x episodes) per call of the input half of the gate convolution: one call
-# over a whole long batch runs slower per row on a CPU than a few of cache size
-# (256 and 1,024 rows measured ahead of one call; 512 lies between: docs/notebook/engine.md).
-INPUT_CHUNK_ROWS = 512
+# Band-rows (steps x episodes x bands) per call of the input half of the gate convolution,
+# the encoder and the heads: one call over a whole long batch runs slower per row on a CPU
+# than a few of cache size. 10,240 is 512 rows of 20 bands (256 and 1,024 rows measured
+# ahead of one call; 512 lies between); counted in band-rows, not rows, because 512 rows
+# of the 100-band world ran slower than the step-by-step engine (docs/notebook/engine.md).
+INPUT_CHUNK_BAND_ROWS = 10_240
+
+
+def steps_per_chunk(batch: int, bands: int) -> int:
+    """Time steps per chunked call for ``batch`` episodes of ``bands`` bands (at least 1)."""
+    return max(1, INPUT_CHUNK_BAND_ROWS // (batch * bands))
 
 
 def lstm_update(gates: torch.Tensor, c: torch.Tensor, dim: int = -2) -> State:
@@ -108,7 +115,7 @@ class ConvLSTM(nn.Module):
         state = self.initial_state(batch, bands) if state is None else state
         final, kept = [], []
         for cell, (h, c) in zip(self.cells, state):
-            parts = x.split(max(1, INPUT_CHUNK_ROWS // batch))          # a few steps each
+            parts = x.split(steps_per_chunk(batch, bands))              # a few steps each
             gates_in = torch.cat([cell.input_gates(part.flatten(0, 1)) for part in parts])
             gates_in = gates_in.view(steps, batch, -1, bands)          # (T, B, 4H, F)
             hs, cs = [], []

@@ -222,10 +222,12 @@ def counterfactual_targets_stepwise(target, inputs: torch.Tensor, truth: torch.T
     return torch.stack(targets, 1), subsets
 
 
-# Rows (steps x episodes x actions) per call when the target network steps the
-# counterfactual actions: a few calls of this size run faster per row on a CPU than one
-# call over every step (cache), and they bound the memory of the 100-band world.
-BRANCH_ROWS = 1280
+# Band-rows (steps x episodes x actions x bands) per call when the target network steps
+# the counterfactual actions: a few calls of this size run faster per row on a CPU than
+# one call over every step (cache), and they bound the memory of the 100-band world.
+# 25,600 is 1,280 rows of 20 bands; counted with the bands, as INPUT_CHUNK_BAND_ROWS
+# (rfdan/dan/convlstm.py) is, for the 100-band world's sake.
+BRANCH_BAND_ROWS = 25_600
 
 
 def _states_at(kept, steps: torch.Tensor):
@@ -289,8 +291,8 @@ def counterfactual_targets(target, inputs: torch.Tensor, truth: torch.Tensor,
         inter, union = rewards.intersection_union(truth, m_taken, config.soft_reward,
                                                   taken_correct)  # (B, T) each
         past = _past_blocks(inter, union, config.block, at)      # (B, S) each
-    per_call = max(1, BRANCH_ROWS // (batch * (n_actions if subsets[0] is None
-                                               else len(subsets[0]))))
+    per_call = max(1, BRANCH_BAND_ROWS // (batch * bands * (
+        n_actions if subsets[0] is None else len(subsets[0]))))      # steps per call
     targets = []
     for first in range(0, len(steps), per_call):
         chunk = at[first:first + per_call]                        # (S',) steps

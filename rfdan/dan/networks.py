@@ -40,7 +40,7 @@ import torch
 import torch.nn.functional as F_
 from torch import nn
 
-from rfdan.dan.convlstm import INPUT_CHUNK_ROWS, ConvLSTM, lstm_update
+from rfdan.dan.convlstm import ConvLSTM, lstm_update, steps_per_chunk
 from rfdan.world.observation import channels
 
 KINDS = ("convlstm", "dense-shared", "dense-separate")
@@ -301,9 +301,10 @@ def parameter_count(net: nn.Module) -> int:
 
 
 def in_chunks(fn, x: torch.Tensor):
-    """``fn`` over time-major ``x`` (T, B, ...) flattened to rows (T*B, ...), a few steps
-    per call (``INPUT_CHUNK_ROWS`` rows, ``rfdan/dan/convlstm.py``); the results joined."""
-    parts = [fn(part.flatten(0, 1)) for part in x.split(max(1, INPUT_CHUNK_ROWS // x.shape[1]))]
+    """``fn`` over time-major ``x`` (T, B, ..., F) flattened to rows (T*B, ..., F), a few
+    steps per call (``steps_per_chunk``, ``rfdan/dan/convlstm.py``); the results joined."""
+    steps = steps_per_chunk(x.shape[1], x.shape[-1])
+    parts = [fn(part.flatten(0, 1)) for part in x.split(steps)]
     if isinstance(parts[0], torch.Tensor):
         return torch.cat(parts)
     return type(parts[0])(*(None if f[0] is None else torch.cat(f) for f in zip(*parts)))

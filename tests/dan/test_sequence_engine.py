@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from rfdan.dan import counterfactual as cf
+from rfdan.dan import convlstm, counterfactual as cf
 from rfdan.dan.config import TrainConfig
 from rfdan.dan.inputs import episode_inputs
 from rfdan.dan.networks import NetConfig, build_network, unroll, unroll_steps
@@ -54,10 +54,21 @@ def _loss(out):
     return total
 
 
+def test_steps_per_chunk_counts_band_rows():
+    """512 rows of 20 bands a call (the size measured fastest), fewer rows of more bands."""
+    assert convlstm.steps_per_chunk(32, 20) == 16      # 10,240 // 640
+    assert convlstm.steps_per_chunk(8, 100) == 12      # 10,240 // 800
+    assert convlstm.steps_per_chunk(1000, 100) == 1    # never zero
+
+
+# band_rows 60: chunks of 2 steps for 3 episodes of 9 bands, so every chunked call
+# (encoder, input half of the gates, heads) is split and joined.
+@pytest.mark.parametrize("band_rows", [convlstm.INPUT_CHUNK_BAND_ROWS, 60])
 @pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
 @pytest.mark.parametrize("kind, predictive, k, classes, on_off", NETS)
-def test_sequence_outputs_and_gradients_equal_the_step_twin(kind, predictive, k, classes,
-                                                            on_off, dtype):
+def test_sequence_outputs_and_gradients_equal_the_step_twin(monkeypatch, kind, predictive, k,
+                                                            classes, on_off, dtype, band_rows):
+    monkeypatch.setattr(convlstm, "INPUT_CHUNK_BAND_ROWS", band_rows)
     net = _net(kind, predictive, k, classes, on_off, dtype)
     x = torch.randn(3, 11, channels(classes, on_off), 9, dtype=dtype)
     grads = []
@@ -135,14 +146,14 @@ TARGET_CASES = [  # (agent, reward, kind, k, counterfactual_actions, on/off, str
 ]
 
 
-@pytest.mark.parametrize("branch_rows", [1280, 30])
+@pytest.mark.parametrize("branch_band_rows", [cf.BRANCH_BAND_ROWS, 240])
 @pytest.mark.parametrize("agent, reward, kind, k, sampled, on_off, stride, classes",
                          TARGET_CASES)
 def test_batched_targets_equal_the_stepwise_walk(monkeypatch, agent, reward, kind, k, sampled,
-                                                 on_off, stride, classes, branch_rows):
+                                                 on_off, stride, classes, branch_band_rows):
     """Every action's target, and the random subsets drawn, equal the step-wise walk's
-    (``branch_rows`` 30 splits the counterfactual steps over several calls)."""
-    monkeypatch.setattr(cf, "BRANCH_ROWS", branch_rows)
+    (``branch_band_rows`` 240 splits the counterfactual steps over several calls)."""
+    monkeypatch.setattr(cf, "BRANCH_BAND_ROWS", branch_band_rows)
     config = TrainConfig(agent=agent, reward=reward, counterfactual_stride=stride, block=2,
                          counterfactual_actions=sampled, on_off_ages=on_off, soft_reward=True)
     net = _net(kind, agent != "convlstm", k, classes, on_off, torch.float64, bands=8)
