@@ -12,7 +12,7 @@ from rfdan.atomic import atomic_write_json, check_writable
 from rfdan.cli.options import SEED, SPEC_HELP, progress_bar
 from rfdan.control.evaluate import evaluate
 from rfdan.control.show import show_episode
-from rfdan.dan.config import AGENTS, DEVICES, REWARDS, resolve_train_config
+from rfdan.dan.config import AGENTS, DEVICES, ENGINES, Q_TARGETS, REWARDS, resolve_train_config
 from rfdan.errors import RfdanError
 from rfdan.registry import make_controller
 from rfdan.world.sources import cover_of, load_source
@@ -62,6 +62,12 @@ def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, ep
 @click.option("--config", "config_ref", default=None,
               help="training config file or shipped preset [default: the agent's preset]")
 @click.option("--reward", type=click.Choice(REWARDS), default=None, help="Q's IoU reward")
+@click.option("--q-targets", type=click.Choice(Q_TARGETS), default=None,
+              help="Q's rule: taken (the paper's one-step DQN) or all (rfdan's all-action "
+                   "targets) [default: the config's]")
+@click.option("--engine", type=click.Choice(ENGINES), default=None,
+              help="how the losses are computed: sequence (batched over time) or step (one "
+                   "step at a time, what runs before 2026-12-18 used) [default: the config's]")
 @click.option("--budget", type=click.Choice(["default", "long"]), default="default",
               show_default=True, help="training episodes: the config's episodes or long_episodes")
 @click.option("--episodes", type=int, default=None, help="training episodes (overrides --budget)")
@@ -77,13 +83,14 @@ def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, ep
               help="continue the run in --out from its checkpoint, with its saved config "
                    "(with --episodes N: extend it to N episodes)")
 def train_command(spec_ref: str, agent: str | None, config_ref: str | None, reward: str | None,
-                  budget: str, episodes: int | None, seed: int | None, threads: int | None,
+                  q_targets: str | None, engine: str | None, budget: str,
+                  episodes: int | None, seed: int | None, threads: int | None,
                   device: str | None, out: Path | None, resume: bool) -> None:
     """Train a DAN agent; writes config, metrics, timing and checkpoints to --out."""
     from rfdan.dan.train import train  # torch loads only for the commands that need it
 
     config = resolve_train_config(config_ref, agent, reward, budget, episodes, seed, threads,
-                                  device)
+                                  device, q_targets=q_targets, engine=engine)
     spec = load_source(spec_ref)
     if resume and out is None:
         raise RfdanError("--resume: needs --out, the run directory to continue")
@@ -92,6 +99,8 @@ def train_command(spec_ref: str, agent: str | None, config_ref: str | None, rewa
     expect = {key: value for key, param, value in (("spec", "spec_ref", spec),
                                                     ("agent", "agent", agent),
                                                     ("reward", "reward", reward),
+                                                    ("q_targets", "q_targets", q_targets),
+                                                    ("engine", "engine", engine),
                                                     ("seed", "seed", seed))
               if given(param) == click.core.ParameterSource.COMMANDLINE}
     with progress_bar(config.episodes, "training") as update:

@@ -4,3 +4,4 @@
 agent: convlstm
 reward: in_iou
 channels: 28
+q_targets: all   # rfdan's all-action targets: the rule its figures were measured with

@@ -6,3 +6,4 @@
 agent: convlstm
 reward: in_iou
 m_warmup_episodes: 9600
+q_targets: all   # rfdan's all-action targets: the rule its figures were measured with

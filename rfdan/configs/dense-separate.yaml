@@ -3,3 +3,4 @@
 agent: dense-separate
 channels: 62
 layers: 2
+q_targets: all   # rfdan's all-action targets: the rule its figures were measured with

@@ -4,3 +4,4 @@
 agent: dense-shared
 channels: 81
 layers: 3
+q_targets: all   # rfdan's all-action targets: the rule its figures were measured with

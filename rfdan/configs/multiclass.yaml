@@ -13,3 +13,4 @@ epsilon_decay_episodes: 2000
 # Every figure of this world was measured at lr 0.002 (the trainer's earlier default);
 # the default's 0.005 was measured on A, not here, so this preset keeps 0.002.
 lr: 0.002
+q_targets: all   # rfdan's all-action targets: the rule its figures were measured with

@@ -20,6 +20,7 @@ AGENTS = ("convlstm", "predictive", "infomax", "dense-separate", "dense-shared")
 REWARDS = ("db_iou", "in_iou")
 DEVICES = ("auto", "cpu", "cuda")
 SUPERVISION = ("full", "looked")
+Q_TARGETS = ("all", "taken")  # rfdan/dan/counterfactual.py, rfdan/dan/dqn.py
 ENGINES = ("sequence", "step")  # as rfdan/dan/networks.py's unroll takes them (no torch here)
 
 
@@ -27,7 +28,9 @@ ENGINES = ("sequence", "step")  # as rfdan/dan/networks.py's unroll takes them (
 class TrainConfig:
     agent: str = "convlstm"          # which DAN (see AGENTS)
     reward: str = "in_iou"           # Q's IoU reward: in_iou or db_iou
-    q_targets: str = "all"           # all: every action's counterfactual target; taken: DQN
+    q_targets: str = "taken"         # taken: the paper's one-step DQN; all: every action's
+                                     # counterfactual target (rfdan's; default until
+                                     # 2026-12-18, docs/dan.md "Which Q rule")
     counterfactual_stride: int = 4   # all-action targets at every n-th step only (saves CPU)
     counterfactual_actions: int = 0  # 0: every action; N: N random actions per such step
     engine: str = "sequence"         # sequence: whole sequences batched (rfdan/dan/networks.py);
@@ -103,7 +106,7 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
     checks = [
         ("agent", config.agent in AGENTS, f"must be one of {', '.join(AGENTS)}"),
         ("reward", config.reward in REWARDS, f"must be one of {', '.join(REWARDS)}"),
-        ("q_targets", config.q_targets in ("all", "taken"), "must be all or taken"),
+        ("q_targets", config.q_targets in Q_TARGETS, f"must be one of {', '.join(Q_TARGETS)}"),
         ("engine", config.engine in ENGINES, f"must be one of {', '.join(ENGINES)}"),
         ("supervision", config.supervision in SUPERVISION, f"must be one of {', '.join(SUPERVISION)}"),
         ("supervision", config.supervision == "full" or (
@@ -166,7 +169,8 @@ def load_config(ref: str | Path | None = None, agent: str | None = None) -> Trai
 def resolve_train_config(ref: str | Path | None, agent: str | None, reward: str | None,
                          budget: str = "default", episodes: int | None = None,
                          seed: int | None = None, threads: int | None = None,
-                         device: str | None = None) -> TrainConfig:
+                         device: str | None = None, *, q_targets: str | None = None,
+                         engine: str | None = None) -> TrainConfig:
     """A config with the CLI's overrides applied (``None`` leaves a setting alone)."""
     config = load_config(ref, agent)
     changes: dict[str, Any] = {}
@@ -188,4 +192,7 @@ def resolve_train_config(ref: str | Path | None, agent: str | None, reward: str 
         changes["threads"] = threads
     if device is not None:
         changes["device"] = device
+    for key, value in (("q_targets", q_targets), ("engine", engine)):
+        if value is not None:
+            changes[key] = value
     return config.replace(**changes) if changes else config

@@ -128,8 +128,9 @@ def _check_resume(expect: dict[str, Any], config: TrainConfig, spec_data: dict, 
         given = value.to_dict() if key == "spec" else value
         if given != saved:
             shown = spec_data.get("name") if key == "spec" else saved
-            raise RfdanError(f"--{key}: {out} was trained with {key} {shown}; --resume "
-                             f"continues it with its own (leave --{key} out, or choose "
+            flag = "--" + key.replace("_", "-")
+            raise RfdanError(f"{flag}: {out} was trained with {key} {shown}; --resume "
+                             f"continues it with its own (leave {flag} out, or choose "
                              "another --out)")
 
 

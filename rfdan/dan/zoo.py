@@ -37,6 +37,11 @@ class ZooEntry:
     threads: int    # torch threads of the run (the bytes are promised for this count)
     digest: str     # SHA-256 of the weights (weights_digest)
     about: str      # one line for ``rfdan zoo``
+    # Named in the command so that it keeps making the same run when the trainer's
+    # defaults change: these agents were trained with rfdan's all-action targets on the
+    # step-by-step engine, before the sequence engine existed (docs/dan.md).
+    q_targets: str = "all"
+    engine: str = "step"
 
     @property
     def path(self) -> Path:
@@ -49,6 +54,7 @@ class ZooEntry:
     def command(self, out: str | None = None) -> str:
         """The ``rfdan train`` command that reproduces this agent."""
         return (f"rfdan train --spec {self.spec} --config {self.config} "
+                f"--q-targets {self.q_targets} --engine {self.engine} "
                 f"--episodes {self.episodes} --seed {self.seed} --threads {self.threads} "
                 f"--device cpu --out {out or 'runs/zoo-' + self.name}")
 

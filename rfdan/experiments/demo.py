@@ -103,8 +103,9 @@ def write_demo(root: Path, results: dict[str, dict[str, Any]], episodes: int,
                else "rfdan's all-action Q targets")
             + (", and the M warm-up, not the paper's: the expert looks at the first "
                f"{config.m_warmup_episodes:,} episodes" if config.m_warmup_episodes else "")
-            + f"), {episodes} training episodes of A; the shipped one is configs/convlstm.yaml "
-            f"(the paper's DAN, no warm-up) trained by the command `rfdan zoo` prints. "
+            + f"), {episodes} training episodes of A; the shipped one ({SHIPPED}: "
+            f"configs/convlstm.yaml with rfdan's all-action Q targets, no warm-up, 40,000 "
+            f"episodes) was trained by the command `rfdan zoo` prints. "
             f"Every controller tested on the same "
             f"{results[DAN]['episodes']} fresh episodes of A (seed 0); late = steps 40-99. "
             f"This invocation took {seconds:.0f} s ({trained:.0f} s of it training; "

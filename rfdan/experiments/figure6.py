@@ -52,8 +52,10 @@ BUDGETS = {
 
 
 def dan_config(budget: FigureBudget, seed: int, threads: int) -> TrainConfig:
-    return load_config(None, "convlstm").replace(episodes=budget.episodes, seed=seed,
-                                                 threads=threads, **dict(budget.config))
+    # rfdan's all-action rule, named: the shipped figures were made with it (docs/dan.md).
+    return load_config(None, "convlstm").replace(q_targets="all", episodes=budget.episodes,
+                                                 seed=seed, threads=threads,
+                                                 **dict(budget.config))
 
 
 def dan_cell(root: str, seed: int, budget: FigureBudget, threads: int) -> dict[str, Any]:

@@ -81,8 +81,9 @@ class Context:
         self.space = SearchSpace().as_spec(20, 100, 1)
 
     def config(self, seed: int) -> TrainConfig:
+        # rfdan's all-action rule, named: the shipped figures were made with it.
         return load_config(None, self.agent).replace(
-            agent=self.agent, episodes=self.budget.train_episodes, seed=seed,
+            agent=self.agent, q_targets="all", episodes=self.budget.train_episodes, seed=seed,
             **dict(self.budget.config))
 
     def lab_model(self, seed: int) -> Path:

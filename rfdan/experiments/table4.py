@@ -106,8 +106,10 @@ def _set(root: str, collections: list[str], spec: str, first: int | None = None)
 
 
 def config(b: Table4Budget, seed: int, threads: int) -> TrainConfig:
-    return load_config(None, "predictive").replace(episodes=b.train_episodes, seed=seed,
-                                                   threads=threads, **dict(b.config))
+    # Rows 1-5 and G: rfdan's all-action rule, named (the shipped table was made with it);
+    # row 6 replaces it with the paper's (``row_cell``: partial supervision needs it).
+    return load_config(None, "predictive").replace(q_targets="all", episodes=b.train_episodes,
+                                                   seed=seed, threads=threads, **dict(b.config))
 
 
 # -- cells --------------------------------------------------------------------------------

@@ -217,7 +217,8 @@ def test_a_pool_of_multiclass_specs_is_scored_class_aware(tmp_path):
     pool = make_pool([multi, other], [0.5, 0.5], "multi-pool")
     r = evaluate(make_controller("scan"), pool, episodes=6, seed=0)
     assert "class_cumulative_iou" in r.extra
-    config = TrainConfig().replace(**{**QUICK, "episodes": 16, "counterfactual_actions": 4})
+    config = TrainConfig().replace(**{**QUICK, "episodes": 16, "counterfactual_actions": 4,
+                                      "q_targets": "all"})
     summary = train(pool, config, tmp_path / "run")
     final = evaluate(load_agent(tmp_path / "run" / "model.pt"), pool,
                      episodes=config.eval_episodes, seed=VALIDATION_TAG + config.seed)
@@ -244,10 +245,20 @@ def test_episodes_are_exact_and_resume_refuses_conflicts(run_cli, tmp_path):
     saved = yaml.safe_load((out / "config.yaml").read_text())["train"]
     assert saved["episodes"] == 40
     assert (out / "metrics.csv").read_text().splitlines()[-1].split(",")[1] == "40"
-    for option, value in (("--seed", "3"), ("--agent", "infomax"), ("--spec", "A")):
+    rule = {"all": "taken", "taken": "all"}[saved["q_targets"]]        # the other one
+    engine = {"sequence": "step", "step": "sequence"}[saved["engine"]]
+    for option, value in (("--seed", "3"), ("--agent", "infomax"), ("--spec", "A"),
+                          ("--q-targets", rule), ("--engine", engine)):
         one_line_exit_2(run_cli("train", "--resume", "--out", out, option, value),
                         "--resume continues it with its own")
     one_line_exit_2(run_cli("train", "--resume"), "--resume: needs --out")
+    # The Q rule and the engine are options of a new run, saved with it.
+    res = run_cli("train", "--spec", spec, "--config", config, "--episodes", "16",
+                  "--q-targets", rule, "--engine", engine, "--out", tmp_path / "other")
+    assert res.code == 0, res.err
+    other = yaml.safe_load((tmp_path / "other" / "config.yaml").read_text())["train"]
+    assert (other["q_targets"], other["engine"]) == (rule, engine)
+    one_line_exit_2(run_cli("train", "--spec", spec, "--q-targets", "some"), "--q-targets")
 
 
 def test_a_second_run_on_the_same_out_refuses(tmp_path):

@@ -67,10 +67,13 @@ def test_a_config_refuses_an_unknown_device():
 
 @pytest.mark.parametrize("changes,spec", [
     ({}, None),
+    ({"q_targets": "all"}, None),
     ({"q_targets": "taken", "reward": "db_iou"}, None),
-    ({"agent": "predictive", "reward": "db_iou"}, None),
+    ({"agent": "predictive", "reward": "db_iou", "q_targets": "all"}, None),
+    ({"agent": "predictive"}, None),
     ({"agent": "infomax"}, None),
-    ({"counterfactual_actions": 3}, "multiclass"),
+    ({"counterfactual_actions": 3, "q_targets": "all"}, "multiclass"),
+    ({}, "multiclass"),
 ])
 def test_the_learning_path_keeps_every_tensor_on_the_networks_device(changes, spec):
     source = spec_from_dict(TINY) if spec is None else load_spec(spec)

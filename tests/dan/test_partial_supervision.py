@@ -50,7 +50,7 @@ def test_looked_supervision_never_reads_the_state(agent):
 
 def test_looked_supervision_is_refused_where_it_cannot_work():
     with pytest.raises(ConfigError, match="supervision: looked needs q_targets: taken"):
-        TrainConfig().replace(supervision="looked")  # q_targets: all
+        TrainConfig().replace(supervision="looked", q_targets="all")
     with pytest.raises(ConfigError, match="supervision: looked needs"):
         TrainConfig().replace(supervision="looked", q_targets="taken", agent="infomax")
     with pytest.raises(ConfigError, match="supervision: must be one of full, looked"):

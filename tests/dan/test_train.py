@@ -135,20 +135,23 @@ def test_cli_train_eval_and_bad_checkpoints(run_cli, tmp_path):
 
 
 @pytest.mark.slow
-def test_learns_a_tiny_spec(tmp_path):
+@pytest.mark.parametrize("q_targets", ["taken", "all"])
+def test_learns_a_tiny_spec(tmp_path, q_targets):
     """One fixed pair in 8 bands: the trained agent must clearly beat scan, in the median
-    of 3 seeds (one seed is luck: 0.506 for seed 0 of the sequence engine)."""
+    of 3 seeds (one seed is luck: 0.506 for seed 0 of the sequence engine), by each Q
+    rule (the paper's, the default, and rfdan's all-action targets)."""
     spec = spec_from_dict(TINY)
     scores = []
     for seed in (0, 1, 2):
-        config = TrainConfig().replace(episodes=3000, batch_episodes=16, learn_batch=32,
-                                       channels=16, layers=1, eval_every=1000,
+        config = TrainConfig().replace(q_targets=q_targets, episodes=3000, batch_episodes=16,
+                                       learn_batch=32, channels=16, layers=1, eval_every=1000,
                                        eval_episodes=50, epsilon_decay_episodes=1000,
                                        threads=1, seed=seed)
         train(spec, config, tmp_path / f"run{seed}")
         agent = load_agent(tmp_path / f"run{seed}" / "model.pt")
         scores.append(evaluate(agent, spec, episodes=200, seed=0).cumulative_iou)
     scan = evaluate(make_controller("scan"), spec, episodes=200, seed=0)
-    # measured (commit b9a1e24): seeds 0 / 1 / 2 0.506 / 0.777 / 0.695 (the sequence
-    # engine; the step engine 0.668 / 0.728 / 0.702) against scan's 0.324, ~17 s a seed
+    # measured (2026-12-18, chunks counted in band-rows): seeds 0 / 1 / 2 taken 0.748 /
+    # 0.599 / 0.763, all 0.672 / 0.733 / 0.682, against scan's 0.324, 12-16 s a seed
+    # (commit b9a1e24's chunks, all: 0.506 / 0.777 / 0.695)
     assert np.median(scores) > scan.cumulative_iou + 0.2, (scores, scan.cumulative_iou)
