@@ -64,10 +64,12 @@ BUDGETS = {
     "quick": FeedbackBudget(64, 32, 8, 16, (0,), (("batch_episodes", 16), ("learn_batch", 8),
                             ("replay_episodes", 64), ("channels", 8), ("layers", 1),
                             ("eval_every", 2), ("eval_episodes", 8), ("threads", 1))),
-    # All three experiments in about an hour on one core (measured: docs/results.md).
     # At budgets this short, 16-episode batches learn more per CPU second than the
-    # trainer's default 64 (docs/notebook/table3.md, "short budgets").
-    "default": FeedbackBudget(2_000, 800, 50, 100, (0, 1, 2), SHORT_BUDGET),
+    # trainer's default 64 (docs/notebook/table3.md, "short budgets"). 2,304 and 928
+    # episodes (2,000 and 800 until 2026-12-18): the sequence engine trains such a cell
+    # 1.12-1.16x faster than the step engine did (benchmarks/cell_cost.py), so about the
+    # same time buys 16% more episodes (measured: docs/results.md).
+    "default": FeedbackBudget(2_304, 928, 50, 100, (0, 1, 2), SHORT_BUDGET),
     "long": FeedbackBudget(40_000, 10_000, 50, 100, (0, 1, 2)),
 }
 EXPERIMENTS = ("estimate", "retrain", "bootstrap")
