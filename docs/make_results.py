@@ -106,7 +106,7 @@ def table3() -> str:
 
 def feedback(key: str, columns: list[str]) -> Callable[[], str]:
     def make() -> str:
-        f = "reproduce-default/results.json"
+        f = "reproduce-feedback-default/results.json"
         r = load(f)["results"][key]
         rows = []
         for name, row in r["rows"].items():
@@ -115,7 +115,8 @@ def feedback(key: str, columns: list[str]) -> Callable[[], str]:
                 cells.append(f"{row['mean of the four']:.3f}")
             rows.append([name, *cells])
         extra = ["mean of the four"] if any("mean of the four" in v for v in r["rows"].values()) else []
-        return source_line(f, "rfdan reproduce table2 table4 fig6 fig7 fig8 --budget default --jobs 2") + (
+        return source_line(f, "rfdan reproduce fig7 fig8 --budget default --jobs 2 "
+                              "--out docs/reproduce-feedback-default") + (
             f"Agent: {r['agent']} (rfdan's all-action Q targets); {r['budget']['train_episodes']:,} "
             f"training and {r['budget']['retrain_episodes']:,} retraining episodes, seeds "
             f"{', '.join(map(str, r['budget']['seeds']))}; cumulative IoU, mean ± sd over seeds.\n\n"
