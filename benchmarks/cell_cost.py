@@ -71,17 +71,21 @@ def main() -> None:
     old, new = args.engines
     pool = (ProcessPoolExecutor(2, mp_context=get_context("spawn"))
             if args.side_by_side else None)
-    print(f"seconds per 1,000 training episodes (validation and checkpoints included), "
-          f"1 torch thread; {args.episodes} episodes a 20-band cell, "
-          f"{args.multiclass_episodes} a multi-class one"
-          + ("; two identical trainings at once, their mean" if pool else "; one at a time"))
-    print(f"{'cell':>48} {old:>8} {new:>8} {old + ' / ' + new:>16}")
-    for row, env in CELLS:
-        n = args.multiclass_episodes if env == "multiclass" else args.episodes
-        t = {e: (side_by_side(pool, row, env, n, e) if pool else seconds(row, env, n, e))
-             * 1000 / n for e in (old, new)}
-        print(f"{row + ' on ' + env:>48} {t[old]:>8.1f} {t[new]:>8.1f} "
-              f"{t[old] / t[new]:>15.2f}x", flush=True)
+    try:
+        print(f"seconds per 1,000 training episodes (validation and checkpoints included), "
+              f"1 torch thread; {args.episodes} episodes a 20-band cell, "
+              f"{args.multiclass_episodes} a multi-class one"
+              + ("; two identical trainings at once, their mean" if pool else "; one at a time"))
+        print(f"{'cell':>48} {old:>8} {new:>8} {old + ' / ' + new:>16}")
+        for row, env in CELLS:
+            n = args.multiclass_episodes if env == "multiclass" else args.episodes
+            t = {e: (side_by_side(pool, row, env, n, e) if pool else seconds(row, env, n, e))
+                 * 1000 / n for e in (old, new)}
+            print(f"{row + ' on ' + env:>48} {t[old]:>8.1f} {t[new]:>8.1f} "
+                  f"{t[old] / t[new]:>15.2f}x", flush=True)
+    finally:
+        if pool is not None:
+            pool.shutdown()
 
 
 if __name__ == "__main__":

@@ -67,7 +67,8 @@ def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, ep
                    "targets) [default: the config's]")
 @click.option("--engine", type=click.Choice(ENGINES), default=None,
               help="how the losses are computed: sequence (batched over time) or step (one "
-                   "step at a time, what runs before 2026-12-18 used) [default: the config's]")
+                   "step at a time, the engine of runs before 2026-12-18) "
+                   "[default: the config's]")
 @click.option("--budget", type=click.Choice(["default", "long"]), default="default",
               show_default=True, help="training episodes: the config's episodes or long_episodes")
 @click.option("--episodes", type=int, default=None, help="training episodes (overrides --budget)")
