@@ -83,10 +83,13 @@ def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, ep
 @click.option("--resume", is_flag=True,
               help="continue the run in --out from its checkpoint, with its saved config "
                    "(with --episodes N: extend it to N episodes)")
+@click.option("--tensorboard", is_flag=True,
+              help="also write losses, epsilon, validation IoU and env-steps/s to "
+                   "OUT/tensorboard/ (extra [tb]; view with: tensorboard --logdir runs)")
 def train_command(spec_ref: str, agent: str | None, config_ref: str | None, reward: str | None,
                   q_targets: str | None, engine: str | None, budget: str,
                   episodes: int | None, seed: int | None, threads: int | None,
-                  device: str | None, out: Path | None, resume: bool) -> None:
+                  device: str | None, out: Path | None, resume: bool, tensorboard: bool) -> None:
     """Train a DAN agent; writes config, metrics, timing and checkpoints to --out."""
     from rfdan.dan.train import train  # torch loads only for the commands that need it
 
@@ -122,7 +125,7 @@ def train_command(spec_ref: str, agent: str | None, config_ref: str | None, rewa
         summary = train(spec, config, out, resume=resume, progress=show,
                         extend_to=episodes if resume else None, expect=expect,
                         threads=threads if resume else None,
-                        device=device if resume else None)
+                        device=device if resume else None, tensorboard=tensorboard)
     click.echo(f"trained {summary['episodes']} episodes in {summary['wall_s']:.0f} s "
                f"on {summary['device']}; "
                f"eval cumulative IoU {summary['eval_cumulative_iou']}, block IoU late "

@@ -11,25 +11,35 @@ from rfdan.cli.options import feedback_agent_options, grid_options, make_grid
 
 
 @click.command("table")
-@click.argument("number", type=click.Choice(["2", "3", "4"]), metavar="NUMBER")
+@click.argument("number", type=click.Choice(["2", "3", "4", "4-settings"]), metavar="NUMBER")
 @click.option("--budget", default="default", show_default=True,
               help="quick (a smoke test), default (the documented figures), long; "
               "table 4 also long-warmup (long with rfdan's M warm-up in rows 1 and 5)")
+@click.option("--rows", default=None, metavar="1,6",
+              help="table 4 only: run only these rows (1-6, G; comma-separated) and the "
+              "stages they need; the table lists those rows [default: all]")
 @grid_options
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="results folder [default: results/tableNUMBER-BUDGET]")
-def table_command(number: str, budget: str, backend: str, address: str | None,
-                  jobs: int | None, threads: int, out: Path | None) -> None:
+def table_command(number: str, budget: str, rows: str | None, backend: str,
+                  address: str | None, jobs: int | None, wait_for_workers: float, threads: int,
+                  out: Path | None) -> None:
     """Reproduce a table of the paper (2: dense vs ConvLSTM DANs; 3: four DAN
-    configurations x three environments; 4: field state estimation). Resumable."""
+    configurations x three environments; 4: field state estimation; 4-settings: how
+    table 4's settings are chosen on a simulated world that is not the field). Resumable."""
     if number == "2":
         from rfdan.experiments.table2 import run_table2 as run
     elif number == "3":
         from rfdan.experiments.table3 import run_table3 as run
-    else:
+    elif number == "4":
         from rfdan.experiments.table4 import run_table4 as run
-    with make_grid(backend, address, jobs, threads) as grid:
-        path = run(budget, out, grid, log=lambda line: click.echo(line, err=True))
+    else:
+        from rfdan.experiments.table4_settings import run_table4_settings as run
+    if rows is not None and number != "4":
+        raise click.UsageError("--rows: only table 4 has rows to choose")
+    kwargs = {} if rows is None else {"rows": tuple(r.strip() for r in rows.split(",") if r.strip())}
+    with make_grid(backend, address, jobs, threads, wait_for_workers) as grid:
+        path = run(budget, out, grid, log=lambda line: click.echo(line, err=True), **kwargs)
     click.echo(path.read_text())
 
 
@@ -59,8 +69,8 @@ def demo_command(episodes: int | None, config_ref: str, threads: int, out: Path)
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="results folder [default: results/reproduce-BUDGET]")
 def reproduce_command(targets: tuple[str, ...], budget: str, agent: str, q_targets: str,
-                      backend: str, address: str | None, jobs: int | None, threads: int,
-                      out: Path | None) -> None:
+                      backend: str, address: str | None, jobs: int | None,
+                      wait_for_workers: float, threads: int, out: Path | None) -> None:
     """The paper's tables and figures in one report (report.md, results.json, PNGs).
 
     Every cell runs through one grid runner, on this machine or a Dask cluster; resumable.
@@ -68,7 +78,7 @@ def reproduce_command(targets: tuple[str, ...], budget: str, agent: str, q_targe
     """
     from rfdan.experiments.reproduce import check_request, reproduce
     targets = tuple(check_request(list(targets), budget))
-    with make_grid(backend, address, jobs, threads) as grid:
+    with make_grid(backend, address, jobs, threads, wait_for_workers) as grid:
         path = reproduce(list(targets) or ["all"], budget, out, grid,
                          log=lambda line: click.echo(line, err=True), agent=agent,
                          q_targets=q_targets)

@@ -100,14 +100,15 @@ def feedback_bootstrap_command(lab_ref: str, field_refs: tuple[str, ...],
               help="workspace [default: results/feedback-BUDGET]")
 def feedback_experiment_command(names: tuple[str, ...], budget: str, agent: str,
                                 q_targets: str, backend: str,
-                                address: str | None, jobs: int | None, threads: int,
+                                address: str | None, jobs: int | None,
+                                wait_for_workers: float, threads: int,
                                 out: Path | None) -> None:
     """The paper's experiments: estimate (Fig. 7a), retrain (Fig. 7b), bootstrap (Fig. 8), all.
 
     Resumable: run it again after an interruption and finished steps are kept.
     """
     from rfdan.experiments.figure7_8 import run_feedback_experiments
-    with make_grid(backend, address, jobs, threads) as grid:
+    with make_grid(backend, address, jobs, threads, wait_for_workers) as grid:
         paths = run_feedback_experiments(list(names), budget,
                                          out or Path(f"results/feedback-{budget}"), agent, grid,
                                          log=lambda line: click.echo(line, err=True),

@@ -39,7 +39,12 @@ def grid_options(command: Callable) -> Callable:
                      help="a running Dask scheduler (tcp://HOST:8786) [default with dask: "
                           "start a LocalCluster]"),
         click.option("--jobs", type=click.IntRange(min=1), default=None,
-                     help="cells run side by side [default: the cores]"),
+                     help="cells run side by side [default: the cores this process may use, "
+                          "e.g. a SLURM job's allocation]"),
+        click.option("--wait-for-workers", type=click.FloatRange(min=1, max=7 * 86400),
+                     default=600, show_default=True, metavar="SECONDS",
+                     help="with --address: how long to wait for the first worker to join "
+                          "(queued batch jobs may take long)"),
         click.option("--threads", type=click.IntRange(min=1), default=1, show_default=True,
                      help="torch and numba threads per cell"),
     ]
@@ -48,10 +53,11 @@ def grid_options(command: Callable) -> Callable:
     return command
 
 
-def make_grid(backend: str, address: str | None, jobs: int | None, threads: int):
+def make_grid(backend: str, address: str | None, jobs: int | None, threads: int,
+              wait_for_workers: float = 600.0):
     from rfdan.experiments.grid import Grid
     return Grid(backend=backend, address=address, jobs=jobs, threads=threads,
-                log=lambda line: click.echo(line, err=True))
+                wait_for_workers=wait_for_workers, log=lambda line: click.echo(line, err=True))
 
 
 def feedback_agent_options(command: Callable) -> Callable:

@@ -35,6 +35,7 @@ from rfdan.dan.config import TrainConfig
 from rfdan.dan.curves import have_matplotlib, plot_runs
 from rfdan.dan.learner import DANLearner, resolve_device
 from rfdan.dan.rundir import RunDirectory
+from rfdan.dan.tensorboard import TensorBoardLog, check_tensorboard
 from rfdan.errors import Interrupted, RfdanError
 from rfdan.world.episode_set import EpisodeSet
 from rfdan.world.sources import Source, source_from_dict
@@ -76,7 +77,8 @@ def deferred_interrupts() -> Iterator[dict[str, int | None]]:
 
 
 def _loop(learner: DANLearner, run: RunDirectory,
-          progress: Callable[[int, dict[str, Any]], None] | None) -> dict[str, Any]:
+          progress: Callable[[int, dict[str, Any]], None] | None,
+          board: Any = None) -> dict[str, Any]:
     c = learner.config
     torch.set_num_threads(c.threads)
     peak = 0.0
@@ -100,6 +102,8 @@ def _loop(learner: DANLearner, run: RunDirectory,
             timing["wall_s"] = round(run.wall_s + time.perf_counter() - start, 3)
             run.metrics.append(row)
             run.timing.append(timing)
+            if board is not None:  # rfdan/dan/tensorboard.py: the same numbers, live
+                board.add(learner.episodes, row, timing)
             if evaluated or stop["signal"] is not None:
                 run.save(learner, c.to_dict(),
                          best=evaluated and row["eval_cumulative_iou"] > run.best)
@@ -142,7 +146,8 @@ def _check_resume(expect: dict[str, Any], config: TrainConfig, spec_data: dict, 
 def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = False,
           progress: Callable[[int, dict[str, Any]], None] | None = None,
           extend_to: int | None = None, expect: dict[str, Any] | None = None,
-          threads: int | None = None, device: str | None = None) -> dict[str, Any]:
+          threads: int | None = None, device: str | None = None,
+          tensorboard: bool = False) -> dict[str, Any]:
     """Train a DAN agent into run directory ``out``.
 
     ``spec`` may be a spec or a pool (``rfdan/world/pool.py``); with ``config.parent`` set, the
@@ -154,9 +159,12 @@ def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = Fal
     (exactly so when its old budget was a whole number of ``batch_episodes``: otherwise
     its last iteration was a short batch, which a run given the larger budget never has);
     ``threads`` and ``device`` set the resumed run's torch threads and device (how it
-    computes, not what; ``timing.csv`` records each iteration's device).
+    computes, not what; ``timing.csv`` records each iteration's device). ``tensorboard``
+    also writes each iteration's numbers to ``out/tensorboard/`` (``rfdan/dan/tensorboard.py``).
     """
     resolve_device(device or config.device)  # refuse a missing CUDA before touching --out
+    if tensorboard:
+        check_tensorboard()  # a missing extra is one line before --out is touched
     run = RunDirectory(out)
     run.claim()
     try:
@@ -185,6 +193,11 @@ def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = Fal
             learner = DANLearner(spec, config)
             run.write_run_files(config.to_dict(), learner.net.config.to_dict(), spec)
             run.save(learner, config.to_dict())  # iteration 0: resumable from the start
-        return _loop(learner, run, progress)
+        board = TensorBoardLog(run.out) if tensorboard else None
+        try:
+            return _loop(learner, run, progress, board)
+        finally:
+            if board is not None:
+                board.close()
     finally:
         run.release()

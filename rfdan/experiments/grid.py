@@ -25,8 +25,12 @@ JSON-able dict. :meth:`Grid.run` runs them and returns the dicts by cell name:
   *raises* is not retried (it would raise again): the others finish, then the grid
   raises one error naming every failed cell.
 - **Refusals** in one line: an unreachable ``address`` (within ``connect_timeout``, 30 s),
-  a missing ``[cluster]`` extra, a cluster without workers, or workers whose rfdan (its
-  version and a hash of its source files) differs from this process's.
+  a missing ``[cluster]`` extra, a cluster that no worker joins within
+  ``wait_for_workers`` (600 s by default: a batch queue may hold workers' jobs that long),
+  or workers whose rfdan (its version and a hash of its source files) differs from this
+  process's.
+- **Jobs** default to the cores this process may run on (its CPU affinity, which a
+  batch scheduler such as SLURM sets to the job's allocation), not the machine's cores.
 """
 from __future__ import annotations
 
@@ -44,6 +48,15 @@ from rfdan.experiments.grid_local import LocalBackend
 BACKENDS = ("local", "dask")
 
 
+def usable_cores() -> int:
+    """The cores this process may run on: its CPU affinity where the OS has one (a SLURM
+    job's allocation, a ``taskset``), else the machine's."""
+    try:
+        return len(os.sched_getaffinity(0)) or 1
+    except AttributeError:  # macOS and Windows have no affinity call
+        return os.cpu_count() or 1
+
+
 class Backend(Protocol):
     """Where a grid's cells run: ``run`` fills ``results`` (and ``failures``) by cell name."""
 
@@ -59,11 +72,12 @@ class Backend(Protocol):
 class Grid:
     """How to run a grid: backend, parallelism and threads; :meth:`run` runs one."""
     backend: str = "local"
-    jobs: int | None = None        # default: the cores (local) or a LocalCluster's workers
+    jobs: int | None = None        # default: the usable cores (local) or a LocalCluster's workers
     address: str | None = None     # a running Dask scheduler, tcp://HOST:8786
     threads: int = 1               # torch and numba threads per cell
     retries: int = 2               # more runs of a cell whose worker died
-    connect_timeout: float = 30.0
+    connect_timeout: float = 30.0  # for a scheduler to answer
+    wait_for_workers: float = 600.0  # for its first worker to join
     log: Log = print_to_stderr
     _backend: Backend = field(init=False, repr=False)
     # The cells this grid ran, and those it read back that no run of it made (finished by
@@ -76,11 +90,14 @@ class Grid:
             raise RfdanError(f"--backend: unknown backend {self.backend!r} "
                              f"(choose from {', '.join(BACKENDS)})")
         if self.jobs is None:
-            self.jobs = os.cpu_count() or 1
+            self.jobs = usable_cores()
         if self.jobs < 1:
             raise RfdanError(f"--jobs: must be at least 1, got {self.jobs}")
         if self.threads < 1:
             raise RfdanError(f"--threads: must be at least 1, got {self.threads}")
+        if not 0 < self.wait_for_workers < float("inf"):
+            raise RfdanError(f"--wait-for-workers: must be a positive number of seconds, got "
+                             f"{self.wait_for_workers}")
         if self.address and self.backend != "dask":
             raise RfdanError("--address: only with --backend dask")
         self._backend = DaskBackend(self) if self.backend == "dask" else LocalBackend(self)

@@ -77,11 +77,11 @@ class DaskBackend:
 
     def _check_workers(self) -> None:
         try:
-            self.client.wait_for_workers(1, timeout=self.grid.connect_timeout)
+            self.client.wait_for_workers(1, timeout=self.grid.wait_for_workers)
         except Exception:
             raise RfdanError(f"--address: the scheduler at {self.grid.address} has no "
-                             f"workers (none joined within {self.grid.connect_timeout:.0f} s)"
-                             ) from None
+                             f"workers (none joined within {self.grid.wait_for_workers:g} s; "
+                             "--wait-for-workers waits longer)") from None
         ours = code_version()
         wrong = {w: v for w, v in self.client.run(code_version).items() if v != ours}
         if wrong:

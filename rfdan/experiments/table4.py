@@ -24,7 +24,9 @@ G. rfdan's extra row, the paper's step (iv): a generator (``rfdan/fieldstate/gen
    episodes (sampled binarisation); the lab model is retrained on them mixed with as many
    lab episodes.
 
-Scan and the expert assuming C2 are references. Rows 1-5 and G use rfdan's all-action Q
+The reconstructor's architecture, length and looks and the default budget's learning
+rate were chosen on a simulated world that is not C2 (``table4_settings.py``), so rows
+2-4 rest on no field truth. Scan and the expert assuming C2 are references. Rows 1-5 and G use rfdan's all-action Q
 targets; row 6 the taken-action DQN (the table says so). The reconstruction table scores
 the reconstructor on the deployed episodes (the truth used for scoring only) beside the
 persistent state and the elimination estimator under the broad search space. Cells run
@@ -40,6 +42,7 @@ import numpy as np
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.dan.config import TrainConfig, load_config
+from rfdan.errors import RfdanError
 from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment, overrides_text
 from rfdan.experiments.cells import Cell, cell_log
 from rfdan.experiments.grid import Grid
@@ -53,6 +56,9 @@ from rfdan.world.store import EpisodeStore
 from rfdan.world.streams import DEPLOY_TAG, TEST_SEED, generators
 
 LAB, FIELD = "C1", "C2"
+# Chosen without C2's truth, on the selection world (rfdan/experiments/table4_settings.py):
+# the reconstructor, its iterations at the default budget, its looks, the short budget's lr.
+RECONSTRUCTOR, RECON_LOOKS, TABLE4_LR = "birnn", "lab+scan+random", 0.01
 LAST = 33                     # block IoU over the last 33 steps
 PAPER = {"1 Lab spec only": 0.58, "2 Lab + 25 estimated field": 0.53,
          "3 Lab + 50 estimated field": 0.70, "4 Lab + 100 estimated field": 0.72,
@@ -87,8 +93,11 @@ BUDGETS = {
                           (("batch_episodes", 8), ("learn_batch", 8), ("replay_episodes", 64),
                            ("channels", 8), ("layers", 1), ("eval_every", 2),
                            ("eval_episodes", 8))),
-    "default": Table4Budget(1000, 2000, 800, 100, (25, 50, 100), 1000, 100, 1500, 600,
-                            (0, 1, 2), SHORT_BUDGET),
+    # The short budget with lr 0.01 and a 400-iteration reconstructor: chosen on the
+    # selection world S, never on C2 (rfdan/experiments/table4_settings.py; docs/field-state.md).
+    "default": Table4Budget(1000, 2000, 800, 100, (25, 50, 100), 1000, 100, 400, 600,
+                            (0, 1, 2), tuple((key, TABLE4_LR if key == "lr" else value)
+                                             for key, value in SHORT_BUDGET)),
     "long": (LONG := Table4Budget(1000, 40_000, 10_000, 100, (25, 50, 100), 1000, 100, 4000,
                                   1500, (0, 1, 2))),
     # rfdan's M warm-up (not the paper's; docs/dan.md) in the training of rows 1 and 5: the
@@ -133,9 +142,11 @@ def train_seed_reconstructor(root: str, seed: int, lab_model: Path, budget: Tabl
     (as the field's looks are made), scan and random (for variety); never the field."""
     from rfdan.fieldstate.train_reconstructor import train_reconstructor
     from rfdan.fieldstate.reconstructor import ReconConfig
-    recon = ReconConfig(architecture="birnn", iterations=budget.recon_iterations, seed=seed,
-                        train_specs=((LAB, 0.5), ("search-space", 0.5)), threads=threads,
-                        looks=(str(lab_model), "scan", "random"))
+    looks = {"lab+scan+random": (str(lab_model), "scan", "random"),
+             "scan+random": ("scan", "random")}[RECON_LOOKS]
+    recon = ReconConfig(architecture=RECONSTRUCTOR, iterations=budget.recon_iterations,
+                        seed=seed, train_specs=((LAB, 0.5), ("search-space", 0.5)),
+                        threads=threads, looks=looks)
     return train_reconstructor(recon, Path(root) / f"reconstructor-seed{seed}",
                                lambda geometry: make_controllers(recon.looks, geometry, "looks"),
                                cell_log)
@@ -187,7 +198,7 @@ def field_data_cell(root: str, seed: int, budget: Table4Budget, threads: int) ->
                             detected=look_grid(actions[:1], observed[:1], field.bands)[0, 1],
                             reconstruction=p[0], generated=generated[0])
     return {"reconstruction": {
-        "reconstructor (birnn)": score_reconstruction(p, truth, looked),
+        f"reconstructor ({RECONSTRUCTOR})": score_reconstruction(p, truth, looked),
         "persistent state": score_reconstruction(persistent_state(actions, observed, field.bands),
                                                  truth, looked),
         "elimination (search space)": score_reconstruction(
@@ -264,14 +275,18 @@ def last_steps_readings(result: dict[str, Any]) -> dict[str, float]:
 
 # -- the table ----------------------------------------------------------------------------
 def run_table4(budget: str = "default", out: str | Path | None = None, grid: Grid | None = None,
-               log: Callable[[str], None] = print) -> Path:
-    """Every stage through ``grid``, then the table; returns the path of ``table.md``."""
+               log: Callable[[str], None] = print, rows: tuple[str, ...] | None = None) -> Path:
+    """Every stage through ``grid``, then the table; returns the path of ``table.md``.
+
+    ``rows`` (numbers ``"1"``..``"6"`` or ``"G"``; default all) runs only those rows and the
+    stages they need, and writes the table with those rows: a later run of more rows in the
+    same folder reads back what is done."""
     b, grid, root = open_experiment(BUDGETS, budget, out, f"results/table4-{budget}", grid,
                                     log, table=4)
     clock = InvocationClock(grid)
     log(f"Table 4 ({budget} budget) in {root}")
     t = grid.threads
-    rows = [*ROWS, EXTRA]
+    rows = pick_rows(rows)
     row_cells = {r: [Cell(f"{SLUG[r]}-seed{s}", row_cell, dict(row=r, seed=s, budget=b, threads=t))
                      for s in b.seeds] for r in rows}
     references = [Cell(f"reference-{n}", reference_cell, dict(name=n, budget=b))
@@ -280,14 +295,31 @@ def run_table4(budget: str = "default", out: str | Path | None = None, grid: Gri
     # only them (the lab models, row 5, the references); then each lab model's
     # reconstructor (trained on its looks) and field records; then the rows that retrain.
     grid.run(root, [Cell("data", data_cell, dict(budget=b))])
+    needs_lab = any(r != ROWS[4] for r in rows)
     grid.run(root, [*[Cell(f"lab-seed{s}", lab_cell, dict(seed=s, budget=b, threads=t))
-                      for s in b.seeds], *row_cells[ROWS[4]], *references])
-    fields = grid.run(root, [Cell(f"field-data-seed{s}", field_data_cell,
-                                  dict(seed=s, budget=b, threads=t)) for s in b.seeds])
+                      for s in b.seeds if needs_lab], *row_cells.get(ROWS[4], []), *references])
+    fields = {}
+    if any(r in (*ROWS[1:4], EXTRA) for r in rows):
+        fields = grid.run(root, [Cell(f"field-data-seed{s}", field_data_cell,
+                                      dict(seed=s, budget=b, threads=t)) for s in b.seeds])
     done = grid.run(root, [cell for r in rows for cell in row_cells[r]] + references)
     path = write_table(root, b, budget, rows, done, fields, clock.text())
     log(f"wrote {path}")
     return path
+
+
+ROW_KEYS = [*"123456", "G"]
+
+
+def pick_rows(keys: tuple[str, ...] | None) -> list[str]:
+    """Row names for ``rows`` keys, in the table's order; an unknown key is one line."""
+    if keys is None:
+        return [*ROWS, EXTRA]
+    unknown = sorted(set(keys) - set(ROW_KEYS))
+    if unknown or not keys:
+        raise RfdanError(f"--rows: unknown row {unknown[0]!r} (choose from {', '.join(ROW_KEYS)})"
+                         if unknown else "--rows: name at least one row")
+    return [row for key, row in zip(ROW_KEYS, [*ROWS, EXTRA]) if key in keys]
 
 
 def write_table(root: Path, b: Table4Budget, budget: str, rows: list[str], done: dict,
@@ -310,7 +342,7 @@ def write_table(root: Path, b: Table4Budget, budget: str, rows: list[str], done:
         lines.append([f"{name} (reference{', assumes C2' if name == 'expert' else ''})",
                       f"{r['block_iou_last33']:.3f}", f"{r['pooled_iou_last33']:.3f}", "", ""])
     recon_rows = []
-    methods = list(next(iter(fields.values()))["reconstruction"])
+    methods = list(next(iter(fields.values()))["reconstruction"]) if fields else []
     for method in methods:
         per = [fields[f"field-data-seed{s}"]["reconstruction"][method] for s in b.seeds]
         means = {k: float(np.mean([p[k] for p in per])) for k in per[0]}
@@ -340,11 +372,12 @@ def write_table(root: Path, b: Table4Budget, budget: str, rows: list[str], done:
               "3.2.2).\n\n"
             + markdown_table(["row", "block IoU, last 33 steps (mean of 5-step curve)",
                               "pooled IoU, last 33 steps", "paper", "Q rule"], lines)
-            + f"\nReconstruction of the {b.deployed} deployed field episodes (the lab model's "
-              f"looks; mean over seeds; binarised at 0.5):\n\n"
-            + markdown_table(["estimate", "IoU, all cells", "IoU, unobserved cells",
-                              "Brier, all", "Brier, unobserved"], recon_rows))
-    if plot_example(root / "example.npz", root / "episode.png"):
+            + (f"\nReconstruction of the {b.deployed} deployed field episodes (the lab model's "
+               f"looks; mean over seeds; binarised at 0.5):\n\n"
+               + markdown_table(["estimate", "IoU, all cells", "IoU, unobserved cells",
+                                 "Brier, all", "Brier, unobserved"], recon_rows)
+               if recon_rows else "\nThe rows asked for (`--rows`) need no reconstruction.\n"))
+    if fields and plot_example(root / "example.npz", root / "episode.png"):
         text += ("\n![one field episode: truth, looks, reconstruction, generated](episode.png)\n")
     atomic_write_text(root / "table.md", text)
     atomic_write_json(root / "results.json", {"budget": budget, "seeds": list(b.seeds),

@@ -65,6 +65,20 @@ def test_grid_options_are_checked():
         Grid(address="tcp://127.0.0.1:8786")
     with pytest.raises(ValueError, match="cell names repeat"):
         Grid(jobs=1).run("/tmp", [squares(1)[0], squares(1)[0]])
+    for bad in (0, -5, float("nan"), float("inf")):
+        with pytest.raises(RfdanError, match="--wait-for-workers: must be a positive number"):
+            Grid(backend="dask", wait_for_workers=bad)
+
+
+def test_jobs_default_to_the_cores_this_process_may_use():
+    import os
+    mine = os.sched_getaffinity(0)                   # Linux, as here and in CI
+    try:
+        os.sched_setaffinity(0, {min(mine)})         # as a SLURM job of one core sees it
+        assert Grid().jobs == 1
+    finally:
+        os.sched_setaffinity(0, mine)
+    assert Grid().jobs == len(mine)
 
 
 @pytest.mark.slow
@@ -188,6 +202,18 @@ def test_dask_unreachable_address_is_one_line(tmp_path):
         Grid(backend="dask", address="tcp://127.0.0.1:1", connect_timeout=2,
              log=lambda line: None).run(tmp_path, squares(1))
     assert time.perf_counter() - start < 10
+
+
+def test_a_scheduler_no_worker_joins_is_one_line_after_the_wait(tmp_path):
+    from distributed import LocalCluster
+    with LocalCluster(n_workers=0, processes=False, dashboard_address=None) as cluster:
+        start = time.perf_counter()
+        with pytest.raises(RfdanError, match=r"has no workers \(none joined within 1.5 s; "
+                                             r"--wait-for-workers waits longer\)"):
+            Grid(backend="dask", address=cluster.scheduler_address, wait_for_workers=1.5,
+                 log=lambda line: None).run(tmp_path, squares(1))
+        assert 1.4 < time.perf_counter() - start < 15
+    assert not result_path(tmp_path, "square-0").exists()
 
 
 def test_dask_without_the_extra_is_one_line(tmp_path, monkeypatch):

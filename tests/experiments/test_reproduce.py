@@ -57,6 +57,9 @@ def test_reproduce_refusals_are_one_line(run_cli, tmp_path):
              (("reproduce", "table2", "--address", "tcp://127.0.0.1:1"),
               "--address: only with --backend dask"),
              (("table", "3", "--jobs", "0"), "Invalid value for '--jobs'"),
+             (("table", "4", "--wait-for-workers", "0"), "Invalid value for '--wait-for-workers'"),
+             (("reproduce", "table2", "--wait-for-workers", "nan"),
+              "--wait-for-workers: must be a positive number of seconds, got nan"),
              (("feedback", "experiment", "all", "--backend", "slurm"),
               "Invalid value for '--backend'")]
     for args, message in cases:
@@ -65,11 +68,12 @@ def test_reproduce_refusals_are_one_line(run_cli, tmp_path):
     assert not (tmp_path / "never").exists()
 
 
-def test_the_cli_waits_30_s_for_a_scheduler(tmp_path):
-    # The refusal itself is tested with a 2 s timeout in test_grid.py; the CLI's is 30 s.
+def test_the_cli_waits_30_s_for_a_scheduler_and_10_minutes_for_a_worker(tmp_path):
+    # The refusals themselves are tested with short timeouts in test_grid.py.
     from rfdan.cli.options import make_grid
     grid = make_grid("dask", "tcp://127.0.0.1:1", None, 1)
-    assert grid.connect_timeout == 30
+    assert grid.connect_timeout == 30 and grid.wait_for_workers == 600
+    assert make_grid("dask", None, None, 1, 3600).wait_for_workers == 3600
 
 
 @pytest.mark.slow

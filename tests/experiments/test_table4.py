@@ -11,8 +11,16 @@ from rfdan.world.store import EpisodeStore
 @pytest.mark.slow
 def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
     out = tmp_path / "t4"
+    # Rows 1 and 6 alone first: only the stages they need, a table of those rows...
+    r = run_cli("table", "4", "--budget", "quick", "--rows", "1,6", "--jobs", "1", "--out", out)
+    assert r.code == 0, r.err
+    assert "| 6 Fine-tuned" in r.out and "| 4 Lab" not in r.out and "reconstructor (birnn)" not in r.out
+    assert not (out / "reconstructor-seed0").exists() and not (out / "runs" / "est-25-seed0").exists()
+    first = (out / "cells" / "partial-finetune-seed0.json").read_bytes()
+    # ... then the whole table in the same folder reads them back.
     r = run_cli("table", "4", "--budget", "quick", "--jobs", "1", "--out", out)
     assert r.code == 0, r.err
+    assert (out / "cells" / "partial-finetune-seed0.json").read_bytes() == first
     for row in ("| 1 Lab spec only |", "| 4 Lab + 100 estimated field |",
                 "| 0.75 |", "| 6 Fine-tuned on partial field observations |", "taken-action DQN",
                 "| G Lab + generated field |", "| persistent state |", "| reconstructor (birnn) |"):
@@ -92,3 +100,19 @@ def test_table4_reads_both_late_block_ious():
     curve = [0.0] * 7 + [0.5] * 32 + [0.9]  # 40 steps: the last 33 are 32 x 0.5 and 0.9
     assert last_steps_readings({"block_iou": curve, "last_block_iou": 0.25}) == pytest.approx(
         {"block_iou_last33": (32 * 0.5 + 0.9) / 33, "pooled_iou_last33": 0.25})
+
+
+@pytest.mark.parametrize("args, message", [
+    (("4", "--rows", "1,9"), "--rows: unknown row '9'"),
+    (("4", "--rows", ","), "--rows: name at least one row"),
+    (("2", "--rows", "1"), "--rows: only table 4 has rows to choose")])
+def test_bad_rows_are_one_line(run_cli, tmp_path, args, message):
+    r = run_cli("table", *args, "--budget", "quick", "--out", tmp_path / "t")
+    assert r.code == 2 and message in r.err and "Traceback" not in r.err
+    assert len(r.err.strip().splitlines()) <= 3    # click's usage line, hint and the error
+
+
+def test_pick_rows_keeps_the_tables_order():
+    from rfdan.experiments.table4 import EXTRA, ROWS, pick_rows
+    assert pick_rows(("G", "6", "1")) == [ROWS[0], ROWS[5], EXTRA]
+    assert pick_rows(None) == [*ROWS, EXTRA]
