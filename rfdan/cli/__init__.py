@@ -5,6 +5,7 @@ Bad input (a malformed spec, an unknown controller, a wrong flag) prints one lin
 """
 from __future__ import annotations
 
+import logging
 import sys
 
 import click
@@ -15,12 +16,18 @@ from rfdan.cli.experiments import demo_command, reproduce_command, table_command
 from rfdan.cli.feedback import feedback_group
 from rfdan.cli.field import reconstruct_group, store_group
 from rfdan.errors import Interrupted, RfdanError
+from rfdan.log import log_to_stderr
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="rfdan")
-def cli() -> None:
+@click.option("-q", "--quiet", count=True,
+              help="fewer progress lines on stderr (-q: warnings only, -qq: errors only)")
+@click.option("-v", "--verbose", count=True, help="more lines on stderr (debug)")
+def cli(quiet: int, verbose: int) -> None:
     """rfdan: learned sensor control for RF spectrum monitoring (Deep Anticipatory Networks)."""
+    # rfdan/log.py: the library's lines go through logging; INFO is today's output.
+    log_to_stderr(logging.INFO + 10 * min(quiet, 2) - 10 * min(verbose, 1))
 
 
 for command in (eval_command, train_command, plot_command, show_command, spec_group,

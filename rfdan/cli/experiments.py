@@ -39,7 +39,7 @@ def table_command(number: str, budget: str, rows: str | None, backend: str,
         raise click.UsageError("--rows: only table 4 has rows to choose")
     kwargs = {} if rows is None else {"rows": tuple(r.strip() for r in rows.split(",") if r.strip())}
     with make_grid(backend, address, jobs, threads, wait_for_workers) as grid:
-        path = run(budget, out, grid, log=lambda line: click.echo(line, err=True), **kwargs)
+        path = run(budget, out, grid, **kwargs)
     click.echo(path.read_text())
 
 
@@ -55,8 +55,7 @@ def table_command(number: str, budget: str, rows: str | None, backend: str,
 def demo_command(episodes: int | None, config_ref: str, threads: int, out: Path) -> None:
     """Train a ConvLSTM-DAN on A and test it beside random, scan and expert (Figure 6a)."""
     from rfdan.experiments.demo import EPISODES, run_demo
-    path = run_demo(out, episodes or EPISODES, threads,
-                    log=lambda line: click.echo(line, err=True), config_ref=config_ref)
+    path = run_demo(out, episodes or EPISODES, threads, config_ref=config_ref)
     click.echo(path.read_text())
 
 
@@ -79,7 +78,6 @@ def reproduce_command(targets: tuple[str, ...], budget: str, agent: str, q_targe
     from rfdan.experiments.reproduce import check_request, reproduce
     targets = tuple(check_request(list(targets), budget))
     with make_grid(backend, address, jobs, threads, wait_for_workers) as grid:
-        path = reproduce(list(targets) or ["all"], budget, out, grid,
-                         log=lambda line: click.echo(line, err=True), agent=agent,
+        path = reproduce(list(targets) or ["all"], budget, out, grid, agent=agent,
                          q_targets=q_targets)
     click.echo(str(path))

@@ -87,7 +87,7 @@ def feedback_bootstrap_command(lab_ref: str, field_refs: tuple[str, ...],
     """The whole loop for each field in turn: deploy, estimate, pool, retrain, redeploy."""
     from rfdan.experiments.figure7_8 import run_bootstrap
     path = run_bootstrap(lab_ref, [*field_refs, *more_fields], out, budget, agent, start, seed,
-                         log=lambda line: click.echo(line, err=True), q_targets=q_targets)
+                         q_targets=q_targets)
     click.echo(path.read_text())
 
 
@@ -111,7 +111,6 @@ def feedback_experiment_command(names: tuple[str, ...], budget: str, agent: str,
     with make_grid(backend, address, jobs, threads, wait_for_workers) as grid:
         paths = run_feedback_experiments(list(names), budget,
                                          out or Path(f"results/feedback-{budget}"), agent, grid,
-                                         log=lambda line: click.echo(line, err=True),
                                          q_targets=q_targets)
     for path in paths:
         click.echo(path.read_text())

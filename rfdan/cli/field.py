@@ -108,8 +108,7 @@ def reconstruct_train_command(architecture: str, iterations: int, channels: int,
     config = ReconConfig(architecture=architecture, iterations=iterations, channels=channels,
                          looks=tuple(looks), train_specs=tuple(pairs), seed=seed)
     path = train_reconstructor(config, out,
-                               lambda geometry: make_controllers(looks, geometry, "looks"),
-                               log=lambda line: click.echo(line, err=True))
+                               lambda geometry: make_controllers(looks, geometry, "looks"))
     click.echo(str(path))
 
 

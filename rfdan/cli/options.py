@@ -57,7 +57,7 @@ def make_grid(backend: str, address: str | None, jobs: int | None, threads: int,
               wait_for_workers: float = 600.0):
     from rfdan.experiments.grid import Grid
     return Grid(backend=backend, address=address, jobs=jobs, threads=threads,
-                wait_for_workers=wait_for_workers, log=lambda line: click.echo(line, err=True))
+                wait_for_workers=wait_for_workers)
 
 
 def feedback_agent_options(command: Callable) -> Callable:

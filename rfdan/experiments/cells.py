@@ -12,7 +12,6 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import os
-import sys
 import time
 import traceback
 from collections.abc import Iterator
@@ -22,6 +21,7 @@ from typing import Any, Callable
 
 from rfdan.atomic import atomic_write_json
 from rfdan.errors import RfdanError
+from rfdan.log import ensure_handler, logger
 
 Log = Callable[[str], None]
 
@@ -37,11 +37,8 @@ class Cell:
 _CODE_VERSION: str | None = None
 
 
-def print_to_stderr(line: str) -> None:
-    print(line, file=sys.stderr, flush=True)
-
-
-_cell_log: Log = print_to_stderr
+grid_log: Log = logger("grid")  # the grid's lines and, in a worker, its cells' (rfdan/log.py)
+_cell_log: Log = grid_log
 
 
 def cell_log(line: str) -> None:
@@ -58,7 +55,7 @@ def logging_to(log: Log) -> Iterator[None]:
     try:
         yield
     finally:
-        _cell_log = print_to_stderr
+        _cell_log = grid_log
 
 
 def code_version() -> str:
@@ -93,6 +90,7 @@ def run_cell(root: str, cell: Cell, threads: int, version: str | None = None) ->
         raise RfdanError(f"--address: this worker runs rfdan {code_version()}, the client "
                          f"{version} (install the same rfdan on every worker)")
     set_threads(threads)
+    ensure_handler()  # a worker's lines go to its stderr, at its parent's level
     result = cell.function(root, **cell.kwargs)
     atomic_write_json(result_path(root, cell.name), result)
     return result

@@ -32,6 +32,9 @@ from rfdan.experiments.budgets import claim_workspace
 from rfdan.experiments.report import markdown_table, plot_curves
 from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.world.spec_file import load_spec
+from rfdan.log import logger
+
+LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
 SPEC = "A"
 BASELINES = ("random", "scan", "expert")
@@ -43,7 +46,7 @@ TEST_EPISODES = 100
 
 
 def run_demo(out: str | Path = "results/demo", episodes: int = EPISODES, threads: int = 2,
-             test_episodes: int = TEST_EPISODES, log: Callable[[str], None] = print,
+             test_episodes: int = TEST_EPISODES, log: Callable[[str], None] = LOG,
              config_ref: str = CONFIG) -> Path:
     """Train the DAN (``config_ref``: a shipped preset or a config file), test it beside
     the baselines, write ``table.md``, ``results.json`` and ``figure6a.png`` under

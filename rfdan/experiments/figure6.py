@@ -26,6 +26,9 @@ from rfdan.experiments.grid import Grid
 from rfdan.experiments.report import InvocationClock, fmt, markdown_table, mean_curve, plot_curves, summarise
 from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.world.spec_file import load_spec
+from rfdan.log import logger
+
+LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
 TRAIN, TESTS = "A", ("A", "B1")
 BASELINES = ("random", "scan", "scan-and-dwell", "expert")  # all assume spec A
@@ -78,7 +81,7 @@ def baseline_cell(root: str, name: str, seed: int, episodes: int) -> dict[str, A
 
 
 def run_figure6(budget: str = "default", out: str | Path | None = None,
-                grid: Grid | None = None, log: Callable[[str], None] = print) -> Path:
+                grid: Grid | None = None, log: Callable[[str], None] = LOG) -> Path:
     """Train, test and plot every cell through ``grid``; returns the path of ``table.md``."""
     b, grid, root = open_experiment(BUDGETS, budget, out, f"results/figure6-{budget}", grid,
                                     log, figure=6)

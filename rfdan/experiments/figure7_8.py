@@ -47,6 +47,9 @@ from rfdan.world.sources import Source, load_source
 from rfdan.world.spec import Spec
 from rfdan.world.spec_file import load_spec
 from rfdan.world.streams import DEPLOY_TAG
+from rfdan.log import logger
+
+LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
 LAB_WEIGHT = 0.3
 # Section 4.3: "For these experiments, our Predictive-DAN is the ML-based controller used",
@@ -330,7 +333,7 @@ def bootstrap_table(ctx: Context, per_seed: list[dict[str, Any]]) -> Path:
 
 def run_bootstrap(lab_ref: str, field_refs: list[str], out: str | Path, budget: str = "default",
                   agent: str = PAPER_AGENT, start: str | None = None, seed: int = 0,
-                  log: Callable[[str], None] = print, q_targets: str = PAPER_Q_TARGETS) -> Path:
+                  log: Callable[[str], None] = LOG, q_targets: str = PAPER_Q_TARGETS) -> Path:
     """The bootstrap loop for any lab and fields (``rfdan feedback bootstrap``): train on
     the lab (or start from ``start``), then per field deploy, estimate, pool, retrain."""
     b = pick_budget(BUDGETS, budget)
@@ -375,7 +378,7 @@ def experiment_cell(root: str, experiment: str, seed: int, budget: FeedbackBudge
 
 def run_feedback_experiments(names: list[str], budget: str = "default", out: str | Path =
                              "results/feedback", agent: str = PAPER_AGENT,
-                             grid: Grid | None = None, log: Callable[[str], None] = print,
+                             grid: Grid | None = None, log: Callable[[str], None] = LOG,
                              q_targets: str = PAPER_Q_TARGETS) -> list[Path]:
     """Run the named experiments (or ``all``) in one shared, resumable workspace: the lab
     models first (one cell per seed), then one cell per experiment and seed."""

@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import Any, Iterable, Protocol
 
 from rfdan.errors import RfdanError
-from rfdan.experiments.cells import Cell, Log, Progress, print_to_stderr, result_path
+from rfdan.experiments.cells import Cell, Log, Progress, grid_log, result_path
 from rfdan.experiments.grid_dask import DaskBackend
 from rfdan.experiments.grid_local import LocalBackend
 
@@ -78,7 +78,7 @@ class Grid:
     retries: int = 2               # more runs of a cell whose worker died
     connect_timeout: float = 30.0  # for a scheduler to answer
     wait_for_workers: float = 600.0  # for its first worker to join
-    log: Log = print_to_stderr
+    log: Log = grid_log
     _backend: Backend = field(init=False, repr=False)
     # The cells this grid ran, and those it read back that no run of it made (finished by
     # an earlier invocation), as ROOT/NAME: what a report's "this invocation took" covers.

@@ -22,6 +22,9 @@ from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.errors import RfdanError
 from rfdan.experiments.budgets import BUDGET_NAMES
 from rfdan.experiments.grid import Grid
+from rfdan.log import logger
+
+LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
 TARGETS = ("table2", "table3", "table4", "fig6", "fig7", "fig8")
 # What the paper says of its figures (by folder): Figures 6, 7a, 7b print curves and no
@@ -96,7 +99,7 @@ def check_request(targets: list[str], budget: str) -> list[str]:
 
 
 def reproduce(targets: list[str], budget: str = "default", out: str | Path | None = None,
-              grid: Grid | None = None, log: Callable[[str], None] = print,
+              grid: Grid | None = None, log: Callable[[str], None] = LOG,
               agent: str = "predictive", q_targets: str = "taken") -> Path:
     """Run ``targets`` (or ``["all"]``) and write the report; returns ``report.md``'s path.
     ``agent`` and ``q_targets`` are Figures 7-8's (default: the paper's, section 4.3)."""

@@ -28,6 +28,9 @@ from rfdan.experiments.report import InvocationClock, fmt, markdown_table, summa
 from rfdan.experiments.table3 import BUDGETS as TABLE3_BUDGETS, TableBudget
 from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.world.spec_file import load_spec
+from rfdan.log import logger
+
+LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
 MODELS = {"Sep. Dense": "dense-separate", "Shared Dense": "dense-shared",
           "Shared Conv.": "convlstm-39k"}  # row -> preset in configs/
@@ -68,7 +71,7 @@ def train_and_test(root: str, row: str, seed: int, budget: TableBudget,
 
 
 def run_table2(budget: str = "default", out: str | Path | None = None,
-               grid: Grid | None = None, log: Callable[[str], None] = print) -> Path:
+               grid: Grid | None = None, log: Callable[[str], None] = LOG) -> Path:
     """Train, test and tabulate every cell through ``grid``; returns the path of ``table.md``."""
     b, grid, root = open_experiment(BUDGETS, budget, out, f"results/table2-{budget}", grid,
                                     log, table=2)

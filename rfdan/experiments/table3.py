@@ -34,6 +34,9 @@ from rfdan.experiments.grid import Grid
 from rfdan.experiments.report import InvocationClock, fmt, markdown_table, summarise
 from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.world.spec_file import load_spec
+from rfdan.log import logger
+
+LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
 ENVIRONMENTS = {"Stationary": "stationary", "Non-stationary": "nonstationary",
                 "Multi": "multiclass"}
@@ -141,7 +144,7 @@ def grid_cells(root: Path, b: TableBudget, threads: int) -> list[Cell]:
 
 
 def run_table3(budget: str = "default", out: str | Path | None = None,
-               grid: Grid | None = None, log: Callable[[str], None] = print) -> Path:
+               grid: Grid | None = None, log: Callable[[str], None] = LOG) -> Path:
     """Train, test and tabulate every cell through ``grid``; returns the path of ``table.md``."""
     b, grid, root = open_experiment(BUDGETS, budget, out, f"results/table3-{budget}", grid,
                                     log, table=3)

@@ -54,6 +54,9 @@ from rfdan.world.sources import source_from_dict
 from rfdan.world.spec_file import load_spec
 from rfdan.world.store import EpisodeStore
 from rfdan.world.streams import DEPLOY_TAG, TEST_SEED, generators
+from rfdan.log import logger
+
+LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
 LAB, FIELD = "C1", "C2"
 # Chosen without C2's truth, on the selection world (rfdan/experiments/table4_settings.py):
@@ -275,7 +278,7 @@ def last_steps_readings(result: dict[str, Any]) -> dict[str, float]:
 
 # -- the table ----------------------------------------------------------------------------
 def run_table4(budget: str = "default", out: str | Path | None = None, grid: Grid | None = None,
-               log: Callable[[str], None] = print, rows: tuple[str, ...] | None = None) -> Path:
+               log: Callable[[str], None] = LOG, rows: tuple[str, ...] | None = None) -> Path:
     """Every stage through ``grid``, then the table; returns the path of ``table.md``.
 
     ``rows`` (numbers ``"1"``..``"6"`` or ``"G"``; default all) runs only those rows and the

@@ -41,16 +41,20 @@ from rfdan.feedback.estimate import SearchSpace
 from rfdan.world.spec import Spec
 from rfdan.world.spec_file import load_spec, spec_from_dict
 from rfdan.world.streams import TEST_SEED
+from rfdan.log import logger
+
+LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
 SELECTION_SEED = 4       # the draw of S; fixed before any candidate was scored
 LAST = 33
 
-def current_settings() -> dict[str, Any]:
-    """Table 4's settings as they stand (``rfdan/experiments/table4.py``, default budget)."""
+def current_settings(budget: str = "default") -> dict[str, Any]:
+    """Table 4's settings as they stand (``rfdan/experiments/table4.py``) at ``budget``;
+    ``lr`` None where the budget takes the trainer's own."""
     from rfdan.experiments import table4
-    b = table4.BUDGETS["default"]
+    b = table4.BUDGETS[budget]
     return {"reconstructor": (table4.RECONSTRUCTOR, b.recon_iterations, table4.RECON_LOOKS),
-            "lr": dict(b.config)["lr"]}
+            "lr": dict(b.config).get("lr")}
 
 
 @dataclass(frozen=True)
@@ -60,9 +64,11 @@ class SettingsBudget:
     test_episodes: int
     architectures: tuple[str, ...]
     iterations: tuple[int, ...]
-    lrs: tuple[float, ...]
+    lrs: tuple[float, ...]              # none: the budget's lr is not chosen here
     seeds: tuple[int, ...]
     config: tuple[tuple[str, Any], ...]
+    looks: tuple[str, ...] = ("scan+random", "lab+scan+random")
+    table_budget: str = "default"       # the Table 4 budget whose settings these are
 
 
 BUDGETS = {
@@ -72,6 +78,12 @@ BUDGETS = {
                              ("eval_episodes", 8))),
     "default": SettingsBudget(2000, 2000, 100, ("birnn", "unet"), (400, 1500),
                               (0.002, 0.005, 0.01), (0, 1, 2), SHORT_BUDGET),
+    # The long budget's reconstructor length, on a lab model trained as long-warmup's row 1
+    # (40,000 episodes, rfdan's M warm-up); its architecture and looks are the default's
+    # choice, and its lr the trainer's (chosen on A), so neither is chosen again.
+    "long-warmup": SettingsBudget(40_000, 0, 100, ("birnn",), (400, 1500, 4000), (), (0,),
+                                  (("m_warmup_episodes", 9600),), ("lab+scan+random",),
+                                  "long-warmup"),
 }
 LOOKS = {"scan+random": ("scan", "random"), "lab+scan+random": ("LAB", "scan", "random")}
 
@@ -143,7 +155,7 @@ def lr_cell(root: str, lr: float, seed: int, spec: Spec, budget: SettingsBudget,
 
 # -- the report ---------------------------------------------------------------------------
 def run_table4_settings(budget: str = "default", out: str | Path | None = None,
-                        grid: Grid | None = None, log: Callable[[str], None] = print) -> Path:
+                        grid: Grid | None = None, log: Callable[[str], None] = LOG) -> Path:
     """The candidates on S, the choices by the stated rules; returns ``settings.md``."""
     b, grid, root = open_experiment(BUDGETS, budget, out, f"results/table4-settings-{budget}",
                                     grid, log, table="4-settings")
@@ -155,7 +167,7 @@ def run_table4_settings(budget: str = "default", out: str | Path | None = None,
                 for lr in b.lrs for s in b.seeds]
     recon_cells = [Cell(f"recon-{a}-{i}-{k}", recon_cell,
                         dict(architecture=a, iterations=i, looks=k, spec=spec, budget=b, threads=t))
-                   for a in b.architectures for i in b.iterations for k in LOOKS]
+                   for a in b.architectures for i in b.iterations for k in b.looks]
     grid.run(root, [Cell("lab", lab_cell, dict(budget=b, threads=t)), *lr_cells])
     done = grid.run(root, [*recon_cells, *lr_cells])
     path = write_settings(root, b, budget, spec, done, clock.text())
@@ -167,10 +179,11 @@ def choose(done: dict[str, Any], b: SettingsBudget) -> dict[str, Any]:
     """The stated rules: the reconstructor by IoU on unobserved cells, the lr by the mean
     last-33-step block IoU."""
     recon = {(a, i, k): done[f"recon-{a}-{i}-{k}"]["reconstructor"]["iou_unobserved"]
-             for a in b.architectures for i in b.iterations for k in LOOKS}
+             for a in b.architectures for i in b.iterations for k in b.looks}
     lrs = {lr: float(np.mean([done[f"lr{lr:g}-seed{s}"]["block_iou_last33"] for s in b.seeds]))
            for lr in b.lrs}
-    return {"reconstructor": max(recon, key=recon.get), "lr": max(lrs, key=lrs.get)}
+    return {"reconstructor": max(recon, key=recon.get),
+            "lr": max(lrs, key=lrs.get) if lrs else None}
 
 
 def write_settings(root: Path, b: SettingsBudget, budget: str, spec: Spec, done: dict,
@@ -180,7 +193,7 @@ def write_settings(root: Path, b: SettingsBudget, budget: str, spec: Spec, done:
     baselines_of = None
     for a in b.architectures:
         for i in b.iterations:
-            for k in LOOKS:
+            for k in b.looks:
                 r = done[f"recon-{a}-{i}-{k}"]
                 data.setdefault("reconstructor", {})[f"{a}-{i}-{k}"] = r
                 baselines_of = baselines_of or r
@@ -201,7 +214,7 @@ def write_settings(root: Path, b: SettingsBudget, budget: str, spec: Spec, done:
         lr_lines.append([f"{lr:g}", fmt(last), " / ".join(f"{v:.3f}" for v in last["values"]),
                          fmt(pooled)])
     a, i, k = chosen["reconstructor"]
-    current = current_settings()
+    current = current_settings(b.table_budget)
     verdict = {name: "is" if chosen[name] == current[name] else "is not" for name in current}
     spec_text = (f"number {spec.number.to_yaml()}, width {spec.width.to_yaml()}, period "
                  f"{spec.period.to_yaml()}, duty cycle {spec.duty_cycle.to_yaml()}, start 0, "
@@ -216,18 +229,20 @@ def write_settings(root: Path, b: SettingsBudget, budget: str, spec: Spec, done:
             f"cells.\n\n"
             + markdown_table(["estimate", "IoU, all", "IoU, unobserved", "Brier, unobserved"],
                              recon_lines)
-            + f"\nChosen: {a}, {i} iterations, looks {k}; Table 4's setting "
-              f"({', '.join(map(str, current['reconstructor']))}) {verdict['reconstructor']} "
-              f"the choice.\n\n"
-            f"Learning rates (Predictive-DAN, rfdan's all-action targets, the experiments' "
-            f"short budget, {b.train_episodes} episodes of S from scratch; best validated "
-            f"model on {b.test_episodes} held-out S episodes; seeds "
-            f"{', '.join(map(str, b.seeds))}). Rule: the highest mean block IoU over the "
-            f"last {LAST} steps (mean of the 5-step curve).\n\n"
-            + markdown_table(["lr", "block IoU, last 33 (mean ± sd)", "seeds",
-                              "pooled IoU, last 33"], lr_lines)
-            + f"\nChosen: lr {chosen['lr']:g}; Table 4's setting ({current['lr']:g}) "
-              f"{verdict['lr']} the choice.\n")
+            + f"\nChosen: {a}, {i} iterations, looks {k}; Table 4's setting at its "
+              f"{b.table_budget} budget ({', '.join(map(str, current['reconstructor']))}) "
+              f"{verdict['reconstructor']} the choice.\n"
+            + (f"\nLearning rates (Predictive-DAN, rfdan's all-action targets, the "
+               f"experiments' short budget, {b.train_episodes} episodes of S from scratch; "
+               f"best validated model on {b.test_episodes} held-out S episodes; seeds "
+               f"{', '.join(map(str, b.seeds))}). Rule: the highest mean block IoU over the "
+               f"last {LAST} steps (mean of the 5-step curve).\n\n"
+               + markdown_table(["lr", "block IoU, last 33 (mean ± sd)", "seeds",
+                                 "pooled IoU, last 33"], lr_lines)
+               + f"\nChosen: lr {chosen['lr']:g}; Table 4's setting ({current['lr']:g}) "
+                 f"{verdict['lr']} the choice.\n" if b.lrs else
+               f"\nNo learning rate is chosen at this budget (Table 4's {b.table_budget} "
+               f"budget takes the trainer's, chosen on spec A).\n"))
     atomic_write_text(root / "settings.md", text)
     atomic_write_json(root / "results.json", {
         "budget": budget, "seeds": list(b.seeds), "selection_seed": SELECTION_SEED,

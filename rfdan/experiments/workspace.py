@@ -30,6 +30,9 @@ from rfdan.control.evaluate import evaluate
 from rfdan.dan.curves import read_curve  # noqa: F401  (the runners read their cells' curves)
 from rfdan.feedback.estimate import field_estimate
 from rfdan.world.sources import Source
+from rfdan.log import logger
+
+LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
 Log = Callable[[str], None]
 
@@ -37,7 +40,7 @@ Log = Callable[[str], None]
 class Workspace:
     """Named, cached steps of an experiment under ``root``; see the module docstring."""
 
-    def __init__(self, root: str | Path, total_steps: int, log: Log = print,
+    def __init__(self, root: str | Path, total_steps: int, log: Log = LOG,
                  threads: int | None = None):
         self.root = Path(root)
         self.total, self.done, self.log, self.threads = total_steps, 0, log, threads

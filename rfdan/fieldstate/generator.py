@@ -32,6 +32,9 @@ from rfdan.dan.checkpoint import read_checkpoint
 from rfdan.dan.convlstm import ConvLSTM
 from rfdan.errors import ConfigError, RfdanError
 from rfdan.world.streams import generators
+from rfdan.log import logger
+
+LOG = logger("fieldstate")  # rfdan/log.py: a line at a time, through logging
 
 FORMAT = "rfdan-generator-1"
 RULES = ("sample", "threshold")
@@ -68,7 +71,7 @@ class GeneratorConfig:
 
 
 def train_generator(states: np.ndarray, config: GeneratorConfig, out: str | Path,
-                    log: Callable[[str], None] = print) -> Path:
+                    log: Callable[[str], None] = LOG) -> Path:
     """Train on stored ``states (n, T, F)`` by next-step prediction; writes ``generator.pt``."""
     if states.ndim != 3 or len(states) < 1:
         raise RfdanError(f"generator: needs (episodes, steps, bands) states, got {states.shape}")

@@ -42,6 +42,9 @@ from rfdan.world.sources import Source, cover_of, sample_source
 from rfdan.world.spec import Spec
 from rfdan.world.spec_file import load_spec
 from rfdan.world.streams import generators
+from rfdan.log import logger
+
+LOG = logger("fieldstate")  # rfdan/log.py: a line at a time, through logging
 
 FORMAT = "rfdan-reconstructor-1"
 CHECKPOINT_EVERY = 50
@@ -72,7 +75,7 @@ def looked_episodes(controller: Controller, source: Source, n: int, env_rng: np.
 
 def train_reconstructor(config: ReconConfig, out: str | Path,
                         make_looks: Callable[[Spec], Sequence[Controller]],
-                        log: Callable[[str], None] = print) -> Path:
+                        log: Callable[[str], None] = LOG) -> Path:
     """Train into ``out/`` (``reconstructor.pt``); resumes from ``out/checkpoint.pt``.
 
     ``make_looks(geometry)`` builds the controllers that look at the training batches, in

@@ -34,6 +34,11 @@ def test_choose_follows_the_stated_rules_by_hand():
     lrs = {"lr0.005-seed0": {"block_iou_last33": 0.2}, "lr0.01-seed0": {"block_iou_last33": 0.3}}
     chosen = choose({**recon, **lrs}, b)
     assert chosen == {"reconstructor": ("birnn", 4, "lab+scan+random"), "lr": 0.01}
+    # The long budget chooses a length only: its lr is the trainer's.
+    long = BUDGETS["long-warmup"]
+    recon = {f"recon-birnn-{i}-lab+scan+random": {"reconstructor": {"iou_unobserved": v}}
+             for i, v in zip(long.iterations, [0.2, 0.3, 0.25])}
+    assert choose(recon, long) == {"reconstructor": ("birnn", 1500, "lab+scan+random"), "lr": None}
 
 
 @pytest.mark.slow
