@@ -165,27 +165,32 @@ def table4(relative: str, command: str) -> Callable[[], str]:
     return make
 
 
-def table4_settings() -> str:
-    f = "table4-settings/results.json"
-    r = load(f)
-    recon = [[name, f"{v['reconstructor']['iou_all']:.3f}", f"{v['reconstructor']['iou_unobserved']:.3f}",
-              f"{v['reconstructor']['brier_unobserved']:.4f}"]
-             for name, v in r["reconstructor"].items()]
-    first = next(iter(r["reconstructor"].values()))
-    recon += [[f"{m} (baseline)", f"{first[m]['iou_all']:.3f}", f"{first[m]['iou_unobserved']:.3f}",
-               f"{first[m]['brier_unobserved']:.4f}"]
-              for m in ("persistent state", "elimination (search space)")]
-    lrs = [[lr, ms(v["block_iou_last33"]), seeds(v["block_iou_last33"]), ms(v["pooled_iou_last33"])]
-           for lr, v in r["lr"].items()]
-    a, i, k = r["chosen"]["reconstructor"]
-    return (source_line(f, "rfdan table 4-settings --budget default --jobs 2 --threads 1")
-            + f"S: {r['spec']} (drawn with seed {r['selection_seed']}).\n\n"
-            + table(["reconstructor (architecture-iterations-looks), seed 0", "IoU, all",
-                     "IoU, unobserved", "Brier, unobserved"], recon)
-            + f"\nChosen: {a}, {i} iterations, looks {k}.\n\n"
-            + table(["lr (short budget, 2,000 episodes of S)", "block IoU, last 33 (mean ± sd)",
-                     "seeds 0 / 1 / 2", "pooled IoU, last 33"], lrs)
-            + f"\nChosen: lr {r['chosen']['lr']:g}.\n")
+def table4_settings(relative: str, command: str) -> Callable[[], str]:
+    def make() -> str:
+        r = load(relative)
+        recon = [[name, f"{v['reconstructor']['iou_all']:.3f}",
+                  f"{v['reconstructor']['iou_unobserved']:.3f}",
+                  f"{v['reconstructor']['brier_unobserved']:.4f}"]
+                 for name, v in r["reconstructor"].items()]
+        first = next(iter(r["reconstructor"].values()))
+        recon += [[f"{m} (baseline)", f"{first[m]['iou_all']:.3f}",
+                   f"{first[m]['iou_unobserved']:.3f}", f"{first[m]['brier_unobserved']:.4f}"]
+                  for m in ("persistent state", "elimination (search space)")]
+        a, i, k = r["chosen"]["reconstructor"]
+        text = (source_line(relative, command)
+                + f"S: {r['spec']} (drawn with seed {r['selection_seed']}).\n\n"
+                + table(["reconstructor (architecture-iterations-looks), seed 0", "IoU, all",
+                         "IoU, unobserved", "Brier, unobserved"], recon)
+                + f"\nChosen: {a}, {i} iterations, looks {k}.\n")
+        if r["lr"]:
+            lrs = [[lr, ms(v["block_iou_last33"]), seeds(v["block_iou_last33"]),
+                    ms(v["pooled_iou_last33"])] for lr, v in r["lr"].items()]
+            text += ("\n" + table(["lr (short budget, 2,000 episodes of S)",
+                                   "block IoU, last 33 (mean ± sd)", "seeds 0 / 1 / 2",
+                                   "pooled IoU, last 33"], lrs)
+                     + f"\nChosen: lr {r['chosen']['lr']:g}.\n")
+        return text
+    return make
 
 
 GENERATORS: dict[str, Callable[[], str]] = {
@@ -195,7 +200,12 @@ GENERATORS: dict[str, Callable[[], str]] = {
     "figure7a": feedback("feedback/estimate", ["test"]),
     "figure7b": feedback("feedback/retrain", ["mix", "A", "F1"]),
     "figure8": feedback("feedback/bootstrap", ["A", "F1", "F2", "F3"]),
-    "table4-settings": table4_settings,
+    "table4-settings": table4_settings("table4-settings/results.json",
+                                       "rfdan table 4-settings --budget default --jobs 2 "
+                                       "--threads 1"),
+    "table4-settings-long": table4_settings("table4-settings-long-warmup/results.json",
+                                            "rfdan table 4-settings --budget long-warmup "
+                                            "--jobs 2 --threads 1"),
     "table4-default": table4("table4-default/results.json",
                              "rfdan table 4 --budget default --jobs 2 --threads 1"),
     "table4-default-before": table4("reproduce-default/results.json",

@@ -14,7 +14,8 @@ from rfdan.cli.options import feedback_agent_options, grid_options, make_grid
 @click.argument("number", type=click.Choice(["2", "3", "4", "4-settings"]), metavar="NUMBER")
 @click.option("--budget", default="default", show_default=True,
               help="quick (a smoke test), default (the documented figures), long; "
-              "table 4 also long-warmup (long with rfdan's M warm-up in rows 1 and 5)")
+              "table 4 also long-warmup (long with rfdan's M warm-up in rows 1 and 5); 4-settings "
+              "quick, default and long-warmup")
 @click.option("--rows", default=None, metavar="1,6",
               help="table 4 only: run only these rows (1-6, G; comma-separated) and the "
               "stages they need; the table lists those rows [default: all]")
