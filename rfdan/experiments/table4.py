@@ -62,6 +62,13 @@ LAB, FIELD = "C1", "C2"
 # Chosen without C2's truth, on the selection world (rfdan/experiments/table4_settings.py):
 # the reconstructor, its iterations at the default budget, its looks, the short budget's lr.
 RECONSTRUCTOR, RECON_LOOKS, TABLE4_LR = "birnn", "lab+scan+random", 0.01
+# The reconstructor's look sets by name; LAB stands for the seed's deployed lab model.
+LOOKS = {"scan+random": ("scan", "random"), "lab+scan+random": ("LAB", "scan", "random")}
+
+
+def look_names(looks: str, lab_model: Path) -> tuple[str, ...]:
+    """The controllers of a look set, the lab model by its path (``rfdan/registry.py``)."""
+    return tuple(str(lab_model) if name == "LAB" else name for name in LOOKS[looks])
 LAST = 33                     # block IoU over the last 33 steps
 PAPER = {"1 Lab spec only": 0.58, "2 Lab + 25 estimated field": 0.53,
          "3 Lab + 50 estimated field": 0.70, "4 Lab + 100 estimated field": 0.72,
@@ -145,11 +152,9 @@ def train_seed_reconstructor(root: str, seed: int, lab_model: Path, budget: Tabl
     (as the field's looks are made), scan and random (for variety); never the field."""
     from rfdan.fieldstate.train_reconstructor import train_reconstructor
     from rfdan.fieldstate.reconstructor import ReconConfig
-    looks = {"lab+scan+random": (str(lab_model), "scan", "random"),
-             "scan+random": ("scan", "random")}[RECON_LOOKS]
     recon = ReconConfig(architecture=RECONSTRUCTOR, iterations=budget.recon_iterations,
                         seed=seed, train_specs=((LAB, 0.5), ("search-space", 0.5)),
-                        threads=threads, looks=looks)
+                        threads=threads, looks=look_names(RECON_LOOKS, lab_model))
     return train_reconstructor(recon, Path(root) / f"reconstructor-seed{seed}",
                                lambda geometry: make_controllers(recon.looks, geometry, "looks"),
                                cell_log)

@@ -36,6 +36,8 @@ from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
 from rfdan.experiments.cells import Cell, cell_log
 from rfdan.experiments.grid import Grid
 from rfdan.experiments.report import InvocationClock, fmt, markdown_table, summarise
+from rfdan.experiments import table4
+from rfdan.experiments.table4 import LOOKS, look_names
 from rfdan.experiments.workspace import Workspace
 from rfdan.feedback.estimate import SearchSpace
 from rfdan.world.spec import Spec
@@ -51,7 +53,6 @@ LAST = 33
 def current_settings(budget: str = "default") -> dict[str, Any]:
     """Table 4's settings as they stand (``rfdan/experiments/table4.py``) at ``budget``;
     ``lr`` None where the budget takes the trainer's own."""
-    from rfdan.experiments import table4
     b = table4.BUDGETS[budget]
     return {"reconstructor": (table4.RECONSTRUCTOR, b.recon_iterations, table4.RECON_LOOKS),
             "lr": dict(b.config).get("lr")}
@@ -85,7 +86,6 @@ BUDGETS = {
                                   (("m_warmup_episodes", 9600),), ("lab+scan+random",),
                                   "long-warmup"),
 }
-LOOKS = {"scan+random": ("scan", "random"), "lab+scan+random": ("LAB", "scan", "random")}
 
 
 def selection_spec(seed: int = SELECTION_SEED, space: SearchSpace = SearchSpace()) -> Spec:
@@ -133,7 +133,7 @@ def recon_cell(root: str, architecture: str, iterations: int, looks: str, spec: 
     from rfdan.fieldstate.train_reconstructor import score_against_baselines, train_reconstructor
     from rfdan.registry import make_controllers
     lab = Path(root) / "runs" / "lab-C1" / "best.pt"
-    names = tuple(str(lab) if n == "LAB" else n for n in LOOKS[looks])
+    names = look_names(looks, lab)
     config = ReconConfig(architecture=architecture, iterations=iterations, seed=0,
                          threads=threads, looks=names)
     path = train_reconstructor(config, Path(root) / f"recon-{architecture}-{iterations}-{looks}",
