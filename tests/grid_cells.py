@@ -64,3 +64,33 @@ def compiles(root: str) -> dict:
         return 2 * x
 
     return {"twice": int(twice(21))}
+
+
+def stores_episodes(root: str, name: str, seed: int) -> dict:
+    """Writes episodes of spec A into a store of the cell's own, as Table 4's cells do."""
+    from rfdan.experiments.table4 import cell_store
+    from rfdan.world.episode_set import store_spec_episodes
+    from rfdan.world.spec_file import load_spec
+    path = cell_store(root, name)
+    store_spec_episodes(path, f"episodes-{name}", load_spec("A"), 20, seed)
+    return {"store": path.relative_to(root).as_posix(), "pid": os.getpid()}
+
+
+def stops_when_asked(root: str, name: str) -> dict:
+    """Runs until this process is asked to stop (rfdan/stop.py), then saves where it got to
+    and raises ``Interrupted``, as a training run does; a later run resumes from that."""
+    from rfdan.errors import Interrupted
+    from rfdan.stop import stop_requested
+    checkpoint = Path(root) / f"{name}.checkpoint.json"
+    if checkpoint.is_file():
+        saved = json.loads(checkpoint.read_text())
+        return {"resumed": saved, "pid": os.getpid(), "started": time.time()}
+    (Path(root) / f"{name}.started").write_text(str(os.getpid()))
+    ticks = 0
+    while stop_requested() is None:
+        ticks += 1
+        time.sleep(0.05)
+    time.sleep(1.0)  # a slow save: a second run must not start before it is done
+    checkpoint.write_text(json.dumps({"ticks": ticks, "why": stop_requested(),
+                                      "pid": os.getpid(), "saved": time.time()}))
+    raise Interrupted(f"interrupted ({stop_requested()}); saved a checkpoint")

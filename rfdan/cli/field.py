@@ -15,8 +15,8 @@ from rfdan.registry import make_controller, make_controllers
 from rfdan.world.episode_set import store_spec_episodes
 from rfdan.world.sources import cover_of, load_source
 from rfdan.world.spec_file import load_spec
-from rfdan.world.store import (EpisodeStore, add_export, episode_text, export_npz, listing,
-                               read_export)
+from rfdan.world.store import EpisodeStore, episode_text, listing
+from rfdan.world.store_export import add_export, export_npz, read_export
 
 
 @click.group("store")
@@ -28,7 +28,7 @@ def store_group() -> None:
 @click.argument("store", type=click.Path(path_type=Path))
 def store_ls_command(store: Path) -> None:
     """List a store's collections: kind, episodes, shape, ids."""
-    with EpisodeStore(store) as s:
+    with EpisodeStore(store, readonly=True) as s:
         click.echo(listing(s))
 
 
@@ -37,7 +37,7 @@ def store_ls_command(store: Path) -> None:
 @click.argument("episode_id", type=int, metavar="ID")
 def store_show_command(store: Path, episode_id: int) -> None:
     """One stored episode as a time x band picture, with its provenance."""
-    with EpisodeStore(store) as s:
+    with EpisodeStore(store, readonly=True) as s:
         click.echo(episode_text(s.episode(episode_id)))
 
 
@@ -62,7 +62,7 @@ def store_sample_command(store: Path, collection: str, spec_ref: str, episodes: 
 def store_export_command(store: Path, npz: Path, collection: str | None) -> None:
     """Write a store's episodes (or one collection's) to an .npz."""
     check_writable(npz, "NPZ")
-    with EpisodeStore(store) as s:
+    with EpisodeStore(store, readonly=True) as s:
         click.echo(f"exported {export_npz(s, npz, collection)} episodes to {npz}")
 
 

@@ -37,6 +37,7 @@ from rfdan.dan.learner import DANLearner, resolve_device
 from rfdan.dan.rundir import RunDirectory
 from rfdan.dan.tensorboard import TensorBoardLog, check_tensorboard
 from rfdan.errors import Interrupted, RfdanError
+from rfdan.stop import stop_requested
 from rfdan.world.episode_set import EpisodeSet
 from rfdan.world.sources import Source, source_from_dict
 from rfdan.world.streams import VALIDATION_TAG
@@ -104,13 +105,16 @@ def _loop(learner: DANLearner, run: RunDirectory,
             run.timing.append(timing)
             if board is not None:  # rfdan/dan/tensorboard.py: the same numbers, live
                 board.add(learner.episodes, row, timing)
-            if evaluated or stop["signal"] is not None:
+            # A signal (main thread) or a stop request (rfdan/stop.py: a Dask worker asked to go).
+            stopping = stop["signal"] is not None or stop_requested() is not None
+            if evaluated or stopping:
                 run.save(learner, c.to_dict(),
                          best=evaluated and row["eval_cumulative_iou"] > run.best)
             saved = evaluated
             run.wall_s += time.perf_counter() - start
-            if stop["signal"] is not None:
-                raise Interrupted(f"interrupted after {learner.episodes} of {c.episodes} "
+            if stopping:
+                why = "" if stop["signal"] is not None else f" ({stop_requested()})"
+                raise Interrupted(f"interrupted{why} after {learner.episodes} of {c.episodes} "
                                   f"episodes; saved a resumable checkpoint (continue with: "
                                   f"rfdan train --resume --out {run.out})")
             peak = max(peak, rate) if learner.iteration > 2 else peak

@@ -11,13 +11,20 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
+import json
 import os
+import threading
 import time
 import traceback
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
+
+try:
+    import fcntl
+except ImportError:  # Windows: no POSIX locks; the grid runs each cell once there anyway
+    fcntl = None
 
 from rfdan.atomic import atomic_write_json
 from rfdan.errors import RfdanError
@@ -84,6 +91,32 @@ def result_path(root: str | Path, name: str) -> Path:
     return Path(root) / "cells" / f"{name}.json"
 
 
+_running = [0]  # cells running in this process (a Dask worker's stop waits for them)
+_running_lock = threading.Lock()
+
+
+def cells_running() -> int:
+    return _running[0]
+
+
+@contextlib.contextmanager
+def one_run_at_a_time(root: str, name: str) -> Iterator[None]:
+    """Hold ``ROOT/cells/NAME.lock`` while the cell runs. A scheduler that moves a cell off
+    a retiring worker may start it elsewhere before the first run has saved and stopped;
+    the second waits here, then resumes from what the first saved. POSIX locks (lockf),
+    which NFS carries; a killed process lets go of its lock."""
+    path = result_path(root, name).with_suffix(".lock")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a+b") as handle:
+        if fcntl is not None:
+            fcntl.lockf(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            if fcntl is not None:
+                fcntl.lockf(handle, fcntl.LOCK_UN)
+
+
 def run_cell(root: str, cell: Cell, threads: int, version: str | None = None) -> dict[str, Any]:
     """Run one cell here and write its result: what every backend's worker calls."""
     if version is not None and code_version() != version:
@@ -91,9 +124,19 @@ def run_cell(root: str, cell: Cell, threads: int, version: str | None = None) ->
                          f"{version} (install the same rfdan on every worker)")
     set_threads(threads)
     ensure_handler()  # a worker's lines go to its stderr, at its parent's level
-    result = cell.function(root, **cell.kwargs)
-    atomic_write_json(result_path(root, cell.name), result)
-    return result
+    with _running_lock:
+        _running[0] += 1
+    try:
+        with one_run_at_a_time(root, cell.name):
+            done = result_path(root, cell.name)
+            if done.is_file():  # a run before ours finished it while we waited
+                return json.loads(done.read_text())
+            result = cell.function(root, **cell.kwargs)
+            atomic_write_json(done, result)
+            return result
+    finally:
+        with _running_lock:
+            _running[0] -= 1
 
 
 def timed_cell(root: str, cell: Cell, threads: int,

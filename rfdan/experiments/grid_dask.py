@@ -7,14 +7,27 @@ one-thread worker processes. Refused in one line: an unreachable address (within
 whose rfdan (its version and a hash of its source files) differs from this process's. A
 worker that dies mid-cell is Dask's to reschedule (``allowed-failures`` is the grid's
 ``retries``); a cell stopped by a signal saved a checkpoint and is submitted again.
+
+**A worker asked to stop** (retired by ``adapt``, at its ``--lifetime``, closed) runs :class:`StopCellsOnClose`'s teardown, which
+asks the process's cells to stop (``rfdan/stop.py``): a training run saves a checkpoint at
+the end of its iteration. The scheduler may already have moved the cell to another worker;
+that run waits for the first to let go of the cell's lock (``cells.one_run_at_a_time``)
+and resumes from what it saved.
 """
 from __future__ import annotations
 
+import asyncio
 import time
 from typing import TYPE_CHECKING, Any
 
 from rfdan.errors import Interrupted, RfdanError
-from rfdan.experiments.cells import Cell, Progress, code_version, describe, timed_cell
+from rfdan.experiments.cells import Cell, Progress, cells_running, code_version, describe, timed_cell
+from rfdan.stop import clear_stop, request_stop
+
+try:  # the [cluster] extra; without it the backend refuses in open()
+    from distributed.diagnostics.plugin import WorkerPlugin
+except ImportError:
+    WorkerPlugin = object
 
 if TYPE_CHECKING:
     from rfdan.experiments.grid import Grid
@@ -82,6 +95,7 @@ class DaskBackend:
             raise RfdanError(f"--address: the scheduler at {self.grid.address} has no "
                              f"workers (none joined within {self.grid.wait_for_workers:g} s; "
                              "--wait-for-workers waits longer)") from None
+        self.client.register_plugin(StopCellsOnClose(), name=StopCellsOnClose.name)
         ours = code_version()
         wrong = {w: v for w, v in self.client.run(code_version).items() if v != ours}
         if wrong:
@@ -133,6 +147,19 @@ class DaskBackend:
         """One run of a cell, under a key of its own (Dask would reuse a finished key)."""
         return self.client.submit(timed_cell, root, cell, self.grid.threads, code_version(),
                                   pure=False, key=f"rfdan-cell-{cell.name}-{time.time_ns()}")
+
+
+class StopCellsOnClose(WorkerPlugin):
+    """On every worker: when it closes, its cells save and stop (within ``grace`` s)."""
+    name = "rfdan-stop-cells-on-close"
+    grace = 120.0  # an iteration and a checkpoint of the long budget's largest cell, with room
+
+    async def teardown(self, worker: Any) -> None:
+        request_stop(f"its Dask worker {worker.address} is closing")
+        deadline = time.monotonic() + self.grace
+        while cells_running() and time.monotonic() < deadline:
+            await asyncio.sleep(0.1)
+        clear_stop()
 
 
 def _has_bokeh() -> bool:

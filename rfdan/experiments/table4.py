@@ -13,6 +13,9 @@ section 3.3.2 / Figure 4, with rfdan's pieces:
    "looks made the way field looks are made") turns each into a full state,
    binarised at 0.5, also stored; the lab model is retrained on the first N = 25 / 50 /
    100 reconstructed episodes, each set mixed with the first N stored lab episodes.
+   Each cell that stores episodes writes a store of its own (``ROOT/stores/``); the client
+   alone copies them into ``ROOT/episodes.sqlite`` between stages, which cells only read,
+   so no two hosts ever write one SQLite file.
 5. *Field, ground truth*: trained on ``unique`` stored episodes of C2 with their truth.
 6. *Partial-observation fine-tuning*: the lab model fine-tuned in the field on 100
    episodes with ``supervision: looked`` (M's loss and Q's reward on the band looked at
@@ -52,7 +55,7 @@ from rfdan.registry import make_controller, make_controllers
 from rfdan.world.episode_set import store_spec_episodes
 from rfdan.world.sources import source_from_dict
 from rfdan.world.spec_file import load_spec
-from rfdan.world.store import EpisodeStore
+from rfdan.world.store import EpisodeStore, merge_store
 from rfdan.world.streams import DEPLOY_TAG, TEST_SEED, generators
 from rfdan.log import logger
 
@@ -133,16 +136,34 @@ def config(b: Table4Budget, seed: int, threads: int) -> TrainConfig:
 
 
 # -- cells --------------------------------------------------------------------------------
+def cell_store(root: str, name: str) -> Path:
+    """A new, empty store of the cell ``name``'s own (``ROOT/stores/NAME.sqlite``): a cell
+    never writes the shared store, which the client alone fills from these (``merge_stores``);
+    a rerun after an interrupt starts it afresh."""
+    path = Path(root) / "stores" / f"{name}.sqlite"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    for leftover in (path, path.with_name(path.name + "-journal")):
+        leftover.unlink(missing_ok=True)
+    return path
+
+
+def merge_stores(root: Path, results: list[dict[str, Any]]) -> None:
+    """The client's step between stages: the cells' own stores into ``episodes.sqlite``
+    (each copied once; a cell finished before stores were per cell wrote there itself)."""
+    with EpisodeStore(root / "episodes.sqlite", create=True) as shared:
+        for result in results:
+            if "store" in result:
+                merge_store(shared, root / result["store"])
+
+
 def data_cell(root: str, budget: Table4Budget) -> dict[str, Any]:
     """The stored sets every row shares: lab and field unique episodes, the test episodes."""
-    path = Path(root) / "episodes.sqlite"
-    with EpisodeStore(path, create=True) as store:  # a rerun after an interrupt starts clean
-        store.delete(["lab-C1", "field-C2", "test-C2"])
+    path = cell_store(root, "data")
     for collection, spec, n, seed in (("lab-C1", LAB, budget.unique, 1),
                                       ("field-C2", FIELD, budget.unique, 2),
                                       ("test-C2", FIELD, budget.test_episodes, TEST_SEED)):
         store_spec_episodes(path, collection, load_spec(spec), n, seed)
-    return {"store": str(path)}
+    return {"store": path.relative_to(root).as_posix()}
 
 
 def train_seed_reconstructor(root: str, seed: int, lab_model: Path, budget: Table4Budget,
@@ -180,8 +201,8 @@ def field_data_cell(root: str, seed: int, budget: Table4Budget, threads: int) ->
     recon_path = train_seed_reconstructor(root, seed, lab_model, budget, threads)
     net, _ = load_reconstructor(recon_path)
     p = reconstruct(net, actions, observed, field.bands)
-    with EpisodeStore(Path(root) / "episodes.sqlite", create=True) as store:
-        store.delete([f"{kind}-C2-seed{seed}" for kind in ("partial", "recon", "gen")])
+    path = cell_store(root, f"field-data-seed{seed}")
+    with EpisodeStore(path, create=True) as store:
         ids = store.add_partial(f"partial-C2-seed{seed}", actions, observed, field.bands,
                                 [{"controller": str(lab_model), "field": FIELD, "seed": seed,
                                   "episode": e} for e in range(n)])
@@ -195,7 +216,7 @@ def field_data_cell(root: str, seed: int, budget: Table4Budget, threads: int) ->
                                             threads=threads), gen_dir, cell_log)
     primes = states[np.arange(budget.generated) % n]
     generated = emit(load_generator(gen_dir / "generator.pt"), primes, 10, field.steps, emit_rng)
-    with EpisodeStore(Path(root) / "episodes.sqlite") as store:
+    with EpisodeStore(path) as store:
         store.add_states(f"gen-C2-seed{seed}", "generated", generated,
                          [{"primed_with": ids[e % n], "prime_steps": 10, "rule": "sample",
                            "generator": f"{gen_dir.name}/generator.pt"}
@@ -205,7 +226,7 @@ def field_data_cell(root: str, seed: int, budget: Table4Budget, threads: int) ->
         np.savez_compressed(Path(root) / "example.npz", truth=truth[0], looked=looked[0],
                             detected=look_grid(actions[:1], observed[:1], field.bands)[0, 1],
                             reconstruction=p[0], generated=generated[0])
-    return {"reconstruction": {
+    return {"store": path.relative_to(root).as_posix(), "reconstruction": {
         f"reconstructor ({RECONSTRUCTOR})": score_reconstruction(p, truth, looked),
         "persistent state": score_reconstruction(persistent_state(actions, observed, field.bands),
                                                  truth, looked),
@@ -302,7 +323,8 @@ def run_table4(budget: str = "default", out: str | Path | None = None, grid: Gri
     # Four stages, each waiting only for what it reads: the stored episodes; then what needs
     # only them (the lab models, row 5, the references); then each lab model's
     # reconstructor (trained on its looks) and field records; then the rows that retrain.
-    grid.run(root, [Cell("data", data_cell, dict(budget=b))])
+    # Between stages the client alone writes the shared store (rfdan/world/store.py).
+    merge_stores(root, [grid.run(root, [Cell("data", data_cell, dict(budget=b))])["data"]])
     needs_lab = any(r != ROWS[4] for r in rows)
     grid.run(root, [*[Cell(f"lab-seed{s}", lab_cell, dict(seed=s, budget=b, threads=t))
                       for s in b.seeds if needs_lab], *row_cells.get(ROWS[4], []), *references])
@@ -310,6 +332,7 @@ def run_table4(budget: str = "default", out: str | Path | None = None, grid: Gri
     if any(r in (*ROWS[1:4], EXTRA) for r in rows):
         fields = grid.run(root, [Cell(f"field-data-seed{s}", field_data_cell,
                                       dict(seed=s, budget=b, threads=t)) for s in b.seeds])
+        merge_stores(root, [fields[f"field-data-seed{s}"] for s in b.seeds])
     done = grid.run(root, [cell for r in rows for cell in row_cells[r]] + references)
     path = write_table(root, b, budget, rows, done, fields, clock.text())
     log(f"wrote {path}")

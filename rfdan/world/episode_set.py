@@ -97,7 +97,7 @@ class EpisodeSet:
 
 
 def _read_states(store: str, collections: tuple[str, ...], first: int | None) -> np.ndarray:
-    with EpisodeStore(store) as s:
+    with EpisodeStore(store, readonly=True) as s:  # a grid cell only reads (store.py)
         parts = [s.states(c) for c in collections]
     if first is not None:
         short = [c for c, p in zip(collections, parts) if len(p) < first]

@@ -15,32 +15,45 @@ Field state estimation (Figure 4) keeps three kinds of episode, each in a named
 - ``full``: a simulated episode with its ground truth (for a lab set, or for scoring).
 
 Grids are bit-packed (``numpy.packbits``: 20 bands x 100 steps is 250 bytes) and
-probabilities float16. The file uses SQLite's WAL journal, so readers work while a writer
-inserts; each batch of inserts is one transaction, so a writer killed mid-insert (even by
-SIGKILL) leaves every committed batch and nothing of the one it was writing. Only the
-standard library's ``sqlite3`` is used.
+probabilities float16. Each batch of inserts is one transaction, so a writer killed
+mid-insert (even by SIGKILL) leaves every committed batch and nothing of the one it was
+writing, and a batch that raises midway leaves nothing of itself. Only the standard
+library's ``sqlite3`` is used.
 
-``rfdan store ls | show | export | import`` reads and moves stores (export to ``.npz``
-and back). A missing file, a file that is not SQLite and an SQLite file that is not an
+**Where a store may live.** New stores use SQLite's rollback journal (``journal="delete"``),
+which works on any filesystem whose locks work, network ones included; WAL
+(``journal="wal"``: readers never wait for a writer) needs every process on one host, as
+SQLite's documentation says, so it is opt-in, for a local disk. Readers beside a writer work
+in both (a reader waits out a commit). An rfdan store is marked by ``PRAGMA application_id``
+(:data:`APPLICATION_ID`, "rfda") and ``PRAGMA user_version`` (:data:`VERSION`); files made
+before those marks are known by their ``meta`` table. A grid never has two processes write
+one store: each cell writes a store of its own and the client alone copies it into the
+shared one, between stages, with :func:`merge_store` (``rfdan/experiments/table4.py``);
+cells only read that one, opened ``readonly``. Provenance keys that name another episode of
+the same store (:data:`ID_KEYS`) are renumbered by the copy.
+
+``rfdan store ls | show`` reads stores; ``rfdan store export | import`` moves them
+(``rfdan/world/store_export.py``: to ``.npz`` and back). A missing file, a file that is not SQLite and an SQLite file that is not an
 rfdan store each give one line and exit code 2.
 """
 from __future__ import annotations
 
-import io
+import hashlib
 import json
 import sqlite3
 import time
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator
 
 import numpy as np
 
-from rfdan.atomic import atomic_write_bytes
 from rfdan.errors import RfdanError
 
 FORMAT, VERSION = "rfdan-episode-store", 1
+APPLICATION_ID = int.from_bytes(b"rfda", "big")  # PRAGMA application_id of every rfdan store
+JOURNALS = ("delete", "wal")
+ID_KEYS = ("partial", "primed_with")  # provenance keys holding an episode id of the same store
 KINDS = ("partial", "reconstructed", "generated", "full")
 SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -68,6 +81,8 @@ def pack(bits: np.ndarray) -> bytes:
 
 def unpack(blob: bytes, shape: tuple[int, ...]) -> np.ndarray:
     count = int(np.prod(shape))
+    if len(blob) != -(-count // 8):  # unpackbits would pad a short blob with zeros
+        raise ValueError(f"{len(blob)} bytes for {shape} bits (needs {-(-count // 8)})")
     return np.unpackbits(np.frombuffer(blob, np.uint8), count=count).reshape(shape)
 
 
@@ -89,17 +104,26 @@ class Episode:
 class EpisodeStore:
     """An open store; ``EpisodeStore(path, create=True)`` makes one if it is missing."""
 
-    def __init__(self, path: str | Path, create: bool = False, timeout: float = 30.0):
+    def __init__(self, path: str | Path, create: bool = False, timeout: float = 30.0,
+                 journal: str = "delete", readonly: bool = False):
         self.path = Path(path)
+        if journal not in JOURNALS:
+            raise ValueError(f"journal must be one of {JOURNALS}, got {journal!r}")
+        if create and readonly:
+            raise ValueError("a store opened readonly cannot be created")
         if not create and not self.path.is_file():
             raise RfdanError(f"{self.path}: no such episode store")
         try:
-            self.db = sqlite3.connect(self.path, timeout=timeout, isolation_level=None)
+            if readonly:  # never writes, not even a journal: a read-only mount, a cell's read
+                self.db = sqlite3.connect(self.path.resolve().as_uri() + "?mode=ro", uri=True,
+                                          timeout=timeout, isolation_level=None)
+            else:
+                self.db = sqlite3.connect(self.path, timeout=timeout, isolation_level=None)
             tables = {r[0] for r in self.db.execute("SELECT name FROM sqlite_master")}
         except sqlite3.DatabaseError as exc:
-            raise RfdanError(f"{self.path}: not an SQLite file ({exc})") from None
+            raise RfdanError(f"{self.path}: not an SQLite file, or not readable ({exc})") from None
         if not tables and create:
-            self._enable_wal(timeout)  # kept by the file: readers beside a writer
+            self._set_journal(journal, timeout)  # kept by the file
             with self.transaction():
                 for statement in SCHEMA.split(";"):
                     if statement.strip():
@@ -107,17 +131,22 @@ class EpisodeStore:
                 # OR IGNORE: another process may have made the same new store just now.
                 self.db.execute("INSERT OR IGNORE INTO meta VALUES ('format', ?), ('version', ?)",
                                 (FORMAT, str(VERSION)))
+                self.db.execute(f"PRAGMA application_id = {APPLICATION_ID}")
+                self.db.execute(f"PRAGMA user_version = {VERSION}")
         self._check()  # before anything else touches a file that may not be ours
-        self.db.execute("PRAGMA synchronous=NORMAL")  # with WAL: durable if we are killed
+        if not readonly:
+            wal = self.db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+            # WAL: NORMAL is durable if we are killed; the rollback journal needs FULL for that.
+            self.db.execute(f"PRAGMA synchronous={'NORMAL' if wal else 'FULL'}")
 
-    def _enable_wal(self, timeout: float) -> None:
-        """Switch the file to WAL. SQLite may answer "database is locked" at once, without
-        waiting out the busy timeout, while another process makes the same new store;
-        so retry until the timeout."""
+    def _set_journal(self, journal: str, timeout: float) -> None:
+        """Set a new file's journal mode. SQLite may answer "database is locked" at once,
+        without waiting out the busy timeout, while another process makes the same new
+        store; so retry until the timeout."""
         deadline = time.monotonic() + timeout
         while True:
             try:
-                self.db.execute("PRAGMA journal_mode=WAL")
+                self.db.execute(f"PRAGMA journal_mode={journal.upper()}")
                 return
             except sqlite3.OperationalError as exc:
                 if "locked" not in str(exc) or time.monotonic() > deadline:
@@ -125,16 +154,21 @@ class EpisodeStore:
                 time.sleep(0.05)
 
     def _check(self) -> None:
+        not_ours = f"{self.path}: an SQLite file but not an rfdan episode store"
         try:
+            app, user = (self.db.execute(f"PRAGMA {p}").fetchone()[0]
+                         for p in ("application_id", "user_version"))
+            if app not in (0, APPLICATION_ID):  # 0: no mark, as in stores older than the mark
+                raise RfdanError(f"{not_ours} (application_id {app:#x})")
             meta = dict(self.db.execute("SELECT key, value FROM meta"))
-        except sqlite3.DatabaseError:
-            raise RfdanError(f"{self.path}: an SQLite file but not an rfdan episode store "
-                             f"(no meta table)") from None
+        except sqlite3.DatabaseError as exc:
+            raise RfdanError(f"{not_ours} (no meta table)" if "no such table" in str(exc)
+                             else f"{self.path}: unreadable episode store ({exc})") from None
         if meta.get("format") != FORMAT:
-            raise RfdanError(f"{self.path}: an SQLite file but not an rfdan episode store "
-                             f"(format {meta.get('format')!r})")
-        if meta.get("version") != str(VERSION):
-            raise RfdanError(f"{self.path}: episode store version {meta.get('version')}; this "
+            raise RfdanError(f"{not_ours} (format {meta.get('format')!r})")
+        version = user if app == APPLICATION_ID else meta.get("version")
+        if str(version) != str(VERSION):
+            raise RfdanError(f"{self.path}: episode store version {version}; this "
                              f"rfdan reads version {VERSION}")
 
     def close(self) -> None:
@@ -251,10 +285,20 @@ class EpisodeStore:
             raise RfdanError(f"{self.path}: no full-state episodes in collection {collection!r}")
         return np.stack(grids)
 
+    def _decode(self, row: tuple) -> Episode:
+        try:
+            return self._decode_row(row)
+        except (ValueError, TypeError) as exc:  # a damaged row is not an empty episode
+            raise RfdanError(f"{self.path}: episode {row[0]} is corrupt ({exc})") from None
+
     @staticmethod
-    def _decode(row: tuple) -> Episode:
+    def _decode_row(row: tuple) -> Episode:
         (eid, collection, kind, steps, bands, k, actions, observed, state, probability,
          provenance, _created) = row
+        for name, blob, size in (("actions", actions, 2 * steps),
+                                 ("probability", probability, 2 * steps * bands)):
+            if blob is not None and len(blob) != size:
+                raise ValueError(f"{name}: {len(blob)} bytes, needs {size}")
         return Episode(
             int(eid), collection, kind, json.loads(provenance), steps, bands,
             actions=None if actions is None else np.frombuffer(actions, np.int16).astype(np.int64),
@@ -264,73 +308,43 @@ class EpisodeStore:
             np.frombuffer(probability, np.float16).astype(np.float32).reshape(steps, bands))
 
 
-# -- moving episodes: .npz export and import ----------------------------------------------
-def export_npz(store: EpisodeStore, path: str | Path, collection: str | None = None) -> int:
-    """Every episode (of one collection) to an ``.npz``, written atomically; returns the count."""
-    arrays: dict[str, np.ndarray] = {}
-    index = []
-    for i, e in enumerate(store.episodes(collection)):
-        index.append({"id": e.id, "collection": e.collection, "kind": e.kind,
-                      "provenance": e.provenance, "steps": e.steps, "bands": e.bands})
-        for name in ("actions", "observed", "state", "probability"):
-            value = getattr(e, name)
-            if value is not None:
-                arrays[f"{i}.{name}"] = value
-    if not index:
-        raise RfdanError(f"{store.path}: nothing to export"
-                         + (f" in collection {collection!r}" if collection else ""))
-    buffer = io.BytesIO()
-    np.savez_compressed(buffer, index=np.array(json.dumps({"format": FORMAT, "episodes": index})),
-                        **arrays)
-    atomic_write_bytes(path, buffer.getvalue())
-    return len(index)
-
-
-def import_npz(store: EpisodeStore, path: str | Path) -> int:
-    """The episodes of an exported ``.npz`` into ``store`` (new ids); returns the count."""
-    return add_export(store, read_export(path))
-
-
-def read_export(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """An exported ``.npz``: its index and arrays (checked before any store is touched)."""
-    try:
-        with np.load(path) as data:
-            index = json.loads(str(data["index"]))
-            arrays = {k: data[k] for k in data.files if k != "index"}
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
-        raise RfdanError(f"{path}: not an rfdan episode export ({exc})") from None
-    if not isinstance(index, dict) or index.get("format") != FORMAT:
-        raise RfdanError(f"{path}: not an rfdan episode export")
-    return index, arrays
-
-
-def add_export(store: EpisodeStore, export: tuple[dict[str, Any], dict[str, np.ndarray]]) -> int:
-    """Insert what :func:`read_export` read; returns the count."""
-    index, arrays = export
-    # One transaction per run of episodes of one collection and kind, in the file's order.
-    def key(i: int) -> tuple:
-        e = index["episodes"][i]
-        shapes = tuple(arrays[k].shape for k in (f"{i}.observed", f"{i}.state") if k in arrays)
-        return e["collection"], e["kind"], e["bands"], shapes
-
-    runs: list[list[int]] = []
-    for i in range(len(index["episodes"])):
-        if runs and key(i) == key(runs[-1][0]):
-            runs[-1].append(i)
-        else:
-            runs.append([i])
-    for run in runs:
-        first = index["episodes"][run[0]]
-        provenance = [index["episodes"][i]["provenance"] for i in run]
-        stack = lambda name: np.stack([arrays[f"{i}.{name}"] for i in run])  # noqa: E731
-        if first["kind"] == "partial":
-            store.add_partial(first["collection"], stack("actions"), stack("observed"),
-                              first["bands"], provenance)
-        else:
-            has_p = all(f"{i}.probability" in arrays for i in run)
-            store.add_states(first["collection"], first["kind"], stack("state"), provenance,
-                             stack("probability") if has_p else None)
-    return len(index["episodes"])
+# -- a grid's stores: each cell writes its own, the client copies them into one -----------
+def merge_store(target: EpisodeStore, source: str | Path) -> int:
+    """Copy every episode of the store at ``source`` into ``target`` in one transaction,
+    replacing the collections of the same names there, and renumbering the provenance keys
+    that name an episode of the same store (:data:`ID_KEYS`); returns the count copied.
+    A source copied before, unchanged since, is not copied again (0): the copy is marked in
+    ``target``'s meta by the source's name and a hash of its bytes."""
+    source = Path(source)
+    mark = ("merged:" + source.name, hashlib.sha256(source.read_bytes()).hexdigest())
+    if target.db.execute("SELECT 1 FROM meta WHERE key = ? AND value = ?", mark).fetchone():
+        return 0
+    with EpisodeStore(source, readonly=True) as src:
+        episodes = list(src.episodes())
+    names = sorted({e.collection for e in episodes})
+    ids: dict[int, int] = {}
+    now = time.time()
+    with target.transaction():
+        if names:
+            target.db.execute(f"DELETE FROM episodes WHERE collection IN "
+                              f"({','.join('?' * len(names))})", names)
+        for e in episodes:
+            provenance = {key: ids.get(value, value) if key in ID_KEYS and
+                          isinstance(value, int) else value for key, value in e.provenance.items()}
+            k = None if e.observed is None else e.observed.shape[1]
+            cursor = target.db.execute(
+                "INSERT INTO episodes (collection, kind, steps, bands, receiver_bands, actions, "
+                "observed, state, probability, provenance, created) "
+                "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (e.collection, e.kind, e.steps, e.bands, k,
+                 None if e.actions is None else e.actions.astype(np.int16).tobytes(),
+                 None if e.observed is None else pack(e.observed),
+                 None if e.state is None else pack(e.state),
+                 None if e.probability is None else e.probability.astype(np.float16).tobytes(),
+                 json.dumps(provenance, sort_keys=True), now))
+            ids[e.id] = int(cursor.lastrowid)
+        target.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", mark)
+    return len(episodes)
 
 
 # -- what `rfdan store ls` and `rfdan store show` print -----------------------------------

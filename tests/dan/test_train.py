@@ -61,6 +61,38 @@ def test_resume_gives_the_uninterrupted_result(tmp_path):
     assert_same_run(tmp_path / "whole", tmp_path / "cut")
 
 
+def test_a_stop_request_in_a_worker_thread_saves_and_resumes(tmp_path):
+    """Where no signal reaches the loop (a Dask worker thread), rfdan/stop.py's request
+    does: the run saves at the end of its iteration, off the validation schedule, and
+    resumes to the uninterrupted result."""
+    import threading
+    from rfdan.errors import Interrupted
+    from rfdan.stop import clear_stop, request_stop
+    spec = spec_from_dict(TINY)
+    train(spec, quick(), tmp_path / "whole")
+    caught: list[BaseException] = []
+
+    def ask_at_iteration_3(done, row):
+        if row["iteration"] == 3:  # between validations (every 2 iterations)
+            request_stop("asked by the test")
+
+    def cut() -> None:
+        try:
+            train(spec, quick(), tmp_path / "cut", progress=ask_at_iteration_3)
+        except BaseException as exc:
+            caught.append(exc)
+    try:
+        thread = threading.Thread(target=cut)
+        thread.start()
+        thread.join()
+    finally:
+        clear_stop()
+    assert isinstance(caught[0], Interrupted) and "(asked by the test)" in str(caught[0])
+    assert read_checkpoint(tmp_path / "cut" / "checkpoint.pt")["counters"][0] == 4
+    train(spec, quick(), tmp_path / "cut", resume=True)
+    assert_same_run(tmp_path / "whole", tmp_path / "cut")
+
+
 @pytest.mark.parametrize("first", [32, 48])  # 48: the first run ends off the validation schedule
 def test_a_finished_run_extends_to_the_longer_runs_result(tmp_path, first):
     spec = spec_from_dict(TINY)

@@ -182,6 +182,34 @@ def test_dask_local_cluster_runs_the_grid_through_a_killed_worker(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_cell_on_a_retired_dask_worker_saves_and_resumes_elsewhere(tmp_path):
+    """A worker asked to stop (as adapt or --lifetime retire it) has its cell save a
+    checkpoint; the rerun elsewhere starts only after that save and resumes from it."""
+    import threading
+    from distributed import Client, LocalCluster
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        outcome: dict = {}
+        grid = Grid(backend="dask", address=cluster.scheduler_address, log=lambda line: None)
+        cells = [Cell("long", grid_cells.stops_when_asked, {"name": "long"})]
+        runner = threading.Thread(target=lambda: outcome.update(grid.run(tmp_path, cells)))
+        runner.start()
+        started = tmp_path / "long.started"
+        deadline = time.monotonic() + 60
+        while not started.is_file() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        pid = int(started.read_text())
+        worker = next(w for w, p in client.run(os.getpid).items() if p == pid)
+        client.retire_workers([worker], close_workers=True)
+        runner.join(60)
+    assert not runner.is_alive()
+    result = outcome["long"]
+    assert result["resumed"]["pid"] == pid != result["pid"]  # saved by the first, run by another
+    assert "is closing" in result["resumed"]["why"] and result["resumed"]["ticks"] > 0
+    assert result["started"] >= result["resumed"]["saved"]  # only after the save
+
+
+@pytest.mark.slow
 def test_dask_refuses_workers_of_another_rfdan(tmp_path):
     from distributed import Client, LocalCluster
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,

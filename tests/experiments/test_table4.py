@@ -5,6 +5,7 @@ import json
 
 import pytest
 
+import grid_cells
 from rfdan.world.store import EpisodeStore
 
 
@@ -17,8 +18,9 @@ def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
     assert "| 6 Fine-tuned" in r.out and "| 4 Lab" not in r.out and "reconstructor (birnn)" not in r.out
     assert not (out / "reconstructor-seed0").exists() and not (out / "runs" / "est-25-seed0").exists()
     first = (out / "cells" / "partial-finetune-seed0.json").read_bytes()
-    # ... then the whole table in the same folder reads them back.
-    r = run_cli("table", "4", "--budget", "quick", "--jobs", "1", "--out", out)
+    # ... then the whole table in the same folder reads them back, its cells on a Dask
+    # LocalCluster of worker processes (each writing its own store; the client merges).
+    r = run_cli("table", "4", "--budget", "quick", "--backend", "dask", "--jobs", "2", "--out", out)
     assert r.code == 0, r.err
     assert (out / "cells" / "partial-finetune-seed0.json").read_bytes() == first
     for row in ("| 1 Lab spec only |", "| 4 Lab + 100 estimated field |",
@@ -35,6 +37,10 @@ def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
         assert recon.provenance["threshold"] == 0.5 and recon.probability is not None
         assert recon.provenance["reconstructor"] == "reconstructor-seed0/reconstructor.pt"
         assert store.episode(recon.provenance["partial"]).kind == "partial"
+        generated = next(store.episodes("gen-C2-seed0"))
+        assert store.episode(generated.provenance["primed_with"]).kind == "partial"
+    assert sorted(p.name for p in (out / "stores").iterdir()) == ["data.sqlite",
+                                                                 "field-data-seed0.sqlite"]
     # The seed's reconstructor learned from its deployed lab model's looks, scan and random.
     from rfdan.fieldstate.train_reconstructor import load_reconstructor
     _, recon_config = load_reconstructor(out / "reconstructor-seed0" / "reconstructor.pt")
@@ -116,3 +122,32 @@ def test_pick_rows_keeps_the_tables_order():
     from rfdan.experiments.table4 import EXTRA, ROWS, pick_rows
     assert pick_rows(("G", "6", "1")) == [ROWS[0], ROWS[5], EXTRA]
     assert pick_rows(None) == [*ROWS, EXTRA]
+
+
+@pytest.mark.slow
+def test_cells_on_several_dask_workers_write_their_own_stores_and_the_client_merges(tmp_path):
+    """The store is never written by two processes: four cells on three Dask worker
+    processes each write a store of their own; the client copies them into one, which
+    holds what a serial run's does."""
+    pytest.importorskip("distributed")
+    from rfdan.experiments.cells import Cell
+    from rfdan.experiments.grid import Grid
+    from rfdan.experiments.table4 import merge_stores
+    cells = [Cell(f"cell-{i}", grid_cells.stores_episodes, {"name": f"cell-{i}", "seed": i})
+             for i in range(4)]
+    contents = {}
+    for where, grid in (("serial", Grid(jobs=1, log=lambda line: None)),
+                        ("dask", Grid(backend="dask", jobs=3, log=lambda line: None))):
+        root = tmp_path / where
+        results = grid.run(root, cells)
+        merge_stores(root, [results[c.name] for c in cells])
+        with EpisodeStore(root / "episodes.sqlite") as store:
+            contents[where] = [(e.collection, e.provenance, e.state.tobytes())
+                               for e in store.episodes()]
+        assert sorted(p.name for p in (root / "stores").iterdir()) == [
+            f"cell-{i}.sqlite" for i in range(4)]
+        if where == "dask":
+            import os
+            pids = {results[c.name]["pid"] for c in cells}
+            assert os.getpid() not in pids and len(pids) > 1  # several worker processes wrote
+    assert len(contents["dask"]) == 80 and contents["dask"] == contents["serial"]

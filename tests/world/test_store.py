@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from rfdan.errors import RfdanError
-from rfdan.world.store import EpisodeStore, export_npz, import_npz, pack, unpack
+from rfdan.world.store import EpisodeStore, pack, unpack
+from rfdan.world.store_export import export_npz, import_npz
 
 
 def test_grids_are_bit_packed_by_hand():
@@ -50,7 +51,10 @@ def test_episodes_round_trip_with_their_provenance(tmp_path):
         summary = store.collections()
         assert [(r["collection"], r["kind"], r["episodes"]) for r in summary] == [
             ("field-C2", "partial", 5), ("recon-C2", "reconstructed", 5)]
-        assert store.db.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+        # The rollback journal (works on network filesystems) and rfdan's marks.
+        assert store.db.execute("PRAGMA journal_mode").fetchone()[0] == "delete"
+        assert store.db.execute("PRAGMA application_id").fetchone()[0] == 0x72666461  # "rfda"
+        assert store.db.execute("PRAGMA user_version").fetchone()[0] == 1
         assert store.delete(["recon-C2", "nothing"]) == 5 and store.count() == 5
 
 
@@ -110,9 +114,122 @@ def test_bad_stores_are_refused_in_one_line_and_left_alone(run_cli, tmp_path):
     assert foreign.read_bytes() == foreign_bytes  # not even its journal mode changed
     assert not (tmp_path / "new.sqlite").exists()  # a bad export is refused before the store is made
     with sqlite3.connect(tmp_path / "s.sqlite") as db:
+        db.execute("PRAGMA user_version = 99")
+    with pytest.raises(RfdanError, match="episode store version 99; this rfdan reads version 1"):
+        EpisodeStore(tmp_path / "s.sqlite")
+    with sqlite3.connect(tmp_path / "s.sqlite") as db:
+        db.execute("PRAGMA application_id = 7")
+    with pytest.raises(RfdanError, match=r"s.sqlite: an SQLite file but not an rfdan episode "
+                                         r"store \(application_id 0x7\)"):
+        EpisodeStore(tmp_path / "s.sqlite")
+
+
+def test_a_store_made_before_the_marks_is_known_by_its_meta_table(tmp_path):
+    with EpisodeStore(tmp_path / "s.sqlite", create=True) as store:
+        fill(store, np.random.default_rng(4), n=2)
+    with sqlite3.connect(tmp_path / "s.sqlite") as db:  # as rfdan wrote stores before the marks
+        db.execute("PRAGMA application_id = 0")
+        db.execute("PRAGMA user_version = 0")
+    with EpisodeStore(tmp_path / "s.sqlite") as store:
+        assert store.count() == 4
+    with sqlite3.connect(tmp_path / "s.sqlite") as db:
         db.execute("UPDATE meta SET value = '99' WHERE key = 'version'")
     with pytest.raises(RfdanError, match="episode store version 99; this rfdan reads version 1"):
         EpisodeStore(tmp_path / "s.sqlite")
+
+
+def test_a_batch_that_fails_midway_leaves_nothing_of_itself(tmp_path):
+    with EpisodeStore(tmp_path / "s.sqlite", create=True) as store:
+        fill(store, np.random.default_rng(5), n=2)
+        before = store.count()
+        state = np.zeros((4, 12, 8), np.uint8)
+        # The third episode's provenance cannot be written: the insert raises inside its
+        # transaction, after two rows of the batch went in.
+        provenance = [{"ok": 0}, {"ok": 1}, {"bad": object()}, {"ok": 3}]
+        with pytest.raises(TypeError):
+            store.add_states("half", "generated", state, provenance)
+        assert store.count() == before and all(c["collection"] != "half"
+                                               for c in store.collections())
+        store.add_states("whole", "generated", state, {"ok": True})  # the store still works
+    with EpisodeStore(tmp_path / "s.sqlite") as store:
+        assert store.count() == before + 4
+
+
+def test_a_corrupt_episode_is_one_line_not_an_empty_grid(run_cli, tmp_path):
+    with EpisodeStore(tmp_path / "s.sqlite", create=True) as store:
+        _, _, _, _, partial, recon = fill(store, np.random.default_rng(6), n=2)
+    with sqlite3.connect(tmp_path / "s.sqlite") as db:
+        db.execute("UPDATE episodes SET state = substr(state, 1, 3) WHERE id = ?", (recon[1],))
+        db.execute("UPDATE episodes SET actions = x'00' WHERE id = ?", (partial[0],))
+    for episode, what in ((recon[1], "3 bytes for (12, 8) bits"), (partial[0], "actions: 1 bytes")):
+        r = run_cli("store", "show", tmp_path / "s.sqlite", episode)
+        assert r.code == 2 and len(r.err.strip().splitlines()) == 1, r.err
+        assert f"s.sqlite: episode {episode} is corrupt" in r.err and what in r.err, r.err
+
+
+def test_a_store_on_a_read_only_file_is_read_and_never_written(run_cli, tmp_path):
+    import os
+    with EpisodeStore(tmp_path / "s.sqlite", create=True) as store:
+        fill(store, np.random.default_rng(7), n=2)
+    before = (tmp_path / "s.sqlite").read_bytes()
+    (tmp_path / "s.sqlite").chmod(0o444)
+    tmp_path.chmod(0o555)  # not even a journal could be made beside it
+    try:
+        r = run_cli("store", "ls", tmp_path / "s.sqlite")
+        assert r.code == 0 and "4 episodes" in r.out, r.err
+        assert run_cli("store", "show", tmp_path / "s.sqlite", 1).code == 0
+        with EpisodeStore(tmp_path / "s.sqlite", readonly=True) as store:  # even as root
+            with pytest.raises(sqlite3.OperationalError, match="readonly"):
+                store.db.execute("DELETE FROM episodes")
+        if os.geteuid() != 0:  # root writes anyway: the refusal is seen only as a user
+            r = run_cli("store", "import", tmp_path / "s.sqlite", tmp_path / "s.sqlite")
+            assert r.code == 2 and len(r.err.strip().splitlines()) == 1
+    finally:
+        tmp_path.chmod(0o755)
+    assert (tmp_path / "s.sqlite").read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.sqlite"]
+
+
+def test_merge_copies_a_cells_store_once_renumbering_its_links(tmp_path):
+    from rfdan.world.store import merge_store
+    rng = np.random.default_rng(8)
+    with EpisodeStore(tmp_path / "cell.sqlite", create=True) as cell:
+        _, _, state, _, partial, recon = fill(cell, rng, n=3)
+        cell.add_states("gen", "generated", state, [{"primed_with": i, "episode": 9}
+                                                     for i in recon])
+        original = list(cell.episodes())
+    with EpisodeStore(tmp_path / "shared.sqlite", create=True) as shared:
+        fill(shared, rng, n=2)  # its own field-C2 and recon-C2, replaced by the cell's
+        shared.add_states("kept", "full", state[:1], {"spec": "A"})
+        assert merge_store(shared, tmp_path / "cell.sqlite") == 9
+        assert merge_store(shared, tmp_path / "cell.sqlite") == 0  # copied once
+        counts = {c["collection"]: c["episodes"] for c in shared.collections()}
+        assert counts == {"field-C2": 3, "recon-C2": 3, "gen": 3, "kept": 1}
+        copied = {(e.collection, e.kind): [] for e in original}
+        for e in shared.episodes():
+            if e.collection != "kept":
+                copied[(e.collection, e.kind)].append(e)
+        for e in original:
+            twin = copied[(e.collection, e.kind)].pop(0)
+            for name in ("actions", "observed", "state"):
+                u, v = getattr(e, name), getattr(twin, name)
+                assert (u is None and v is None) or np.array_equal(u, v)
+            link = {"reconstructed": "partial", "generated": "primed_with"}.get(e.kind)
+            if link:  # the link points at the copy of the episode it pointed at
+                pointed = shared.episode(twin.provenance[link])
+                old = next(o for o in original if o.id == e.provenance[link])
+                assert pointed.kind == old.kind and pointed.collection == old.collection
+                assert np.array_equal(pointed.state if old.state is not None else
+                                      pointed.observed, old.state if old.state is not None
+                                      else old.observed)
+                assert twin.provenance[link] != e.provenance[link] or pointed.id == old.id
+            else:
+                assert twin.provenance == e.provenance
+    with EpisodeStore(tmp_path / "cell.sqlite") as cell:  # the cell's store changed: copied again
+        cell.delete(["gen"])
+    with EpisodeStore(tmp_path / "shared.sqlite") as shared:
+        assert merge_store(shared, tmp_path / "cell.sqlite") == 6
+        assert "gen" in {c["collection"] for c in shared.collections()}  # not the cell's to drop
 
 
 WRITER = """
@@ -150,8 +267,10 @@ def test_readers_work_while_a_writer_inserts(tmp_path):
 
 
 @pytest.mark.slow
-def test_a_writer_killed_mid_insert_leaves_every_committed_batch(tmp_path):
+@pytest.mark.parametrize("journal", ["delete", "wal"])
+def test_a_writer_killed_mid_insert_leaves_every_committed_batch(tmp_path, journal):
     path = tmp_path / "s.sqlite"
+    EpisodeStore(path, create=True, journal=journal).close()
     writer = subprocess.Popen([sys.executable, "-c", WRITER, str(path), "5", "3000", "slow"],
                               stdout=subprocess.PIPE, text=True)
     lines = []
@@ -161,7 +280,10 @@ def test_a_writer_killed_mid_insert_leaves_every_committed_batch(tmp_path):
     assert writer.poll() is None
     writer.send_signal(signal.SIGKILL)  # in the middle of the third batch's transaction
     writer.wait()
-    assert "committed 6000" in lines and (tmp_path / "s.sqlite-wal").stat().st_size > 0
+    # The killed batch's rows were on disk, in the WAL or in the file (its journal kept
+    # the old pages), when it died.
+    assert "committed 6000" in lines
+    assert (tmp_path / {"wal": "s.sqlite-wal", "delete": "s.sqlite-journal"}[journal]).is_file()
     with EpisodeStore(path) as store:
         assert store.db.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
         assert store.count() == 6000  # both committed batches, nothing of the third

@@ -1,0 +1,32 @@
+"""A stop request: how a long run is asked to save and end where no signal reaches it.
+
+Not a paper concept. A training run stops cleanly on SIGINT or SIGTERM (it finishes its
+iteration, saves a resumable checkpoint and raises ``Interrupted``; ``rfdan/dan/train.py``),
+but a signal handler can be set only in a process's main thread, and a Dask worker runs a
+cell in a thread of its own. So the loop also reads this process-wide flag: a Dask worker
+that is asked to stop (retired, reaching its ``--lifetime``, sent SIGTERM) sets it from
+``rfdan/experiments/grid_dask.py``'s worker plugin, and every run in the process saves and
+stops at the end of its iteration.
+"""
+from __future__ import annotations
+
+import threading
+
+_STOP = threading.Event()
+_why: list[str] = []
+
+
+def request_stop(why: str) -> None:
+    """Ask every run in this process to save a checkpoint and stop at its next iteration."""
+    _why[:] = [why]
+    _STOP.set()
+
+
+def stop_requested() -> str | None:
+    """Why a stop was asked for, or None."""
+    return _why[0] if _STOP.is_set() and _why else None
+
+
+def clear_stop() -> None:
+    _STOP.clear()
+    _why.clear()

@@ -1,0 +1,90 @@
+"""Moving stored episodes: an episode store to an ``.npz`` file and back.
+
+Paper section 3.3.2 keeps field episodes in a database (``rfdan/world/store.py``); this is
+how they travel between machines. ``rfdan store export`` writes every episode of a store
+(or of one collection) to one compressed ``.npz`` (an ``index`` of JSON: collection, kind,
+provenance, shape; the arrays by episode), atomically; ``rfdan store import`` checks a
+whole file before it touches a store, then adds its episodes with new ids, one
+transaction per run of one collection and kind.
+"""
+from __future__ import annotations
+
+import io
+import json
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rfdan.atomic import atomic_write_bytes
+from rfdan.errors import RfdanError
+from rfdan.world.store import FORMAT, EpisodeStore
+
+
+def export_npz(store: EpisodeStore, path: str | Path, collection: str | None = None) -> int:
+    """Every episode (of one collection) to an ``.npz``, written atomically; returns the count."""
+    arrays: dict[str, np.ndarray] = {}
+    index = []
+    for i, e in enumerate(store.episodes(collection)):
+        index.append({"id": e.id, "collection": e.collection, "kind": e.kind,
+                      "provenance": e.provenance, "steps": e.steps, "bands": e.bands})
+        for name in ("actions", "observed", "state", "probability"):
+            value = getattr(e, name)
+            if value is not None:
+                arrays[f"{i}.{name}"] = value
+    if not index:
+        raise RfdanError(f"{store.path}: nothing to export"
+                         + (f" in collection {collection!r}" if collection else ""))
+    buffer = io.BytesIO()
+    np.savez_compressed(buffer, index=np.array(json.dumps({"format": FORMAT, "episodes": index})),
+                        **arrays)
+    atomic_write_bytes(path, buffer.getvalue())
+    return len(index)
+
+
+def import_npz(store: EpisodeStore, path: str | Path) -> int:
+    """The episodes of an exported ``.npz`` into ``store`` (new ids); returns the count."""
+    return add_export(store, read_export(path))
+
+
+def read_export(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """An exported ``.npz``: its index and arrays (checked before any store is touched)."""
+    try:
+        with np.load(path) as data:
+            index = json.loads(str(data["index"]))
+            arrays = {k: data[k] for k in data.files if k != "index"}
+    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        raise RfdanError(f"{path}: not an rfdan episode export ({exc})") from None
+    if not isinstance(index, dict) or index.get("format") != FORMAT:
+        raise RfdanError(f"{path}: not an rfdan episode export")
+    return index, arrays
+
+
+def add_export(store: EpisodeStore, export: tuple[dict[str, Any], dict[str, np.ndarray]]) -> int:
+    """Insert what :func:`read_export` read; returns the count."""
+    index, arrays = export
+    # One transaction per run of episodes of one collection and kind, in the file's order.
+    def key(i: int) -> tuple:
+        e = index["episodes"][i]
+        shapes = tuple(arrays[k].shape for k in (f"{i}.observed", f"{i}.state") if k in arrays)
+        return e["collection"], e["kind"], e["bands"], shapes
+
+    runs: list[list[int]] = []
+    for i in range(len(index["episodes"])):
+        if runs and key(i) == key(runs[-1][0]):
+            runs[-1].append(i)
+        else:
+            runs.append([i])
+    for run in runs:
+        first = index["episodes"][run[0]]
+        provenance = [index["episodes"][i]["provenance"] for i in run]
+        stack = lambda name: np.stack([arrays[f"{i}.{name}"] for i in run])  # noqa: E731
+        if first["kind"] == "partial":
+            store.add_partial(first["collection"], stack("actions"), stack("observed"),
+                              first["bands"], provenance)
+        else:
+            has_p = all(f"{i}.probability" in arrays for i in run)
+            store.add_states(first["collection"], first["kind"], stack("state"), provenance,
+                             stack("probability") if has_p else None)
+    return len(index["episodes"])
