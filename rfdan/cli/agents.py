@@ -9,7 +9,8 @@ from pathlib import Path
 import click
 
 from rfdan.atomic import atomic_write_json, check_writable
-from rfdan.cli.options import SEED, SPEC_HELP, progress_bar
+from rfdan.cli.options import (CONFIG_HELP, COUNT, SEED, TRAIN_BUDGETS, budget_option, progress_bar,
+                               renamed, spec_option)
 from rfdan.control.evaluate import evaluate
 from rfdan.control.show import show_episode
 from rfdan.dan.config import AGENTS, DEVICES, ENGINES, Q_TARGETS, REWARDS, resolve_train_config
@@ -24,18 +25,19 @@ from rfdan.world.spec_file import load_spec
               help="random, scan, scan-and-dwell, expert, a trained runs/NAME/model.pt, "
                    "zoo:NAME (shipped, see 'rfdan zoo'), a stable-baselines3 MODEL.zip, "
                    "or a MODULE:NAME policy")
-@click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
-@click.option("--assume-spec", "assume_ref", default=None,
-              help="the spec scan-and-dwell and expert assume [default: --spec]")
-@click.option("--episodes", default=100, show_default=True, type=int)
-@click.option("--seed", default=0, show_default=True, type=SEED)
-@click.option("--block", default=5, show_default=True, type=int, help="block IoU length, steps")
-@click.option("--late-from", default=None, type=int,
+@spec_option("--spec", "spec_ref", default="A", show_default=True, help="the world to score in")
+@spec_option("--assume-spec", "assume_ref", default=None,
+             help="the spec scan-and-dwell and expert assume [default: --spec]")
+@click.option("--episodes", default=100, show_default=True, type=COUNT, help="test episodes")
+@click.option("--seed", default=0, show_default=True, type=SEED, help="the test episodes' seed")
+@click.option("--block", default=5, show_default=True, type=COUNT, help="block IoU length, steps")
+@click.option("--late-from", default=None, type=click.IntRange(min=0),
               help="first step of the late block-IoU average [default: 40% of the episode]")
 @click.option("--json", "json_path", type=click.Path(dir_okay=False, path_type=Path),
               help="also write the results as JSON here")
 @click.option("--looks", "looks_name", default=None,
-              help="diagnostic: look where this controller looks, predict with --controller")
+              help="the controller whose looks are used (a diagnostic: it looks, --controller "
+                   "predicts) [default: --controller's own]")
 def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, episodes: int,
                  seed: int, block: int, late_from: int | None, json_path: Path | None,
                  looks_name: str | None) -> None:
@@ -56,11 +58,11 @@ def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, ep
 
 
 @click.command("train")
-@click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
+@spec_option("--spec", "spec_ref", default="A", show_default=True, help="the world to train in")
 @click.option("--agent", type=click.Choice(AGENTS), default=None,
               help="which DAN [default: the config's, convlstm]")
 @click.option("--config", "config_ref", default=None,
-              help="training config file or shipped preset [default: the agent's preset]")
+              help=f"training config: {CONFIG_HELP} [default: the agent's preset]")
 @click.option("--reward", type=click.Choice(REWARDS), default=None, help="Q's IoU reward")
 @click.option("--q-targets", type=click.Choice(Q_TARGETS), default=None,
               help="Q's rule: taken (the paper's one-step DQN) or all (rfdan's all-action "
@@ -69,13 +71,12 @@ def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, ep
               help="how the losses are computed: sequence (batched over time) or step (one "
                    "step at a time, the engine of runs before 2026-12-18) "
                    "[default: the config's]")
-@click.option("--budget", type=click.Choice(["default", "long"]), default="default",
-              show_default=True, help="training episodes: the config's episodes or long_episodes")
-@click.option("--episodes", type=int, default=None, help="training episodes (overrides --budget)")
-@click.option("--seed", type=SEED, default=None, help="[default: the config's, 0]")
+@budget_option(TRAIN_BUDGETS, help="training episodes: the config's episodes or long_episodes")
+@click.option("--episodes", type=COUNT, default=None, help="training episodes (overrides --budget)")
+@click.option("--seed", type=SEED, default=None, help="the run's seed [default: the config's, 0]")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="run directory [default: runs/SPEC-AGENT-seedN]")
-@click.option("--threads", type=click.IntRange(min=1), default=None,
+@click.option("--threads", type=COUNT, default=None,
               help="torch threads [default: the config's, 1]")
 @click.option("--device", type=click.Choice(DEVICES), default=None,
               help="where torch computes: auto picks CUDA when present [default: the config's, "
@@ -151,20 +152,22 @@ def plot_command(runs: tuple[Path, ...], out: Path, reference: str) -> None:
 
 
 @click.command("show")
-@click.option("--controller", "controller_name", default="scan", show_default=True)
-@click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
-@click.option("--assume-spec", "assume_ref", default=None,
-              help="the spec scan-and-dwell and expert assume [default: --spec]")
-@click.option("--seed", default=0, show_default=True, type=SEED)
-@click.option("--png", type=click.Path(dir_okay=False, path_type=Path),
-              help="also draw the episode as an image (needs matplotlib)")
+@click.option("--controller", "controller_name", default="scan", show_default=True,
+              help="what looks: a controller name, a model.pt, zoo:NAME, an SB3 MODEL.zip")
+@spec_option("--spec", "spec_ref", default="A", show_default=True, help="the world")
+@spec_option("--assume-spec", "assume_ref", default=None,
+             help="the spec scan-and-dwell and expert assume [default: --spec]")
+@click.option("--seed", default=0, show_default=True, type=SEED, help="the episode's seed")
+@click.option("--out", "png", type=click.Path(dir_okay=False, path_type=Path),
+              help="also draw the episode as an image, FILE.png (needs matplotlib)")
+@renamed("--png", "--out")
 def show_command(controller_name: str, spec_ref: str, assume_ref: str | None, seed: int,
                  png: Path | None) -> None:
     """Draw one episode: signals, sampled bands, predictions and errors over time."""
     if png is not None:
         if png.suffix.lower() != ".png":
-            raise RfdanError(f"--png: {png}: the file name must end in .png (the image is a PNG)")
-        check_writable(png, "--png")
+            raise RfdanError(f"--out: {png}: the file name must end in .png (the image is a PNG)")
+        check_writable(png, "--out")
     spec = load_spec(spec_ref)
     controller = make_controller(controller_name, load_spec(assume_ref) if assume_ref else spec)
     click.echo(show_episode(controller, spec, seed, png))

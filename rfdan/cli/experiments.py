@@ -7,15 +7,15 @@ from pathlib import Path
 
 import click
 
-from rfdan.cli.options import feedback_agent_options, grid_options, make_grid
+from rfdan.cli.options import (BUDGET_HELP, CONFIG_HELP, COUNT, EXPERIMENT_BUDGETS, TABLE_BUDGETS,
+                               budget_option, feedback_agent_options, grid_options, make_grid)
 
 
 @click.command("table")
 @click.argument("number", type=click.Choice(["2", "3", "4", "4-settings"]), metavar="NUMBER")
-@click.option("--budget", default="default", show_default=True,
-              help="quick (a smoke test), default (the documented figures), long; "
-              "table 4 also long-warmup (long with rfdan's M warm-up in rows 1 and 5); 4-settings "
-              "quick, default and long-warmup")
+@budget_option(TABLE_BUDGETS, help="quick (a smoke test), default (the documented figures), "
+               "long; table 4 also long-warmup (long with rfdan's M warm-up in rows 1 and 5); "
+               "4-settings quick, default and long-warmup")
 @click.option("--rows", default=None, metavar="1,6",
               help="table 4 only: run only these rows (1-6, G; comma-separated) and the "
               "stages they need; the table lists those rows [default: all]")
@@ -45,11 +45,11 @@ def table_command(number: str, budget: str, rows: str | None, backend: str,
 
 
 @click.command("demo")
-@click.option("--episodes", type=click.IntRange(min=1), default=None,
+@click.option("--episodes", type=COUNT, default=None,
               help="DAN training episodes [default: 14400, about 3.5 minutes here]")
 @click.option("--config", "config_ref", default="convlstm-warmup", show_default=True,
-              help="the DAN's config: a preset (convlstm: the paper's DAN) or a file")
-@click.option("--threads", type=click.IntRange(min=1), default=2, show_default=True,
+              help=f"the DAN's config (convlstm: the paper's DAN): {CONFIG_HELP}")
+@click.option("--threads", type=COUNT, default=2, show_default=True,
               help="torch threads of the training (the demo runs alone)")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path),
               default=Path("results/demo"), show_default=True, help="results folder")
@@ -62,8 +62,7 @@ def demo_command(episodes: int | None, config_ref: str, threads: int, out: Path)
 
 @click.command("reproduce")
 @click.argument("targets", nargs=-1, metavar="[all|table2|table3|table4|fig6|fig7|fig8]...")
-@click.option("--budget", default="default", show_default=True,
-              help="quick (a smoke test, minutes), default (the documented figures) or long")
+@budget_option(EXPERIMENT_BUDGETS, help=BUDGET_HELP)
 @feedback_agent_options
 @grid_options
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,

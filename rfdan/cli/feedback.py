@@ -7,7 +7,8 @@ from pathlib import Path
 
 import click
 
-from rfdan.cli.options import SEED, feedback_agent_options, grid_options, make_grid
+from rfdan.cli.options import (COUNT, EXPERIMENT_BUDGETS, SEED, budget_option, feedback_agent_options,
+                               grid_options, make_grid, renamed, spec_option)
 from rfdan.feedback.estimate import deploy_and_estimate
 from rfdan.registry import make_controller
 from rfdan.world.pool import parse_pool_args
@@ -21,13 +22,12 @@ def feedback_group() -> None:
 @feedback_group.command("estimate")
 @click.option("--controller", "controller_name", default="expert", show_default=True,
               help="the deployed controller: random, scan, scan-and-dwell, expert, or a model.pt")
-@click.option("--field", "field_ref", required=True, help="the field spec (simulates the field only)")
-@click.option("--assume-spec", "assume_ref", default=None,
+@spec_option("--field", "field_ref", required=True, help="the field spec (simulates the field only)")
+@spec_option("--assume-spec", "assume_ref", default=None,
               help="what scan-and-dwell and expert assume [default: the search space, since "
                    "the field spec is hidden]")
-@click.option("--episodes", default=50, show_default=True, type=click.IntRange(min=1),
-              help="field episodes")
-@click.option("--seed", default=0, show_default=True, type=SEED)
+@click.option("--episodes", default=50, show_default=True, type=COUNT, help="field episodes")
+@click.option("--seed", default=0, show_default=True, type=SEED, help="the deployment's seed")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="the estimated spec file to write")
 @click.option("--records", type=click.Path(dir_okay=False, path_type=Path), default=None,
@@ -42,14 +42,15 @@ def feedback_estimate_command(controller_name: str, field_ref: str, assume_ref: 
 
 
 @feedback_group.command("retrain")
-@click.option("--from", "parent", required=True, type=click.Path(path_type=Path),
+@click.option("--model", "parent", required=True, type=click.Path(path_type=Path),
               help="the trained model.pt to continue")
+@renamed("--from", "--model")
 @click.option("--pool", "pool_items", multiple=True, required=True,
               help="SPEC:WEIGHT entries, for example --pool est.yaml:0.7 specs/A.yaml:0.3")
 @click.argument("more_pool_items", nargs=-1)
-@click.option("--episodes", default=4000, show_default=True, type=int)
-@click.option("--seed", default=0, show_default=True, type=SEED)
-@click.option("--threads", type=int, default=None, help="torch threads [default: the parent's]")
+@click.option("--episodes", default=4000, show_default=True, type=COUNT, help="retraining episodes")
+@click.option("--seed", default=0, show_default=True, type=SEED, help="the retraining's seed")
+@click.option("--threads", type=COUNT, default=None, help="torch threads [default: the parent's]")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="run directory [default: runs/PARENT-retrained-seedN]")
 @click.option("--resume", is_flag=True, help="continue the run in --out from its checkpoint")
@@ -66,34 +67,34 @@ def feedback_retrain_command(parent: Path, pool_items: tuple[str, ...],
                f"eval cumulative IoU {summary['eval_cumulative_iou']}; model: {out / 'model.pt'}")
 
 
-BUDGET_HELP = "quick (a smoke test), default (the documented figures) or long"
-
-
 @feedback_group.command("bootstrap")
-@click.option("--lab", "lab_ref", default="A", show_default=True, help="the lab spec")
-@click.option("--field", "field_refs", multiple=True, required=True,
-              help="field specs, in the order deployed")
+@spec_option("--lab", "lab_ref", default="A", show_default=True, help="the lab spec")
+@spec_option("--field", "field_refs", multiple=True, required=True,
+             help="field specs, in the order deployed")
 @click.argument("more_fields", nargs=-1)
-@click.option("--from", "start", default=None, help="start from this model.pt [default: "
-              "train one on the lab spec]")
-@click.option("--budget", default="default", show_default=True, help=BUDGET_HELP)
+@click.option("--model", "start", default=None, type=click.Path(path_type=Path),
+              help="start from this model.pt [default: train one on the lab spec]")
+@renamed("--from", "--model")
+@budget_option(EXPERIMENT_BUDGETS)
 @feedback_agent_options
-@click.option("--seed", default=0, show_default=True, type=SEED)
+@click.option("--seed", default=0, show_default=True, type=SEED, help="the loop's seed")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path),
-              default=Path("results/bootstrap-loop"), show_default=True)
+              default=Path("results/bootstrap-loop"), show_default=True,
+              help="the loop's results folder")
 def feedback_bootstrap_command(lab_ref: str, field_refs: tuple[str, ...],
-                               more_fields: tuple[str, ...], start: str | None, budget: str,
+                               more_fields: tuple[str, ...], start: Path | None, budget: str,
                                agent: str, q_targets: str, seed: int, out: Path) -> None:
     """The whole loop for each field in turn: deploy, estimate, pool, retrain, redeploy."""
     from rfdan.experiments.figure7_8 import run_bootstrap
-    path = run_bootstrap(lab_ref, [*field_refs, *more_fields], out, budget, agent, start, seed,
+    path = run_bootstrap(lab_ref, [*field_refs, *more_fields], out, budget, agent,
+                         None if start is None else str(start), seed,
                          q_targets=q_targets)
     click.echo(path.read_text())
 
 
 @feedback_group.command("experiment")
 @click.argument("names", nargs=-1, required=True)
-@click.option("--budget", default="default", show_default=True, help=BUDGET_HELP)
+@budget_option(EXPERIMENT_BUDGETS)
 @feedback_agent_options
 @grid_options
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,

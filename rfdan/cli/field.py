@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from rfdan.atomic import check_writable
-from rfdan.cli.options import SEED, SPEC_HELP
+from rfdan.cli.options import COUNT, SEED, spec_option
 from rfdan.errors import RfdanError
 from rfdan.registry import make_controller, make_controllers
 from rfdan.world.episode_set import store_spec_episodes
@@ -44,9 +44,9 @@ def store_show_command(store: Path, episode_id: int) -> None:
 @store_group.command("sample")
 @click.argument("store", type=click.Path(path_type=Path))
 @click.argument("collection")
-@click.option("--spec", "spec_ref", default="A", show_default=True, help=SPEC_HELP)
-@click.option("--episodes", default=1000, show_default=True, type=click.IntRange(min=1))
-@click.option("--seed", default=0, show_default=True, type=SEED)
+@spec_option("--spec", "spec_ref", default="A", show_default=True, help="the world sampled")
+@click.option("--episodes", default=1000, show_default=True, type=COUNT, help="episodes to store")
+@click.option("--seed", default=0, show_default=True, type=SEED, help="the episodes' seed")
 def store_sample_command(store: Path, collection: str, spec_ref: str, episodes: int,
                          seed: int) -> None:
     """Store episodes of a spec with their truth: a finite set ("1,000 unique episodes")."""
@@ -83,15 +83,19 @@ def reconstruct_group() -> None:
 
 @reconstruct_group.command("train")
 @click.option("--architecture", type=click.Choice(["birnn", "unet"]), default="birnn",
-              show_default=True)
-@click.option("--iterations", default=400, show_default=True, type=click.IntRange(min=1))
-@click.option("--channels", default=16, show_default=True, type=click.IntRange(min=1))
+              show_default=True, help="bidirectional ConvLSTM or U-net (the paper names both)")
+@click.option("--iterations", default=400, show_default=True, type=COUNT,
+              help="training iterations")
+@click.option("--channels", default=16, show_default=True, type=COUNT,
+              help="hidden channels")
 @click.option("--looks", multiple=True, default=("scan", "random"), show_default=True,
-              help="controllers whose looks the training episodes get (names or model.pt)")
+              help="the controller whose looks are used (a name or model.pt); repeat it "
+                   "for several, taken in turn")
 @click.option("--train-spec", "train_specs", multiple=True, default=("C1:0.5", "search-space:0.5"),
               show_default=True, help="SPEC:WEIGHT; search-space is the estimator's broad space")
-@click.option("--seed", default=0, show_default=True, type=SEED)
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True)
+@click.option("--seed", default=0, show_default=True, type=SEED, help="the training's seed")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), required=True,
+              help="the reconstructor's folder")
 def reconstruct_train_command(architecture: str, iterations: int, channels: int,
                               looks: tuple[str, ...], train_specs: tuple[str, ...], seed: int,
                               out: Path) -> None:
@@ -115,11 +119,11 @@ def reconstruct_train_command(architecture: str, iterations: int, channels: int,
 @reconstruct_group.command("score")
 @click.option("--model", type=click.Path(path_type=Path), required=True,
               help="a reconstructor.pt")
-@click.option("--field", "field_ref", default="C2", show_default=True, help=SPEC_HELP)
+@spec_option("--field", "field_ref", default="C2", show_default=True, help="the field scored")
 @click.option("--looks", default="scan", show_default=True,
-              help="the controller that looks (a name or a model.pt)")
-@click.option("--episodes", default=100, show_default=True, type=click.IntRange(min=1))
-@click.option("--seed", default=0, show_default=True, type=SEED)
+              help="the controller whose looks are used (a name or a model.pt)")
+@click.option("--episodes", default=100, show_default=True, type=COUNT, help="test episodes")
+@click.option("--seed", default=0, show_default=True, type=SEED, help="the test episodes' seed")
 def reconstruct_score_command(model: Path, field_ref: str, looks: str, episodes: int,
                               seed: int) -> None:
     """Score a reconstructor beside the persistent state and the elimination estimator."""

@@ -1,5 +1,21 @@
-"""The options and helpers the ``rfdan`` commands share (every module of ``rfdan/cli/``):
-seeds, spec help, the progress bar, the grid runner's options, the feedback agent's.
+"""The options and helpers the ``rfdan`` commands share (every module of ``rfdan/cli/``).
+
+One vocabulary on the command line: the same thing has the same option name and type in
+every command (``tests/cli/test_vocabulary.py`` walks them all).
+
+- ``--spec`` / ``--field`` / ``--lab`` / ``--assume-spec``: a spec (file or shipped name;
+  the help lists the shipped ones, and the shell completes them).
+- ``--controller``: what looks, by name or model file.
+- ``--model``: a model file a command reads (a DAN to retrain, a reconstructor to score).
+- ``--looks``: the controller whose looks are used.
+- ``--budget``: a ``click.Choice`` of the command's budgets.
+- ``--seed``: a whole number >= 0.
+- ``--episodes``, ``--jobs``, ``--threads``: whole numbers >= 1.
+- ``--out``: where results go.
+- ``--config``: a training config (file or shipped preset, listed).
+
+Old spellings users may have in scripts (``--from``, ``--png``) give one line naming the
+new one (:func:`renamed`).
 """
 from __future__ import annotations
 
@@ -8,6 +24,8 @@ import sys
 from collections.abc import Callable, Iterator
 
 import click
+
+from rfdan.shipped import CONFIG_DIR, SPEC_DIR, shipped_names
 
 
 @contextlib.contextmanager
@@ -25,9 +43,50 @@ def progress_bar(length: int, label: str) -> Iterator[Callable[..., None]]:
 
 
 SEED = click.IntRange(min=0)  # seeds feed numpy's SeedSequence, which takes no negatives
+COUNT = click.IntRange(min=1)  # episodes, jobs, threads, iterations
 
-SPEC_HELP = ("spec file, pool file, or the name of a shipped spec "
-             "(A, B1, B2, C1, C2, F1, F2, F3)")
+SHIPPED_SPECS = shipped_names(SPEC_DIR)
+SHIPPED_CONFIGS = shipped_names(CONFIG_DIR)
+SPEC_HELP = ("spec file, pool file, or the name of a shipped spec ("
+             + ", ".join(SHIPPED_SPECS) + ")")
+CONFIG_HELP = "a config file or a shipped preset (" + ", ".join(SHIPPED_CONFIGS) + ")"
+
+# Each command's budgets (the experiment modules' BUDGETS keys; a test holds them equal,
+# so that the CLI need not import torch to list them).
+EXPERIMENT_BUDGETS = ("quick", "default", "long")
+TABLE_BUDGETS = (*EXPERIMENT_BUDGETS, "long-warmup")  # table 4 and 4-settings add it
+TRAIN_BUDGETS = ("default", "long")
+BUDGET_HELP = "quick (a smoke test, minutes), default (the documented figures) or long"
+
+
+def complete_specs(ctx: click.Context, param: click.Parameter, incomplete: str) -> list:
+    """Shell completion of a spec option: the shipped names, then files."""
+    from click.shell_completion import CompletionItem
+    names = [CompletionItem(n) for n in SHIPPED_SPECS if n.startswith(incomplete)]
+    return names + [CompletionItem(incomplete, type="file")]
+
+
+def spec_option(*names: str, help: str, **kwargs) -> Callable:
+    """A spec option (``--spec``, ``--field``, ...): the shipped specs in its help."""
+    return click.option(*names, help=f"{help}: {SPEC_HELP}", shell_complete=complete_specs,
+                        **kwargs)
+
+
+def budget_option(choices: tuple[str, ...], help: str = BUDGET_HELP) -> Callable:
+    return click.option("--budget", type=click.Choice(choices), default="default",
+                        show_default=True, help=help)
+
+
+def renamed(old: str, new: str) -> Callable:
+    """An old spelling kept only to say, in one line, what it is called now."""
+    def refuse(ctx: click.Context, param: click.Parameter, value: object) -> None:
+        if value is not None:
+            raise click.UsageError(f"{old} is now {new} (same meaning); write {new} "
+                                   f"{value if value is not True else ''}".rstrip(), ctx)
+    # A name of its own: the new option may keep the old one's parameter name.
+    return click.option(old, "renamed_" + old.strip("-").replace("-", "_"), hidden=True,
+                        expose_value=False, default=None,
+                        callback=refuse, is_eager=True, help=f"old spelling of {new}")
 
 
 def grid_options(command: Callable) -> Callable:
@@ -38,14 +97,14 @@ def grid_options(command: Callable) -> Callable:
         click.option("--address", default=None,
                      help="a running Dask scheduler (tcp://HOST:8786) [default with dask: "
                           "start a LocalCluster]"),
-        click.option("--jobs", type=click.IntRange(min=1), default=None,
+        click.option("--jobs", type=COUNT, default=None,
                      help="cells run side by side [default: the cores this process may use, "
                           "e.g. a SLURM job's allocation]"),
         click.option("--wait-for-workers", type=click.FloatRange(min=1, max=7 * 86400),
                      default=600, show_default=True, metavar="SECONDS",
                      help="with --address: how long to wait for the first worker to join "
                           "(queued batch jobs may take long)"),
-        click.option("--threads", type=click.IntRange(min=1), default=1, show_default=True,
+        click.option("--threads", type=COUNT, default=1, show_default=True,
                      help="torch and numba threads per cell"),
     ]
     for option in reversed(options):

@@ -13,7 +13,7 @@ left):
 
 and the instantaneous IoU of each step on the right. Controllers that hold beliefs (the
 estimating ones) add what they believe at the end, e.g. each track's surviving
-hypotheses. ``--png`` draws the same as an image
+hypotheses. ``--out FILE.png`` draws the same as an image
 when matplotlib is installed.
 """
 from __future__ import annotations
@@ -80,7 +80,7 @@ def episode_png(batch: EpisodeBatch, result: Rollout, path: str | Path, e: int =
         import matplotlib.pyplot as plt
         from matplotlib.ticker import MaxNLocator
     except ImportError:
-        raise RfdanError("--png: needs matplotlib (pip install 'rfdan[plot]')") from None
+        raise RfdanError("--out: needs matplotlib (pip install 'rfdan[plot]')") from None
     truth = batch.state[e].T                 # (bands, steps): frequency up, time right
     pred = result.predictions[e].T
     steps = truth.shape[1]

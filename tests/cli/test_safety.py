@@ -142,8 +142,8 @@ def test_unwritable_outputs_are_refused_before_the_work(run_cli, tmp_path):
     afile.write_text("x")
     one_line_exit_2(run_cli("eval", "--json", afile / "out.json"), "is not a folder")
     one_line_exit_2(run_cli("eval", "--json", tmp_path), "is a directory")
-    one_line_exit_2(run_cli("show", "--png", tmp_path / "x.jpg"), "must end in .png")
-    res = run_cli("show", "--png", tmp_path / "new" / "folder" / "x.png")  # made, like --json
+    one_line_exit_2(run_cli("show", "--out", tmp_path / "x.jpg"), "must end in .png")
+    res = run_cli("show", "--out", tmp_path / "new" / "folder" / "x.png")  # made, like --json
     assert res.code == 0 and (tmp_path / "new" / "folder" / "x.png").read_bytes()[:4] == b"\x89PNG"
 
 

@@ -137,7 +137,7 @@ def test_eval_prints_table(run_cli):
     (["eval", "--spec", "missing.yaml"], "missing.yaml: no such spec file"),
     (["eval", "--bogus"], "No such option"),
     (["eval", "--episodes", "many"], "'many' is not a valid integer"),
-    (["eval", "--episodes", "0"], "--episodes: must be at least 1"),
+    (["eval", "--episodes", "0"], "Invalid value for '--episodes': 0 is not in the range x>=1"),
     (["nope"], "No such command"),
     (["spec", "check"], "Missing argument"),
 ])
@@ -173,7 +173,7 @@ def test_console_script_runs():
 
 def test_show_png(run_cli, tmp_path):
     png = tmp_path / "episode.png"
-    res = run_cli("show", "--controller", "random", "--spec", "B1", "--png", png)
+    res = run_cli("show", "--controller", "random", "--spec", "B1", "--out", png)
     assert res.code == 0 and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

@@ -150,7 +150,7 @@ def test_cli_train_eval_and_bad_checkpoints(run_cli, tmp_path):
     res = run_cli("eval", "--controller", out / "model.pt", "--spec", spec, "--episodes", "5")
     assert res.code == 0 and "cumulative IoU over the episode" in res.out
     png = tmp_path / "dan.png"
-    res = run_cli("show", "--controller", out / "model.pt", "--spec", spec, "--png", png)
+    res = run_cli("show", "--controller", out / "model.pt", "--spec", spec, "--out", png)
     assert res.code == 0 and "Q's next choices" in res.out and png.stat().st_size > 1000
     res = run_cli("train", "--spec", spec, "--config", cfg, "--out", out)
     assert res.code == 2 and "already holds a run" in res.err

@@ -53,7 +53,7 @@ def test_reproduce_quick_on_the_local_pool_and_a_local_cluster_agree(run_cli, tm
 
 def test_reproduce_refusals_are_one_line(run_cli, tmp_path):
     cases = [(("reproduce", "figure9"), "unknown target 'figure9'"),
-             (("reproduce", "table2", "--budget", "huge"), "--budget: unknown budget 'huge'"),
+             (("reproduce", "table2", "--budget", "huge"), "Invalid value for '--budget': 'huge' is not one of"),
              (("reproduce", "table2", "--address", "tcp://127.0.0.1:1"),
               "--address: only with --backend dask"),
              (("table", "3", "--jobs", "0"), "Invalid value for '--jobs'"),

@@ -155,9 +155,9 @@ def test_feedback_cli_estimate_retrain_and_errors(run_cli, tmp_path):
                 tmp_path / "est.yaml")
     assert r.code == 0 and "overlap 1.00" in r.out
     assert load_spec(tmp_path / "est.yaml").width == IntRange(3, 3)
-    r = run_cli("feedback", "retrain", "--from", tmp_path / "missing.pt", "--pool", "A:1")
+    r = run_cli("feedback", "retrain", "--model", tmp_path / "missing.pt", "--pool", "A:1")
     assert r.code == 2 and "no such model" in r.err and "Traceback" not in r.err
-    r = run_cli("feedback", "retrain", "--from", tmp_path / "m.pt", "--pool", "A:x")
+    r = run_cli("feedback", "retrain", "--model", tmp_path / "m.pt", "--pool", "A:x")
     assert r.code == 2 and "is not a number" in r.err
     r = run_cli("feedback", "experiment", "figure9", "--budget", "quick", "--out", tmp_path / "w")
     assert r.code == 2 and "unknown experiment 'figure9'" in r.err
@@ -190,7 +190,7 @@ def test_train_on_a_pool_and_retrain_from_a_parent(run_cli, tmp_path):
     # The CLI: a pool of SPEC:WEIGHT entries.
     (tmp_path / "tiny.yaml").write_text(one.to_yaml())
     (tmp_path / "wide.yaml").write_text(two.to_yaml())
-    r = run_cli("feedback", "retrain", "--from", tmp_path / "lab" / "model.pt", "--pool",
+    r = run_cli("feedback", "retrain", "--model", tmp_path / "lab" / "model.pt", "--pool",
                 f"{tmp_path / 'tiny.yaml'}:0.7", f"{tmp_path / 'wide.yaml'}:0.3",
                 "--episodes", "16", "--out", tmp_path / "cli")
     assert r.code == 0 and "tiny-pool" not in r.out and "0.70" in r.out
@@ -259,7 +259,7 @@ def test_bootstrap_cli_quick(run_cli, tmp_path):
     assert "| bootstrapped |" in r.out and "F2" in r.out
     assert (tmp_path / "boot" / "estimates" / "boot-estimated-2-F2-seed0.yaml").is_file()
     r = run_cli("feedback", "bootstrap", "--field", "F1", "--budget", "huge", "--out", tmp_path / "b2")
-    assert r.code == 2 and "unknown budget 'huge'" in r.err
+    assert r.code == 2 and "'huge' is not one of 'quick', 'default', 'long'" in r.err
 
 
 def test_train_and_eval_take_a_pool_file(run_cli, tmp_path):
