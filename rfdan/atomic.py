@@ -63,10 +63,13 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
         with open(target, "wb") as f:  # a device or a pipe: never replaced
             f.write(data)
         return path
-    target.parent.mkdir(parents=True, exist_ok=True)
     mode = (stat.S_IMODE(target.stat().st_mode) if target.exists()
             else 0o666 & ~_umask())
-    fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    try:  # a folder that cannot be written is the user's to fix: one line naming the file
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    except OSError as exc:
+        raise RfdanError(f"{path}: cannot write it ({exc.strerror})") from None
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
@@ -98,3 +101,44 @@ def save_png(fig: Any, path: str | Path) -> Path:
     fig.savefig(buffer, format="png", dpi=100)
     plt.close(fig)
     return atomic_write_bytes(path, buffer.getvalue())
+
+
+def read_json(path: str | Path, what: str) -> Any:
+    """A JSON file rfdan wrote; empty or damaged (a disk that filled, a hand edit) is one
+    line naming it, never a traceback and never taken as done."""
+    try:
+        return json.loads(Path(path).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError) as exc:
+        why = "empty" if isinstance(exc, ValueError) and not Path(path).read_bytes().strip() \
+            else f"damaged ({str(exc).splitlines()[0][:80]})"
+        raise RfdanError(f"{path}: {what} is {why}; delete it to make it again") from None
+
+
+MARK = ".rfdan"  # in every folder rfdan made: it may write there again
+
+
+def claim_folder(path: str | Path, option: str = "--out",
+                 made_by_rfdan: tuple[str, ...] = (), only: tuple[str, ...] = ()) -> Path:
+    """A folder rfdan may write results into: missing (made), empty, or one rfdan made
+    (it holds :data:`MARK`; or, made before the mark, every name of ``made_by_rfdan``, or
+    nothing but names of ``only``). A folder holding anything else is refused in one line,
+    so no file rfdan did not write is ever replaced."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise RfdanError(f"{option}: {path} is a file, not a folder")
+    if path.is_dir():
+        names = sorted(p.name for p in path.iterdir())
+        ours = (MARK in names or bool(made_by_rfdan and set(made_by_rfdan) <= set(names))
+                or bool(only and set(names) <= set(only)))
+        if names and not ours:
+            shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+            raise RfdanError(f"{option}: {path} holds files rfdan did not write ({shown}); "
+                             "choose a new or empty folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        if not (path / MARK).exists():
+            atomic_write_text(path / MARK, "This folder was made by rfdan, which may write "
+                                           "into it again.\n")
+    except OSError as exc:
+        raise RfdanError(f"{option}: {path}: cannot write there ({exc.strerror})") from None
+    return path

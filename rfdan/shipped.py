@@ -2,8 +2,8 @@
 
 Not a paper concept: the house's plumbing. The shipped folders (``specs/``, ``configs/``,
 ``zoo/``) and :func:`parse_yaml`, which every YAML file rfdan reads goes through (specs,
-pools, episode sets, training configs). A file that is not UTF-8, is not valid YAML or
-writes a key twice in one mapping is one :class:`~rfdan.errors.RfdanError` line naming the
+pools, episode sets, training configs). A file that is not UTF-8, is not valid YAML,
+writes a key twice in one mapping or uses an alias (``*name``) is one :class:`~rfdan.errors.RfdanError` line naming the
 file, and where it can the line and the key, never a traceback and never a silent
 choice between the two values.
 """
@@ -42,9 +42,23 @@ class _DuplicateKey(yaml.MarkedYAMLError):
     pass
 
 
+class _Alias(yaml.MarkedYAMLError):
+    pass
+
+
 class _StrictLoader(yaml.SafeLoader):
     """PyYAML's safe loader, refusing a key written twice in one mapping (PyYAML keeps the
-    last one silently, so a typo'd copy of a key would override the first)."""
+    last one silently, so a typo'd copy of a key would override the first) and any alias
+    (``*name``): no rfdan file needs one, and a few nested aliases (a "billion laughs")
+    expand into gigabytes when walked or echoed in a message."""
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise _Alias(problem=f"an alias (*{event.anchor}): rfdan files do not use "
+                                 "anchors and aliases; write the value out",
+                         problem_mark=event.start_mark)
+        return super().compose_node(parent, index)
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
         seen = set()
@@ -73,5 +87,6 @@ def parse_yaml(path: Path, error: type[RfdanError] = SpecError) -> Any:
         mark = getattr(exc, "problem_mark", None)
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or "invalid YAML"
-        kind = "duplicated key" if isinstance(exc, _DuplicateKey) else "YAML syntax error"
+        kind = ("duplicated key" if isinstance(exc, _DuplicateKey) else
+                "alias" if isinstance(exc, _Alias) else "YAML syntax error")
         raise error(f"{path}: {kind}{where}: {problem}") from None

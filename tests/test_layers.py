@@ -11,7 +11,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "rfdan"
 # Lowest first; a module may import its own layer and those before it, never one after.
-LAYERS = [("errors", "atomic", "shipped", "log", "stop"), ("world",), ("control",), ("envs",), ("dan",),
+LAYERS = [("errors", "atomic", "shipped", "log", "stop", "limits"), ("world",), ("control",), ("envs",), ("dan",),
           ("feedback",), ("fieldstate",), ("registry",), ("experiments",), ("cli",)]
 RANK = {name: i for i, names in enumerate(LAYERS) for name in names}
 

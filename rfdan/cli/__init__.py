@@ -5,6 +5,7 @@ Bad input (a malformed spec, an unknown controller, a wrong flag) prints one lin
 """
 from __future__ import annotations
 
+import errno
 import logging
 import sys
 
@@ -38,10 +39,16 @@ for command in (eval_command, train_command, plot_command, show_command, spec_gr
     cli.add_command(command)
 
 
+_FILE_ERRNOS = {errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOSPC, errno.EDQUOT,
+                errno.ENOTDIR, errno.EISDIR, errno.ENAMETOOLONG, errno.ENOENT}
+
+
 def _interrupted(exc: BaseException) -> bool:
     """Whether ``exc`` is, or wraps, a Ctrl-C (numba wraps one that lands mid-compile)."""
     seen = set()
     while exc is not None and id(exc) not in seen:
+        if isinstance(exc, click.exceptions.Abort) and isinstance(exc.__context__, EOFError):
+            return False  # click turns any EOFError into Abort: a short file, not a Ctrl-C
         if isinstance(exc, (KeyboardInterrupt, click.exceptions.Abort)):
             return True
         seen.add(id(exc))
@@ -72,6 +79,14 @@ def main(argv: list[str] | None = None) -> None:
         sys.exit(2)
     except RfdanError as exc:
         click.echo(f"{_command_name(argv)}: error: {exc}", err=True)
+        sys.exit(2)
+    except OSError as exc:
+        # A folder that cannot be written (read-only, not ours, full): the user's machine,
+        # not a bug; one line naming the file. Any other OSError keeps its traceback.
+        if exc.errno not in _FILE_ERRNOS:
+            raise
+        where = exc.filename if exc.filename is not None else "a file"
+        click.echo(f"{_command_name(argv)}: error: {where}: {exc.strerror}", err=True)
         sys.exit(2)
     except BaseException as exc:
         if not _interrupted(exc):

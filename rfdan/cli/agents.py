@@ -9,7 +9,7 @@ from pathlib import Path
 import click
 
 from rfdan.atomic import atomic_write_json, check_writable
-from rfdan.cli.options import (CONFIG_HELP, COUNT, SEED, TRAIN_BUDGETS, budget_option, progress_bar,
+from rfdan.cli.options import (THREADS, CONFIG_HELP, COUNT, SEED, TRAIN_BUDGETS, budget_option, progress_bar,
                                renamed, spec_option)
 from rfdan.control.evaluate import evaluate
 from rfdan.control.show import show_episode
@@ -76,7 +76,7 @@ def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, ep
 @click.option("--seed", type=SEED, default=None, help="the run's seed [default: the config's, 0]")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="run directory [default: runs/SPEC-AGENT-seedN]")
-@click.option("--threads", type=COUNT, default=None,
+@click.option("--threads", type=THREADS, default=None,
               help="torch threads [default: the config's, 1]")
 @click.option("--device", type=click.Choice(DEVICES), default=None,
               help="where torch computes: auto picks CUDA when present [default: the config's, "

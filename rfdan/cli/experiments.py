@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from rfdan.cli.options import (BUDGET_HELP, CONFIG_HELP, COUNT, EXPERIMENT_BUDGETS, TABLE_BUDGETS,
+from rfdan.cli.options import (THREADS, BUDGET_HELP, CONFIG_HELP, COUNT, EXPERIMENT_BUDGETS, TABLE_BUDGETS,
                                budget_option, feedback_agent_options, grid_options, make_grid)
 
 
@@ -49,14 +49,17 @@ def table_command(number: str, budget: str, rows: str | None, backend: str,
               help="DAN training episodes [default: 14400, about 3.5 minutes here]")
 @click.option("--config", "config_ref", default="convlstm-warmup", show_default=True,
               help=f"the DAN's config (convlstm: the paper's DAN): {CONFIG_HELP}")
-@click.option("--threads", type=COUNT, default=2, show_default=True,
-              help="torch threads of the training (the demo runs alone)")
+@click.option("--threads", type=THREADS, default=None,
+              help="torch threads of the training (the demo runs alone) [default: 2, or 1 "
+                   "on a machine of one core]")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path),
               default=Path("results/demo"), show_default=True, help="results folder")
-def demo_command(episodes: int | None, config_ref: str, threads: int, out: Path) -> None:
+def demo_command(episodes: int | None, config_ref: str, threads: int | None, out: Path) -> None:
     """Train a ConvLSTM-DAN on A and test it beside random, scan and expert (Figure 6a)."""
     from rfdan.experiments.demo import EPISODES, run_demo
-    path = run_demo(out, episodes or EPISODES, threads, config_ref=config_ref)
+    from rfdan.limits import max_threads
+    path = run_demo(out, episodes or EPISODES, threads or min(2, max_threads()),
+                    config_ref=config_ref)
     click.echo(path.read_text())
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from rfdan.cli.options import (COUNT, EXPERIMENT_BUDGETS, SEED, budget_option, feedback_agent_options,
+from rfdan.cli.options import (THREADS, COUNT, EXPERIMENT_BUDGETS, SEED, budget_option, feedback_agent_options,
                                grid_options, make_grid, renamed, spec_option)
 from rfdan.feedback.estimate import deploy_and_estimate
 from rfdan.registry import make_controller
@@ -50,7 +50,7 @@ def feedback_estimate_command(controller_name: str, field_ref: str, assume_ref: 
 @click.argument("more_pool_items", nargs=-1)
 @click.option("--episodes", default=4000, show_default=True, type=COUNT, help="retraining episodes")
 @click.option("--seed", default=0, show_default=True, type=SEED, help="the retraining's seed")
-@click.option("--threads", type=COUNT, default=None, help="torch threads [default: the parent's]")
+@click.option("--threads", type=THREADS, default=None, help="torch threads [default: the parent's]")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="run directory [default: runs/PARENT-retrained-seedN]")
 @click.option("--resume", is_flag=True, help="continue the run in --out from its checkpoint")

@@ -43,7 +43,24 @@ def progress_bar(length: int, label: str) -> Iterator[Callable[..., None]]:
 
 
 SEED = click.IntRange(min=0)  # seeds feed numpy's SeedSequence, which takes no negatives
-COUNT = click.IntRange(min=1)  # episodes, jobs, threads, iterations
+COUNT = click.IntRange(min=1)  # episodes, jobs, iterations
+
+
+class Threads(click.ParamType):
+    """``--threads``: a whole number from 1 to the machine's cores (more only thrashes, or
+    makes the OpenMP runtime fail to start its threads)."""
+    name = "integer"
+
+    def convert(self, value, param, ctx):
+        from rfdan.limits import max_threads
+        n = COUNT.convert(value, param, ctx)
+        if n > max_threads():
+            self.fail(f"{n} threads on a machine of {max_threads()} cores; more threads than "
+                      "cores only slow torch and numba down", param, ctx)
+        return n
+
+
+THREADS = Threads()
 
 SHIPPED_SPECS = shipped_names(SPEC_DIR)
 SHIPPED_CONFIGS = shipped_names(CONFIG_DIR)
@@ -104,7 +121,7 @@ def grid_options(command: Callable) -> Callable:
                      default=600, show_default=True, metavar="SECONDS",
                      help="with --address: how long to wait for the first worker to join "
                           "(queued batch jobs may take long)"),
-        click.option("--threads", type=COUNT, default=1, show_default=True,
+        click.option("--threads", type=THREADS, default=1, show_default=True,
                      help="torch and numba threads per cell"),
     ]
     for option in reversed(options):

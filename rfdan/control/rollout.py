@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rfdan.control.controllers import Controller
+from rfdan.limits import check_fits
 from rfdan.world.multiclass import score_table
 from rfdan.world.sim import EpisodeBatch
 
@@ -33,6 +34,9 @@ class Rollout:
 def rollout(controller: Controller, batch: EpisodeBatch, rng: np.random.Generator) -> Rollout:
     """Run ``controller`` over every episode of ``batch`` in the order of section 3.1."""
     n, steps, bands = batch.state.shape
+    classes = batch.spec.n_classes if batch.classes is not None else 0
+    check_fits(4.0 * n * steps * (bands * (1 + classes) + 2),
+               f"predictions of {n:,} episodes ({steps:,} steps x {bands:,} bands)")
     controller.reset(batch.spec.geometry, n, rng)
     actions = np.empty((n, steps), dtype=np.int64)
     predictions = np.empty((n, steps, bands), dtype=np.float32)

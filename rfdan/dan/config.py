@@ -9,11 +9,12 @@ differs from the defaults below.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from rfdan.errors import ConfigError
+from rfdan.errors import ConfigError, brief
 from rfdan.shipped import CONFIG_DIR, parse_yaml, shipped_names
 
 AGENTS = ("convlstm", "predictive", "infomax", "dense-separate", "dense-shared")
@@ -119,7 +120,9 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
-            raise ConfigError(f"{source}: {key}: must be {kind.__name__}, got {value!r}")
+            raise ConfigError(f"{source}: {key}: must be {kind.__name__}, got {brief(value)}")
+        if kind is float and not math.isfinite(value):
+            raise ConfigError(f"{source}: {key}: must be a finite number, got {value}")
         values[key] = value
     config = TrainConfig(**values)
     checks = [
@@ -151,7 +154,7 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
         ("gamma", 0 <= config.gamma < 1, "must be in [0, 1)"),
         ("epsilon_end", 0 <= config.epsilon_end <= config.epsilon_start <= 1,
          "needs 0 <= epsilon_end <= epsilon_start <= 1"),
-        ("lr", config.lr > 0, "must be positive"),
+        ("lr", 0 < config.lr <= 1, "must be in (0, 1]"),
         ("kernel_size", config.kernel_size % 2 == 1, "must be odd"),
         ("learn_batch", config.learn_batch <= config.replay_episodes,
          "must not exceed replay_episodes"),
@@ -166,7 +169,7 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
         checks.append((key, getattr(config, key) >= 1, "must be at least 1"))
     for key, ok, problem in checks:
         if not ok:
-            raise ConfigError(f"{source}: {key}: {problem}, got {getattr(config, key)!r}")
+            raise ConfigError(f"{source}: {key}: {problem}, got {brief(getattr(config, key))}")
     return config
 
 
@@ -182,7 +185,10 @@ def load_config(ref: str | Path | None = None, agent: str | None = None) -> Trai
             raise ConfigError(f"{ref}: no such config file, and no shipped config of that "
                               f"name (shipped: {names})")
         path = shipped
-    return config_from_dict(parse_yaml(path, ConfigError) or {}, str(path))
+    data = parse_yaml(path, ConfigError)
+    if data is None:  # an empty file is a mistake, not "every default" (write {} for that)
+        raise ConfigError(f"{path}: the file is empty (a config of every default is {{}})")
+    return config_from_dict(data, str(path))
 
 
 def resolve_train_config(ref: str | Path | None, agent: str | None, reward: str | None,

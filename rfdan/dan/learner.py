@@ -58,6 +58,7 @@ from rfdan.dan.counterfactual import counterfactual_losses
 from rfdan.dan.dqn import dqn_losses, large_margin_loss
 from rfdan.dan.inputs import episode_inputs, window_mask
 from rfdan.dan.networks import NetConfig, build_network, unroll
+from rfdan.limits import check_network_fits
 from rfdan.dan.replay import Replay
 from rfdan.errors import RfdanError
 from rfdan.world import metrics
@@ -103,7 +104,12 @@ class DANLearner:
             raise RfdanError("supervision: looked is for the binary world; "
                              f"{spec.name} has signal classes")
         torch.manual_seed(config.seed)  # seeds CUDA too; CUDA kernels may still not be exact
-        self.net = build_network(net_config_for(config, spec))
+        net_config = net_config_for(config, spec)
+        # Refused before allocating when it cannot fit (one hidden state a cell of a batch).
+        check_network_fits(lambda: build_network(net_config), f"the {config.agent} network",
+                           config.learn_batch * spec.steps * spec.bands * config.channels
+                           * config.layers)
+        self.net = build_network(net_config)
         if config.parent:  # fine-tuning: start from the parent run's weights
             parent, _ = load_network(config.parent)
             if parent.config != self.net.config:

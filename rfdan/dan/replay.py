@@ -13,6 +13,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from rfdan.limits import check_fits
+
 
 @dataclass
 class Replay:
@@ -31,6 +33,8 @@ class Replay:
     @classmethod
     def empty(cls, capacity: int, steps: int, bands: int, multiclass: bool = False) -> "Replay":
         shape = (capacity if multiclass else 0, steps, bands)
+        check_fits(capacity * steps * (8 + bands * (4 if multiclass else 2)),
+                   f"a replay buffer of {capacity:,} episodes ({steps} steps x {bands} bands)")
         return cls(np.zeros((capacity, steps, bands), np.uint8),
                    np.zeros((capacity, steps, bands), np.uint8),
                    np.zeros((capacity, steps), np.int64),

@@ -27,7 +27,7 @@ from typing import Any
 import torch
 import yaml
 
-from rfdan.atomic import atomic_write_bytes, atomic_write_text
+from rfdan.atomic import atomic_write_bytes, atomic_write_text, claim_folder
 from rfdan.dan.checkpoint import FORMAT, read_checkpoint, save_model
 from rfdan.errors import RfdanError
 
@@ -69,8 +69,9 @@ class RunDirectory:
 
     def claim(self) -> None:
         """Lock the directory for this process, or refuse in one line."""
+        # Never into a folder of someone else's files; a run made before the mark is ours.
+        claim_folder(self.out, "--out", made_by_rfdan=("config.yaml", "spec.yaml"))
         try:
-            self.out.mkdir(parents=True, exist_ok=True)
             fd = os.open(self.out / ".lock", os.O_RDWR | os.O_CREAT, 0o666)
         except OSError as exc:
             raise RfdanError(f"--out: {self.out}: cannot use it as a run directory: "

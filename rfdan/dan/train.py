@@ -20,6 +20,7 @@ when the run started, still resumes). A finished run draws its learning curve to
 from __future__ import annotations
 
 import contextlib
+import math
 import signal
 import threading
 import time
@@ -37,6 +38,7 @@ from rfdan.dan.learner import DANLearner, resolve_device
 from rfdan.dan.rundir import RunDirectory
 from rfdan.dan.tensorboard import TensorBoardLog, check_tensorboard
 from rfdan.errors import Interrupted, RfdanError
+from rfdan.limits import check_threads
 from rfdan.stop import stop_requested
 from rfdan.world.episode_set import EpisodeSet
 from rfdan.world.sources import Source, source_from_dict
@@ -77,6 +79,17 @@ def deferred_interrupts() -> Iterator[dict[str, int | None]]:
             signal.signal(s, h)
 
 
+def _check_finite(row: dict[str, Any], learner: DANLearner, run: RunDirectory) -> None:
+    """A loss that is no longer a number means the weights are not either: stop with one
+    line, before it is saved; the checkpoint on disk is the last good one."""
+    bad = [k for k, v in row.items() if k.startswith("loss") and isinstance(v, float)
+           and not math.isfinite(v)]
+    if bad:
+        raise RfdanError(f"training diverged at iteration {learner.iteration}: {bad[0]} is "
+                         f"{row[bad[0]]} (lr {learner.config.lr} is too high?); {run.out} keeps "
+                         "its last checkpoint, from before")
+
+
 def _loop(learner: DANLearner, run: RunDirectory,
           progress: Callable[[int, dict[str, Any]], None] | None,
           board: Any = None) -> dict[str, Any]:
@@ -90,6 +103,7 @@ def _loop(learner: DANLearner, run: RunDirectory,
             start, before = time.perf_counter(), learner.episodes
             n = learner.next_batch(c.episodes - learner.episodes)  # train what was asked
             row = learner.iterate(n)
+            _check_finite(row, learner, run)
             train_s = time.perf_counter() - start
             rate = n * learner.spec.steps / train_s
             timing = {"iteration": learner.iteration, "episodes": learner.episodes,
@@ -167,6 +181,7 @@ def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = Fal
     also writes each iteration's numbers to ``out/tensorboard/`` (``rfdan/dan/tensorboard.py``).
     """
     resolve_device(device or config.device)  # refuse a missing CUDA before touching --out
+    check_threads(threads or config.threads, "threads (the config's, or --threads)")  # beyond the cores: thrashing
     if tensorboard:
         check_tensorboard()  # a missing extra is one line before --out is touched
     run = RunDirectory(out)

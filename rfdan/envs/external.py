@@ -23,7 +23,7 @@ from typing import Callable
 import numpy as np
 
 from rfdan.control.controllers import Controller, PersistentState
-from rfdan.errors import RfdanError
+from rfdan.errors import RfdanError, brief
 from rfdan.world.observation import StepEncoder, channels
 from rfdan.world.spec import Geometry
 
@@ -55,7 +55,7 @@ class PolicyController(Controller):
         if looks.shape != (self.n,) or not np.issubdtype(looks.dtype, np.integer) or \
                 looks.min() < 0 or looks.max() >= self.geometry.n_actions:
             raise RfdanError(f"--controller: {self.name} must return {self.n} integer looks in "
-                             f"0..{self.geometry.n_actions - 1}, got {looks[:8]!r}")
+                             f"0..{self.geometry.n_actions - 1}, got {brief(looks[:8])}")
         return looks.astype(np.int64)
 
     def observe_reports(self, t: int, sampled: np.ndarray, scores: np.ndarray) -> None:

@@ -56,6 +56,7 @@ exactly what ``num_envs`` single environments give, but steps them as one batch.
 """
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -65,21 +66,29 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from rfdan.errors import RfdanError
+from rfdan.errors import RfdanError, brief
 from rfdan.world import metrics
 from rfdan.world.backend import check_backend
+from rfdan.world.episode_set import EpisodeSet
 from rfdan.world.multiclass import score_table
 from rfdan.world.observation import StepEncoder, channels
+from rfdan.world.pool import SpecPool
 from rfdan.world.sources import Source, cover_of, load_source, sample_source
+from rfdan.world.spec import Spec
 
 ENV_ID = "rfdan/SpectrumMonitor-v0"
 REWARDS = ("in_iou", "db_iou")
 REPORTS = ("persistent", "agent")
 
 
-def load_env_source(spec: str | Source) -> Source:
+def load_env_source(spec: str | Path | Source) -> Source:
     """A spec or pool from a shipped name, a file, or the object itself."""
-    return load_source(spec) if isinstance(spec, str) else spec
+    if isinstance(spec, (str, Path)):
+        return load_source(spec)
+    if not isinstance(spec, (Spec, SpecPool, EpisodeSet)):
+        raise RfdanError(f"spec: must be a shipped spec's name, a spec or pool file, or a "
+                         f"Spec / SpecPool / EpisodeSet, got {brief(spec)}")
+    return spec
 
 
 def window_table(bands: int, receiver_bands: int) -> np.ndarray:
@@ -100,12 +109,13 @@ class SpectrumMonitor:
     def __init__(self, source: Source, reward: str = "in_iou", block: int = 5,
                  report: str = "persistent"):
         if reward not in REWARDS:
-            raise RfdanError(f"reward: must be one of {', '.join(REWARDS)}, got {reward!r}")
+            raise RfdanError(f"reward: must be one of {', '.join(REWARDS)}, got {brief(reward)}")
         if report not in REPORTS:
-            raise RfdanError(f"report: must be one of {', '.join(REPORTS)}, got {report!r}")
-        if not isinstance(block, (int, np.integer)) or block < 1:
-            raise RfdanError(f"block: must be a whole number of steps, at least 1, got {block!r}")
+            raise RfdanError(f"report: must be one of {', '.join(REPORTS)}, got {brief(report)}")
+        if not isinstance(block, (int, np.integer)) or isinstance(block, bool) or block < 1:
+            raise RfdanError(f"block: must be a whole number of steps, at least 1, got {brief(block)}")
         self.spec = cover_of(source)
+        self.state: np.ndarray | None = None  # set by start
         self.reward, self.block, self.report = reward, int(block), report
         self.classes = self.spec.n_classes
         self.windows = window_table(self.spec.bands, self.spec.receiver_bands)
@@ -146,13 +156,19 @@ class SpectrumMonitor:
         """One call for every episode: ``looks`` ``(n,)`` (and, ``report="agent"``, the
         reports ``(n, bands)`` of the last step seen) -> observations ``(n, 4 [+ C], F)``,
         rewards ``(n,)``, whether the episodes ended, and the info arrays."""
+        if self.state is None:
+            raise RfdanError("step: no episode has begun; call reset first")
         n, steps, _ = self.state.shape
         if self.k >= self.calls:
             raise RfdanError("step: the episode has ended; call reset")
-        looks = np.asarray(looks, dtype=np.int64)
+        given = np.asarray(looks)
+        if given.dtype.kind not in "iu":  # 2.5, True, "3", None: not a band
+            raise RfdanError(f"action: looks must be whole numbers (a band index), got "
+                             f"{brief(looks)} of type {given.dtype}")
+        looks = given.astype(np.int64)
         if looks.shape != (n,) or looks.min() < 0 or looks.max() >= self.spec.n_actions:
             raise RfdanError(f"action: looks must be {n} integers in "
-                             f"0..{self.spec.n_actions - 1}, got {looks!r}")
+                             f"0..{self.spec.n_actions - 1}, got {brief(looks)}")
         info: dict[str, np.ndarray] = {}
         reward = np.zeros(n)
         if self.report == "agent":
@@ -223,7 +239,7 @@ class SpectrumMonitorEnv(gym.Env):
                  report: str = "persistent", render_mode: str | None = None,
                  backend: str = "numba"):
         if render_mode not in (None, *self.metadata["render_modes"]):
-            raise RfdanError(f"render_mode: must be ansi, rgb_array or None, got {render_mode!r}")
+            raise RfdanError(f"render_mode: must be ansi, rgb_array or None, got {brief(render_mode)}")
         self.source = load_env_source(spec)
         self.backend = check_backend(backend)
         self.engine = SpectrumMonitor(self.source, reward, block, report)
@@ -288,7 +304,7 @@ class SpectrumMonitorVectorEnv(VectorEnv):
     def __init__(self, num_envs: int, spec: str | Source = "A", reward: str = "in_iou",
                  block: int = 5, report: str = "persistent", backend: str = "numba"):
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise RfdanError(f"num_envs: must be at least 1, got {num_envs!r}")
+            raise RfdanError(f"num_envs: must be at least 1, got {brief(num_envs)}")
         self.num_envs = int(num_envs)
         self.source = load_env_source(spec)
         self.backend = check_backend(backend)

@@ -12,7 +12,7 @@ import json
 from pathlib import Path
 from typing import Any, Callable
 
-from rfdan.atomic import atomic_write_json
+from rfdan.atomic import atomic_write_json, claim_folder, read_json
 from rfdan.errors import RfdanError
 from rfdan.experiments.grid import Grid
 
@@ -50,9 +50,10 @@ def budget_settings(budget: Any) -> dict[str, Any]:
 def claim_workspace(root: Path, settings: dict[str, Any]) -> None:
     """Refuse to mix budgets or agents in one workspace: cached steps would be reused."""
     settings = json.loads(json.dumps(settings))  # tuples to lists, as read back
+    claim_folder(root, "--out", made_by_rfdan=("settings.json",))  # never someone else's files
     path = root / "settings.json"
     if path.is_file():
-        saved = json.loads(path.read_text())
+        saved = read_json(path, "the experiment's settings file")
         if saved != settings:
             raise RfdanError(f"--out: {root} holds an experiment run with {saved}; this one "
                              f"asks for {settings} (choose another --out)")

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import json
 import os
 import threading
 import time
@@ -26,7 +25,7 @@ try:
 except ImportError:  # Windows: no POSIX locks; the grid runs each cell once there anyway
     fcntl = None
 
-from rfdan.atomic import atomic_write_json
+from rfdan.atomic import atomic_write_json, read_json
 from rfdan.errors import RfdanError
 from rfdan.log import ensure_handler, logger
 
@@ -130,7 +129,7 @@ def run_cell(root: str, cell: Cell, threads: int, version: str | None = None) ->
         with one_run_at_a_time(root, cell.name):
             done = result_path(root, cell.name)
             if done.is_file():  # a run before ours finished it while we waited
-                return json.loads(done.read_text())
+                return read_json(done, "a finished cell's result")
             result = cell.function(root, **cell.kwargs)
             atomic_write_json(done, result)
             return result

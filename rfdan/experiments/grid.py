@@ -34,13 +34,17 @@ JSON-able dict. :meth:`Grid.run` runs them and returns the dicts by cell name:
 """
 from __future__ import annotations
 
-import json
+import contextlib
 import os
+import signal
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Protocol
+from typing import Any, Iterable, Iterator, Protocol
 
-from rfdan.errors import RfdanError
+from rfdan.atomic import read_json
+from rfdan.errors import Interrupted, RfdanError, Terminated
+from rfdan.limits import check_threads
 from rfdan.experiments.cells import Cell, Log, Progress, grid_log, result_path
 from rfdan.experiments.grid_dask import DaskBackend
 from rfdan.experiments.grid_local import LocalBackend
@@ -55,6 +59,23 @@ def usable_cores() -> int:
         return len(os.sched_getaffinity(0)) or 1
     except AttributeError:  # macOS and Windows have no affinity call
         return os.cpu_count() or 1
+
+
+@contextlib.contextmanager
+def _terminate_raises() -> Iterator[None]:
+    """While a grid runs, SIGTERM raises :class:`Terminated` in this (main) thread instead
+    of ending the process at once, which would leave its worker processes running."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise Terminated()
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 class Backend(Protocol):
@@ -95,6 +116,11 @@ class Grid:
             raise RfdanError(f"--jobs: must be at least 1, got {self.jobs}")
         if self.threads < 1:
             raise RfdanError(f"--threads: must be at least 1, got {self.threads}")
+        check_threads(self.threads, "--threads")
+        if not self.address and self.jobs * self.threads > 4 * usable_cores():
+            # Cells are CPU-bound: beyond this they only thrash (and each job is a process).
+            raise RfdanError(f"--jobs: {self.jobs} jobs x {self.threads} thread(s) on "
+                             f"{usable_cores()} usable core(s); at most 4 threads a core")
         if not 0 < self.wait_for_workers < float("inf"):
             raise RfdanError(f"--wait-for-workers: must be a positive number of seconds, got "
                              f"{self.wait_for_workers}")
@@ -114,7 +140,7 @@ class Grid:
         for cell in cells:
             path = result_path(root, cell.name)
             if path.is_file():
-                results[cell.name] = json.loads(path.read_text())
+                results[cell.name] = read_json(path, "a finished cell's result")
                 if f"{root}/{cell.name}" not in self.ran:
                     self.read_back.add(f"{root}/{cell.name}")
             else:
@@ -127,7 +153,15 @@ class Grid:
         self.log(f"grid: {len(todo)} cells to run ({len(results)} read back), {where}, "
                  f"{self.threads} thread(s) each, in {root}")
         failures: dict[str, str] = {}
-        self._backend.run(root, todo, results, failures, progress)
+        try:
+            with _terminate_raises():
+                self._backend.run(root, todo, results, failures, progress)
+        except Terminated:
+            done = sum(1 for c in todo if c.name in results)
+            raise Interrupted(f"grid: stopped by SIGTERM after {done} of {len(todo)} cells; "
+                              f"its workers were stopped too (a training cell saves a "
+                              f"checkpoint); the finished cells are kept in {root}/cells, run "
+                              "the command again to continue") from None
         self.ran.update(f"{root}/{c.name}" for c in todo if c.name not in failures)
         if failures:
             raise RfdanError(f"grid: {len(failures)} of {len(cells)} cells failed ("

@@ -10,9 +10,13 @@ charged and runs alone next time.
 """
 from __future__ import annotations
 
+import contextlib
+import os
+import signal
+
 from typing import TYPE_CHECKING, Any
 
-from rfdan.errors import Interrupted
+from rfdan.errors import Interrupted, Terminated
 from rfdan.experiments.cells import Cell, Progress, describe, logging_to, timed_cell, worker_init
 
 if TYPE_CHECKING:
@@ -128,11 +132,20 @@ class LocalBackend:
                     else:
                         progress.requeue(cell.name, "a worker died; it resumes in a new pool")
                         queue.appendleft(cell)
+        except Terminated:
+            # SIGTERM to this process: its workers are told too (a training cell saves a
+            # checkpoint and stops), and none is left running once the grid has gone.
+            self._close_pool(terminate=True)
+            raise
         finally:
             if not self.kept:
                 self._close_pool()
 
-    def _close_pool(self) -> None:
+    def _close_pool(self, terminate: bool = False) -> None:
         if self._pool is not None:
+            if terminate:
+                for process in list((self._pool._processes or {}).values()):
+                    with contextlib.suppress(ProcessLookupError):
+                        os.kill(process.pid, signal.SIGTERM)
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None

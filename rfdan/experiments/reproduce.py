@@ -12,13 +12,12 @@ back. Table 4 (field state estimation, paper 4.4) is ``rfdan/experiments/table4.
 """
 from __future__ import annotations
 
-import json
 import re
 import time
 from pathlib import Path
 from typing import Callable
 
-from rfdan.atomic import atomic_write_json, atomic_write_text
+from rfdan.atomic import atomic_write_json, atomic_write_text, claim_folder, read_json
 from rfdan.errors import RfdanError
 from rfdan.experiments.budgets import BUDGET_NAMES
 from rfdan.experiments.grid import Grid
@@ -105,7 +104,9 @@ def reproduce(targets: list[str], budget: str = "default", out: str | Path | Non
     ``agent`` and ``q_targets`` are Figures 7-8's (default: the paper's, section 4.3)."""
     targets = check_request(targets, budget)
     grid = grid or Grid(log=log)
-    out = Path(out or f"results/reproduce-{budget}")
+    out = claim_folder(out or f"results/reproduce-{budget}", "--out",
+                       only=("report.md", "results.json", "table2", "table3", "table4",
+                             "figure6", "feedback"))  # a run of before the mark
     sections, everything, times = [], {}, {}
     start = time.perf_counter()
     order = [t for t in TARGETS if t in targets]  # the paper's order
@@ -122,8 +123,8 @@ def reproduce(targets: list[str], budget: str = "default", out: str | Path | Non
                 lead = ("The paper's text" if name in NUMBERS else
                         "The paper's figure has no numbers; its claim")
                 sections.append(f"{lead}: {PAPER_CLAIMS[name]}\n")
-            everything[table.parent.relative_to(out).as_posix()] = json.loads(
-                (table.parent / "results.json").read_text())
+            everything[table.parent.relative_to(out).as_posix()] = read_json(
+                table.parent / "results.json", "a target's results file")
     where = f"dask at {grid.address}" if grid.address else f"{grid.backend}, {grid.jobs} jobs"
     head = (f"# rfdan reproduce: {', '.join(targets)} ({budget} budget)\n\n"
             f"Grid backend {where}, {grid.threads} thread(s) per cell. Wall time of this "

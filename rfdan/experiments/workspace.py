@@ -19,12 +19,11 @@ training run also logs one at each validation (episodes, validation IoU, its tim
 """
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Any, Callable
 
-from rfdan.atomic import atomic_write_json, atomic_write_text
+from rfdan.atomic import atomic_write_json, atomic_write_text, read_json
 from rfdan.control.controllers import Controller
 from rfdan.control.evaluate import evaluate
 from rfdan.dan.curves import read_curve  # noqa: F401  (the runners read their cells' curves)
@@ -102,7 +101,7 @@ class Workspace:
         path = self.root / "evals" / f"{name}.json"
         if path.is_file():
             self.done += 1
-            return json.loads(path.read_text())
+            return read_json(path, "a stored evaluation")
         start = self._step(f"evaluate {name}")
         result = evaluate(make(), source, episodes=episodes, seed=seed, label=label,
                           last_block=last_block).to_json()

@@ -28,7 +28,7 @@ import numpy as np
 import torch
 from torch.nn import functional as tf
 
-from rfdan.atomic import atomic_write_bytes
+from rfdan.atomic import atomic_write_bytes, claim_folder
 from rfdan.control.controllers import Controller
 from rfdan.control.expert import EliminationBelief
 from rfdan.control.rollout import rollout
@@ -82,10 +82,10 @@ def train_reconstructor(config: ReconConfig, out: str | Path,
     turn: the config's ``looks``, for the training pool's shape (the CLI and Table 4 build
     them by name, ``rfdan/registry.py``). It is called after the torch seed is set, so a
     trained agent's network draws from the same stream in every run."""
-    out = Path(out)
+    source = training_source(config)  # a bad spec or weight is refused before --out is made
+    out = claim_folder(out, "--out", made_by_rfdan=("checkpoint.pt", "metrics.csv"))
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    source = training_source(config)
     geometry = source.cover
     controllers = list(make_looks(geometry))
     if len(controllers) != len(config.looks):

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from rfdan.errors import SpecError
+from rfdan.errors import SpecError, brief, file_name
 from rfdan.world.sim import EpisodeBatch, PairParams, detect, sample_episodes
 from rfdan.world.spec import Spec
 from rfdan.world.spec_file import load_spec, spec_from_dict
@@ -116,11 +116,11 @@ def set_from_dict(data: Any, source: str = "<dict>", base: Path | None = None) -
     if not isinstance(body, dict) or not {"store", "collections", "spec"} <= set(body) or \
             not set(body) <= {"store", "collections", "spec", "first"}:
         raise SpecError(f"{source}: episodes: needs the keys store, collections and spec "
-                        f"(and optionally first), got {body!r}")
+                        f"(and optionally first), got {brief(body)}")
     first = body.get("first")
     if first is not None and (not isinstance(first, int) or isinstance(first, bool) or first < 1):
         raise SpecError(f"{source}: episodes.first: must be a whole number of at least 1, "
-                        f"got {first!r}")
+                        f"got {brief(first)}")
     collections = body["collections"]
     if isinstance(collections, str):
         collections = [collections]
@@ -144,7 +144,7 @@ def set_from_dict(data: Any, source: str = "<dict>", base: Path | None = None) -
         raise SpecError(f"{source}: episodes: the stored episodes are {state.shape[1]} steps x "
                         f"{state.shape[2]} bands; spec {geometry.name} has {geometry.steps} x "
                         f"{geometry.bands}")
-    name = str(data.get("name") or "+".join(collections))
+    name = file_name(str(data.get("name") or "+".join(collections)), f"{source}: name", SpecError)
     return EpisodeSet(name, geometry, str(store), tuple(collections), state, first)
 
 

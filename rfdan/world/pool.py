@@ -23,6 +23,8 @@ spec are unchanged by the existence of pools.
 """
 from __future__ import annotations
 
+import math
+
 import dataclasses
 import functools
 from dataclasses import dataclass
@@ -32,7 +34,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from rfdan.errors import SpecError
+from rfdan.errors import SpecError, brief, file_name
 from rfdan.world.sim import EpisodeBatch, PairParams, sample_episodes
 from rfdan.world.spec import IntRange, Spec
 from rfdan.world.spec_file import load_spec, spec_from_dict
@@ -129,8 +131,9 @@ def make_pool(specs: list[Spec], weights: list[float], name: str, source: str = 
     if not specs:
         raise SpecError(f"{source}: pool: needs at least one spec")
     for w in weights:
-        if isinstance(w, bool) or not isinstance(w, (int, float)) or not w > 0:
-            raise SpecError(f"{source}: weight: must be a positive number, got {w!r}")
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not 0 < w < math.inf:
+            raise SpecError(f"{source}: weight: must be a positive, finite number, got "
+                            f"{brief(w)}")
     for key in GEOMETRY:
         values = {getattr(s, key) for s in specs}
         if len(values) > 1:
@@ -161,7 +164,7 @@ def pool_from_dict(data: dict[str, Any], source: str = "<dict>", default_name: s
         where = f"{source}: pool[{i}]"
         if not isinstance(entry, dict) or set(entry) != {"spec", "weight"}:
             raise SpecError(f"{where}: each entry needs exactly the keys spec and weight, "
-                            f"got {entry!r}")
+                            f"got {brief(entry)}")
         ref = entry["spec"]
         if isinstance(ref, dict):
             if "pool" in ref:
@@ -174,10 +177,10 @@ def pool_from_dict(data: dict[str, Any], source: str = "<dict>", default_name: s
             specs.append(load_spec(path))
         else:
             raise SpecError(f"{where}: spec: must be a spec file, a shipped name or a mapping, "
-                            f"got {ref!r}")
+                            f"got {brief(ref)}")
         weights.append(entry["weight"])
-    name = data.get("name") or default_name
-    return make_pool(specs, weights, str(name), source)
+    name = file_name(str(data.get("name") or default_name), f"{source}: name", SpecError)
+    return make_pool(specs, weights, name, source)
 
 
 def parse_pool_args(items: list[str] | tuple[str, ...], name: str = "pool") -> SpecPool:

@@ -40,6 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from rfdan.limits import check_fits
 from rfdan.world.backend import check_backend
 from rfdan.world.multiclass import EmitterParams, render_classes, sample_emitters
 from rfdan.world.nonstationary import render_changing, sample_changes
@@ -269,6 +270,9 @@ def sample_episodes(spec: Spec, n: int, rng: np.random.Generator,
     adds bursts, hoppers and the classifier's reports (``rfdan/world/multiclass.py``).
     """
     check_backend(backend)
+    # The state and the detections, a byte a cell each (a class grid more when multi-class).
+    check_fits(3.0 * n * spec.steps * spec.bands,
+               f"{n:,} episodes of {spec.name} ({spec.steps:,} steps x {spec.bands:,} bands)")
     if spec.classes is not None:
         return _sample_multiclass(spec, n, rng, backend)
     params = sample_params(spec, n, rng, backend=backend)

@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from rfdan.errors import SpecError
+from rfdan.errors import SpecError, brief, file_name
 from rfdan.shipped import SPEC_DIR, parse_yaml, shipped_names
 from rfdan.world.spec import (CLASS_NAMES, OPTIONAL_KEYS, PAIR_KEYS, REDRAWABLE, Changes, Classes,
                               IntRange, Spec)
@@ -57,7 +57,7 @@ class _Reader:
 
     def integer(self, key: str, value: Any, minimum: int) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(key, f"must be an integer, got {value!r}")
+            raise self.fail(key, f"must be an integer, got {brief(value)}")
         if value < minimum:
             raise self.fail(key, f"must be at least {minimum}, got {value}")
         return value
@@ -69,14 +69,14 @@ class _Reader:
             return None
         if isinstance(value, list):
             if len(value) != 2:
-                raise self.fail(key, f"a range is [lo, hi], got {value!r}")
+                raise self.fail(key, f"a range is [lo, hi], got {brief(value)}")
             lo, hi = (self.integer(key, v, minimum) for v in value)
             if lo > hi:
                 raise self.fail(key, f"range [{lo}, {hi}] has lo > hi")
             return IntRange(lo, hi)
         if isinstance(value, str):
             what = "rand, an integer or [lo, hi]" if allow_rand else "an integer or [lo, hi]"
-            raise self.fail(key, f"must be {what}, got {value!r}")
+            raise self.fail(key, f"must be {what}, got {brief(value)}")
         v = self.integer(key, value, minimum)
         return IntRange(v, v)
 
@@ -86,7 +86,7 @@ class _Reader:
     def probability(self, key: str) -> float:
         value = self.values[key]
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(key, f"must be a number, got {value!r}")
+            raise self.fail(key, f"must be a number, got {brief(value)}")
         if not 0.0 <= value < 1.0:
             raise self.fail(key, f"must be in [0, 1), got {value}")
         return float(value)
@@ -94,7 +94,7 @@ class _Reader:
     def text(self, key: str, value: Any, non_empty: bool) -> str:
         if not isinstance(value, str) or (non_empty and not value):
             raise self.fail(key, f"must be a {'non-empty ' if non_empty else ''}string, "
-                                 f"got {value!r}")
+                                 f"got {brief(value)}")
         return value
 
 
@@ -185,7 +185,7 @@ def spec_from_dict(data: Any, source: str = "<dict>", default_name: str = "spec"
     v["changes"] = _changes(r.values["changes"], r, v["freq"])
     v["classes"] = _classes(r.values["classes"], r.values["classifier"], r)
     _check_multiclass(r, v)
-    return Spec(name=r.text("name", name, non_empty=True),
+    return Spec(name=file_name(r.text("name", name, non_empty=True), f"{source}: name", SpecError),
                 description=r.text("description", r.values["description"], non_empty=False),
                 source=source, **v)
 
@@ -193,7 +193,7 @@ def spec_from_dict(data: Any, source: str = "<dict>", default_name: str = "spec"
 def _mapping(value: Any, key: str, allowed: tuple[str, ...], required: tuple[str, ...],
              r: _Reader) -> dict[str, Any]:
     if not isinstance(value, dict):
-        raise r.fail(key, f"must be a mapping with keys {', '.join(allowed)}, got {value!r}")
+        raise r.fail(key, f"must be a mapping with keys {', '.join(allowed)}, got {brief(value)}")
     for k in value:
         if k not in allowed:
             raise r.fail(f"{key}.{k}", f"unknown key (allowed: {', '.join(allowed)})")
@@ -211,7 +211,7 @@ def _changes(value: Any, r: _Reader, freq: IntRange | None) -> Changes | None:
     redraw = value["redraw"]
     if not isinstance(redraw, list) or not redraw or any(x not in REDRAWABLE for x in redraw):
         raise r.fail("changes.redraw", f"must be a non-empty list of {', '.join(REDRAWABLE)}, "
-                                     f"got {redraw!r}")
+                                     f"got {brief(redraw)}")
     if len(set(redraw)) != len(redraw):
         raise r.fail("changes.redraw", f"lists a key twice: {redraw!r}")
     if "freq" in redraw and freq is not None:
@@ -231,7 +231,7 @@ def _classes(value: Any, classifier: Any, r: _Reader) -> Classes | None:
     def unit(key: str, v: Any, open_low: bool) -> float:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not (
                 (0 < v if open_low else 0 <= v) and v <= 1):
-            raise r.fail(key, f"must be a number in {'(0' if open_low else '[0'}, 1], got {v!r}")
+            raise r.fail(key, f"must be a number in {'(0' if open_low else '[0'}, 1], got {brief(v)}")
         return float(v)
 
     classifier = {} if classifier is None else _mapping(

@@ -107,6 +107,7 @@ class EpisodeStore:
     def __init__(self, path: str | Path, create: bool = False, timeout: float = 30.0,
                  journal: str = "delete", readonly: bool = False):
         self.path = Path(path)
+        self._depth = 0  # nested transactions join the outermost
         if journal not in JOURNALS:
             raise ValueError(f"journal must be one of {JOURNALS}, got {journal!r}")
         if create and readonly:
@@ -181,17 +182,27 @@ class EpisodeStore:
         self.close()
 
     class _Transaction:
-        def __init__(self, db: sqlite3.Connection):
-            self.db = db
+        """One transaction; one inside another joins it (an import is one, whole)."""
+
+        def __init__(self, store: "EpisodeStore"):
+            self.store = store
 
         def __enter__(self) -> None:
-            self.db.execute("BEGIN IMMEDIATE")  # take the write lock now, not mid-batch
+            self.store._depth += 1
+            if self.store._depth == 1:
+                try:
+                    self.store.db.execute("BEGIN IMMEDIATE")  # the write lock now, not mid-batch
+                except sqlite3.OperationalError as exc:  # read-only, locked past the timeout
+                    self.store._depth -= 1
+                    raise RfdanError(f"{self.store.path}: cannot write the store ({exc})") from None
 
         def __exit__(self, kind: Any, *rest: Any) -> None:
-            self.db.execute("COMMIT" if kind is None else "ROLLBACK")
+            self.store._depth -= 1
+            if self.store._depth == 0:
+                self.store.db.execute("COMMIT" if kind is None else "ROLLBACK")
 
     def transaction(self) -> "_Transaction":
-        return self._Transaction(self.db)
+        return self._Transaction(self)
 
     # -- writing: one transaction per batch -------------------------------------------
     def add_partial(self, collection: str, actions: np.ndarray, observed: np.ndarray,

@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 
 from rfdan.atomic import atomic_write_bytes
-from rfdan.errors import RfdanError
-from rfdan.world.store import FORMAT, EpisodeStore
+from rfdan.errors import RfdanError, brief
+from rfdan.world.store import FORMAT, KINDS, EpisodeStore
 
 
 def export_npz(store: EpisodeStore, path: str | Path, collection: str | None = None) -> int:
@@ -54,37 +54,80 @@ def read_export(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]
         with np.load(path) as data:
             index = json.loads(str(data["index"]))
             arrays = {k: data[k] for k in data.files if k != "index"}
-    except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+    except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         raise RfdanError(f"{path}: not an rfdan episode export ({exc})") from None
     if not isinstance(index, dict) or index.get("format") != FORMAT:
         raise RfdanError(f"{path}: not an rfdan episode export")
+    _checked(index, arrays, str(path))  # every episode, before any store is touched
     return index, arrays
 
 
 def add_export(store: EpisodeStore, export: tuple[dict[str, Any], dict[str, np.ndarray]]) -> int:
-    """Insert what :func:`read_export` read; returns the count."""
+    """Insert what :func:`read_export` read, all of it or (on any error) nothing, after
+    checking every episode; returns the count."""
     index, arrays = export
-    # One transaction per run of episodes of one collection and kind, in the file's order.
+    episodes = _checked(index, arrays, "the export")
+    # Runs of episodes of one collection, kind and shape, in the file's order; one transaction.
     def key(i: int) -> tuple:
-        e = index["episodes"][i]
+        e = episodes[i]
         shapes = tuple(arrays[k].shape for k in (f"{i}.observed", f"{i}.state") if k in arrays)
         return e["collection"], e["kind"], e["bands"], shapes
 
     runs: list[list[int]] = []
-    for i in range(len(index["episodes"])):
+    for i in range(len(episodes)):
         if runs and key(i) == key(runs[-1][0]):
             runs[-1].append(i)
         else:
             runs.append([i])
-    for run in runs:
-        first = index["episodes"][run[0]]
-        provenance = [index["episodes"][i]["provenance"] for i in run]
-        stack = lambda name: np.stack([arrays[f"{i}.{name}"] for i in run])  # noqa: E731
-        if first["kind"] == "partial":
-            store.add_partial(first["collection"], stack("actions"), stack("observed"),
-                              first["bands"], provenance)
-        else:
-            has_p = all(f"{i}.probability" in arrays for i in run)
-            store.add_states(first["collection"], first["kind"], stack("state"), provenance,
-                             stack("probability") if has_p else None)
-    return len(index["episodes"])
+    try:
+        _insert_runs(store, episodes, arrays, runs)
+    except ValueError as exc:  # add_partial / add_states refused one: nothing was kept
+        raise RfdanError(f"the export's episodes cannot be stored ({exc}); nothing was "
+                         "imported") from None
+    return len(episodes)
+
+
+def _insert_runs(store: EpisodeStore, episodes: list[dict[str, Any]],
+                 arrays: dict[str, np.ndarray], runs: list[list[int]]) -> None:
+    with store.transaction():  # one, whole: a fault in the last run keeps none of the first
+        for run in runs:
+            first = episodes[run[0]]
+            provenance = [episodes[i]["provenance"] for i in run]
+            stack = lambda name: np.stack([arrays[f"{i}.{name}"] for i in run])  # noqa: E731
+            if first["kind"] == "partial":
+                store.add_partial(first["collection"], stack("actions"), stack("observed"),
+                                  first["bands"], provenance)
+            else:
+                has_p = all(f"{i}.probability" in arrays for i in run)
+                store.add_states(first["collection"], first["kind"], stack("state"), provenance,
+                                 stack("probability") if has_p else None)
+
+
+def _checked(index: dict[str, Any], arrays: dict[str, np.ndarray],
+             source: str) -> list[dict[str, Any]]:
+    """The index's episodes, each checked against its arrays; the first fault is one line."""
+    episodes = index.get("episodes")
+    if not isinstance(episodes, list) or not episodes:
+        raise RfdanError(f"{source}: the export lists no episodes")
+    for i, e in enumerate(episodes):
+        where = f"{source}: episode {i} of the export"
+        if not isinstance(e, dict) or not {"collection", "kind", "provenance", "steps",
+                                           "bands"} <= set(e):
+            raise RfdanError(f"{where}: its index entry lacks collection, kind, provenance, "
+                             "steps or bands")
+        steps, bands, kind = e["steps"], e["bands"], e["kind"]
+        if kind not in KINDS or not all(isinstance(v, int) and v >= 1 for v in (steps, bands)):
+            raise RfdanError(f"{where}: kind {brief(kind)}, {brief(steps)} steps x "
+                             f"{brief(bands)} bands: not an episode")
+        need = ("actions", "observed") if kind == "partial" else ("state",)
+        for name in need:
+            if f"{i}.{name}" not in arrays:
+                raise RfdanError(f"{where}: a {kind} episode without its {name}")
+        shapes = {"actions": (steps,), "state": (steps, bands), "probability": (steps, bands)}
+        if kind == "partial":
+            shapes["observed"] = (steps, arrays[f"{i}.observed"].shape[-1])
+        for name, shape in shapes.items():
+            got = arrays.get(f"{i}.{name}")
+            if got is not None and got.shape != shape:
+                raise RfdanError(f"{where}: {name} is {got.shape}; its index says {shape}")
+    return episodes

@@ -69,7 +69,7 @@ def _kind(option: click.Option) -> tuple:
 
 # The type each shared name has wherever it appears.
 KINDS = {"--seed": ("int", 0, None), "--episodes": ("int", 1, None), "--jobs": ("int", 1, None),
-         "--threads": ("int", 1, None), "--iterations": ("int", 1, None),
+         "--threads": ("integer",), "--iterations": ("int", 1, None),
          "--block": ("int", 1, None), "--budget": ("choice",), "--agent": ("choice",),
          "--q-targets": ("choice",), "--backend": ("choice",), "--out": ("path",),
          "--model": ("path",), "--controller": ("text",), "--looks": ("text",),

@@ -113,7 +113,7 @@ def test_run_directory_is_not_overwritten(tmp_path):
     with pytest.raises(RfdanError, match="no checkpoint.pt"):
         train(spec, quick(), tmp_path / "other", resume=True)
     files = sorted(p.name for p in (tmp_path / "run").iterdir())
-    assert files == [".lock", "best.pt", "checkpoint.pt", "config.yaml", "curve.png",
+    assert files == [".lock", ".rfdan", "best.pt", "checkpoint.pt", "config.yaml", "curve.png",
                      "metrics.csv", "model.pt", "spec.yaml", "timing.csv"]
 
 

@@ -59,7 +59,7 @@ def test_pool_file_relative_paths_inline_specs_and_round_trip(tmp_path):
 @pytest.mark.parametrize("data, message", [
     ({"pool": []}, "pool: must be a list"),
     ({"pool": [{"spec": "A"}]}, "exactly the keys spec and weight"),
-    ({"pool": [{"spec": "A", "weight": -1}]}, "weight: must be a positive number"),
+    ({"pool": [{"spec": "A", "weight": -1}]}, "weight: must be a positive, finite number"),
     ({"pool": [{"spec": "A", "weight": 1}], "extra": 1}, "extra: unknown key"),
     ({"pool": [{"spec": "A", "weight": 1}, {"spec": {**load_spec("A").to_dict(), "bands": 30},
                                              "weight": 1}]}, "pool: bands: every spec"),
