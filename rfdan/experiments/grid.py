@@ -43,7 +43,7 @@ from pathlib import Path
 from typing import Any, Iterable, Iterator, Protocol
 
 from rfdan.atomic import read_json
-from rfdan.errors import Interrupted, RfdanError, Terminated
+from rfdan.errors import Interrupted, RfdanError, Terminated, file_name
 from rfdan.limits import check_threads
 from rfdan.experiments.cells import Cell, Log, Progress, grid_log, result_path
 from rfdan.experiments.grid_dask import DaskBackend
@@ -132,7 +132,7 @@ class Grid:
         """Every cell's result by name: finished ones read back, the rest run."""
         root = str(Path(root).resolve())  # workers may start elsewhere
         cells = list(cells)
-        names = [c.name for c in cells]
+        names = [file_name(c.name, "grid: a cell's name") for c in cells]  # ROOT/cells/NAME.json
         if len(set(names)) != len(names):
             raise ValueError(f"grid: cell names repeat: {sorted(n for n in names if names.count(n) > 1)}")
         results: dict[str, dict[str, Any]] = {}

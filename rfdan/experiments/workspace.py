@@ -27,6 +27,7 @@ from rfdan.atomic import atomic_write_json, atomic_write_text, read_json
 from rfdan.control.controllers import Controller
 from rfdan.control.evaluate import evaluate
 from rfdan.dan.curves import read_curve  # noqa: F401  (the runners read their cells' curves)
+from rfdan.errors import file_name
 from rfdan.feedback.estimate import field_estimate
 from rfdan.world.sources import Source
 from rfdan.log import logger
@@ -66,7 +67,7 @@ class Workspace:
     def train(self, name: str, source: Source, config: Any) -> Path:
         """A model trained on ``source`` with ``config`` (best.pt of ``runs/NAME``)."""
         from rfdan.dan.train import train
-        out = self.root / "runs" / name
+        out = self.root / "runs" / file_name(name, "a workspace step")
         if (out / "done.json").is_file():
             self.done += 1
             return out / "best.pt"
@@ -85,7 +86,7 @@ class Workspace:
         """``parent`` fine-tuned on ``source`` (``rfdan/feedback/deploy.py``)."""
         from rfdan.dan.checkpoint import read_checkpoint
         from rfdan.feedback.retrain import retrain_config
-        out = self.root / "runs" / name
+        out = self.root / "runs" / file_name(name, "a workspace step")
         if (out / "done.json").is_file():
             self.done += 1
             return out / "best.pt"
@@ -98,7 +99,7 @@ class Workspace:
                  episodes: int, seed: int, label: str, last_block: int = 0) -> dict[str, Any]:
         """Evaluation ``name`` of the controller ``make()`` builds (cached JSON);
         ``last_block`` as ``rfdan/control/evaluate.py`` takes it."""
-        path = self.root / "evals" / f"{name}.json"
+        path = self.root / "evals" / f"{file_name(name, 'a workspace step')}.json"
         if path.is_file():
             self.done += 1
             return read_json(path, "a stored evaluation")
@@ -113,7 +114,7 @@ class Workspace:
     def estimate(self, name: str, make: Callable[[], Controller], field: Source,
                  episodes: int, seed: int) -> Path:
         """Deploy ``make()`` on ``field``, estimate a spec from the records alone."""
-        path = self.root / "estimates" / f"{name}.yaml"
+        path = self.root / "estimates" / f"{file_name(name, 'a workspace step')}.yaml"
         if path.is_file():
             self.done += 1
             return path

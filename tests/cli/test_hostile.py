@@ -310,3 +310,16 @@ def test_sigterm_to_a_grid_stops_its_workers_and_the_grid_resumes(tmp_path):
                            timeout=600)
     assert again.returncode == 0, again.stderr
     assert f"({finished} read back)" in again.stderr
+
+
+def test_grid_cell_and_workspace_step_names_stay_inside_their_folder(tmp_path):
+    from rfdan.experiments.cells import Cell
+    from rfdan.experiments.grid import Grid
+    from rfdan.experiments.workspace import Workspace
+    import grid_cells
+    with pytest.raises(RfdanError, match=r"grid: a cell's name: '\.\./x' holds '/'"):
+        Grid(jobs=1, log=lambda line: None).run(tmp_path / "g", [
+            Cell("../x", grid_cells.square, {"x": 2})])
+    with pytest.raises(RfdanError, match="a workspace step: 'a/b' holds '/'"):
+        Workspace(tmp_path / "w", 0).evaluate("a/b", None, None, 1, 0, "x")
+    assert not (tmp_path / "x.json").exists() and not (tmp_path / "g").exists()
