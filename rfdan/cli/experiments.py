@@ -24,7 +24,7 @@ from rfdan.cli.options import (THREADS, BUDGET_HELP, CONFIG_HELP, COUNT, EXPERIM
               help="results folder [default: results/tableNUMBER-BUDGET]")
 def table_command(number: str, budget: str, rows: str | None, backend: str,
                   address: str | None, jobs: int | None, wait_for_workers: float, threads: int,
-                  out: Path | None) -> None:
+                  keep: Path | None, out: Path | None) -> None:
     """Reproduce a table of the paper (2: dense vs ConvLSTM DANs; 3: four DAN
     configurations x three environments; 4: field state estimation; 4-settings: how
     table 4's settings are chosen on a simulated world that is not the field). Resumable."""
@@ -39,7 +39,7 @@ def table_command(number: str, budget: str, rows: str | None, backend: str,
     if rows is not None and number != "4":
         raise click.UsageError("--rows: only table 4 has rows to choose")
     kwargs = {} if rows is None else {"rows": tuple(r.strip() for r in rows.split(",") if r.strip())}
-    with make_grid(backend, address, jobs, threads, wait_for_workers) as grid:
+    with make_grid(backend, address, jobs, threads, wait_for_workers, keep) as grid:
         path = run(budget, out, grid, **kwargs)
     click.echo(path.read_text())
 
@@ -72,7 +72,8 @@ def demo_command(episodes: int | None, config_ref: str, threads: int | None, out
               help="results folder [default: results/reproduce-BUDGET]")
 def reproduce_command(targets: tuple[str, ...], budget: str, agent: str, q_targets: str,
                       backend: str, address: str | None, jobs: int | None,
-                      wait_for_workers: float, threads: int, out: Path | None) -> None:
+                      wait_for_workers: float, threads: int, keep: Path | None,
+                      out: Path | None) -> None:
     """The paper's tables and figures in one report (report.md, results.json, PNGs).
 
     Every cell runs through one grid runner, on this machine or a Dask cluster; resumable.
@@ -80,7 +81,7 @@ def reproduce_command(targets: tuple[str, ...], budget: str, agent: str, q_targe
     """
     from rfdan.experiments.reproduce import check_request, reproduce
     targets = tuple(check_request(list(targets), budget))
-    with make_grid(backend, address, jobs, threads, wait_for_workers) as grid:
+    with make_grid(backend, address, jobs, threads, wait_for_workers, keep) as grid:
         path = reproduce(list(targets) or ["all"], budget, out, grid, agent=agent,
                          q_targets=q_targets)
     click.echo(str(path))

@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import sys
 from collections.abc import Callable, Iterator
+from pathlib import Path
 
 import click
 
@@ -123,6 +124,10 @@ def grid_options(command: Callable) -> Callable:
                           "(queued batch jobs may take long)"),
         click.option("--threads", type=THREADS, default=1, show_default=True,
                      help="torch and numba threads per cell"),
+        click.option("--keep", type=click.Path(file_okay=False, path_type=Path), default=None,
+                     help="also copy each finished cell (its result, its runs' final and best "
+                          "weights and curves; no checkpoints) to DIR/OUT-NAME as it finishes, "
+                          "a folder to commit; cells kept there are restored, not rerun"),
     ]
     for option in reversed(options):
         command = option(command)
@@ -130,10 +135,10 @@ def grid_options(command: Callable) -> Callable:
 
 
 def make_grid(backend: str, address: str | None, jobs: int | None, threads: int,
-              wait_for_workers: float = 600.0):
+              wait_for_workers: float = 600.0, keep: Path | None = None):
     from rfdan.experiments.grid import Grid
     return Grid(backend=backend, address=address, jobs=jobs, threads=threads,
-                wait_for_workers=wait_for_workers)
+                wait_for_workers=wait_for_workers, keep=None if keep is None else str(keep))
 
 
 def feedback_agent_options(command: Callable) -> Callable:

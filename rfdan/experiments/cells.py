@@ -26,6 +26,7 @@ except ImportError:  # Windows: no POSIX locks; the grid runs each cell once the
     fcntl = None
 
 from rfdan.atomic import atomic_write_json, read_json
+from rfdan.experiments.kept import keep_cell, outputs_path
 from rfdan.errors import RfdanError
 from rfdan.log import ensure_handler, logger
 
@@ -116,8 +117,22 @@ def one_run_at_a_time(root: str, name: str) -> Iterator[None]:
                 fcntl.lockf(handle, fcntl.LOCK_UN)
 
 
-def run_cell(root: str, cell: Cell, threads: int, version: str | None = None) -> dict[str, Any]:
-    """Run one cell here and write its result: what every backend's worker calls."""
+_outputs: list[str] | None = None  # what the running cell's workspace steps made or read
+
+
+def record_output(root: str | Path, path: str | Path) -> None:
+    """A workspace step's file or run folder, for the cell that is running (``kept.py``)."""
+    if _outputs is not None:
+        rel = Path(path).resolve().relative_to(Path(root).resolve()).as_posix()
+        if rel not in _outputs:
+            _outputs.append(rel)
+
+
+def run_cell(root: str, cell: Cell, threads: int, version: str | None = None,
+             keep: str | None = None) -> dict[str, Any]:
+    """Run one cell here and write its result: what every backend's worker calls. With
+    ``keep``, the finished cell is also copied there (``rfdan/experiments/kept.py``)."""
+    global _outputs
     if version is not None and code_version() != version:
         raise RfdanError(f"--address: this worker runs rfdan {code_version()}, the client "
                          f"{version} (install the same rfdan on every worker)")
@@ -130,18 +145,25 @@ def run_cell(root: str, cell: Cell, threads: int, version: str | None = None) ->
             done = result_path(root, cell.name)
             if done.is_file():  # a run before ours finished it while we waited
                 return read_json(done, "a finished cell's result")
-            result = cell.function(root, **cell.kwargs)
+            _outputs = []
+            try:
+                result = cell.function(root, **cell.kwargs)
+                atomic_write_json(outputs_path(root, cell.name), _outputs)
+            finally:
+                _outputs = None
             atomic_write_json(done, result)
+            if keep is not None:
+                keep_cell(root, keep, cell.name)
             return result
     finally:
         with _running_lock:
             _running[0] -= 1
 
 
-def timed_cell(root: str, cell: Cell, threads: int,
-                version: str | None = None) -> tuple[dict[str, Any], float]:
+def timed_cell(root: str, cell: Cell, threads: int, version: str | None = None,
+               keep: str | None = None) -> tuple[dict[str, Any], float]:
     start = time.perf_counter()
-    return run_cell(root, cell, threads, version), time.perf_counter() - start
+    return run_cell(root, cell, threads, version, keep), time.perf_counter() - start
 
 
 def worker_init(threads: int) -> None:

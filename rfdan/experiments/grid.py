@@ -29,6 +29,9 @@ JSON-able dict. :meth:`Grid.run` runs them and returns the dicts by cell name:
   ``wait_for_workers`` (600 s by default: a batch queue may hold workers' jobs that long),
   or workers whose rfdan (its version and a hash of its source files) differs from this
   process's.
+- **Kept cells** (``keep``, ``--keep DIR``): each finished cell is also copied, as it
+  finishes, to a folder small enough to commit, and a grid on a fresh clone restores the
+  cells kept there instead of running them (``rfdan/experiments/kept.py``).
 - **Jobs** default to the cores this process may run on (its CPU affinity, which a
   batch scheduler such as SLURM sets to the job's allocation), not the machine's cores.
 """
@@ -48,6 +51,7 @@ from rfdan.limits import check_threads
 from rfdan.experiments.cells import Cell, Log, Progress, grid_log, result_path
 from rfdan.experiments.grid_dask import DaskBackend
 from rfdan.experiments.grid_local import LocalBackend
+from rfdan.experiments.kept import restore_cell
 
 BACKENDS = ("local", "dask")
 
@@ -99,12 +103,14 @@ class Grid:
     retries: int = 2               # more runs of a cell whose worker died
     connect_timeout: float = 30.0  # for a scheduler to answer
     wait_for_workers: float = 600.0  # for its first worker to join
+    keep: str | None = None        # a folder to commit: finished cells kept, and restored (kept.py)
     log: Log = grid_log
     _backend: Backend = field(init=False, repr=False)
     # The cells this grid ran, and those it read back that no run of it made (finished by
     # an earlier invocation), as ROOT/NAME: what a report's "this invocation took" covers.
     ran: set[str] = field(default_factory=set, init=False, repr=False)
     read_back: set[str] = field(default_factory=set, init=False, repr=False)
+    restored: int = field(default=0, init=False, repr=False)  # cells restored from ``keep``
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
@@ -124,6 +130,8 @@ class Grid:
         if not 0 < self.wait_for_workers < float("inf"):
             raise RfdanError(f"--wait-for-workers: must be a positive number of seconds, got "
                              f"{self.wait_for_workers}")
+        if self.keep is not None:
+            self.keep = str(Path(self.keep).resolve())  # workers may start elsewhere
         if self.address and self.backend != "dask":
             raise RfdanError("--address: only with --backend dask")
         self._backend = DaskBackend(self) if self.backend == "dask" else LocalBackend(self)
@@ -139,6 +147,9 @@ class Grid:
         todo = []
         for cell in cells:
             path = result_path(root, cell.name)
+            if not path.is_file() and self.keep is not None and \
+                    restore_cell(root, self.keep, cell.name):
+                self.restored += 1  # finished elsewhere and committed: read back
             if path.is_file():
                 results[cell.name] = read_json(path, "a finished cell's result")
                 if f"{root}/{cell.name}" not in self.ran:
@@ -150,7 +161,9 @@ class Grid:
         progress = Progress(len(todo), self.log)
         where = (f"dask at {self.address}" if self.address else
                  f"{self.backend}, {self.jobs} at a time")
-        self.log(f"grid: {len(todo)} cells to run ({len(results)} read back), {where}, "
+        restored = f", {self.restored} restored from {self.keep}" if self.restored else ""
+        self.restored = 0
+        self.log(f"grid: {len(todo)} cells to run ({len(results)} read back{restored}), {where}, "
                  f"{self.threads} thread(s) each, in {root}")
         failures: dict[str, str] = {}
         try:

@@ -51,7 +51,8 @@ class LocalBackend:
             for cell in todo:
                 progress.start(cell.name)
                 # A cell that raises here stops the grid, traceback and all (a bug).
-                results[cell.name], seconds = timed_cell(root, cell, self.grid.threads)
+                results[cell.name], seconds = timed_cell(root, cell, self.grid.threads,
+                                                        keep=self.grid.keep)
                 progress.finish(cell.name, seconds)
 
     def _local_pool(self) -> Any:
@@ -88,7 +89,8 @@ class LocalBackend:
                             break
                         cell = queue.popleft()
                         try:
-                            future = pool.submit(timed_cell, root, cell, self.grid.threads)
+                            future = pool.submit(timed_cell, root, cell, self.grid.threads, None,
+                                                     self.grid.keep)
                         except BrokenProcessPool:
                             queue.appendleft(cell)
                             broken = True

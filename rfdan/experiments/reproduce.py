@@ -20,6 +20,7 @@ from typing import Callable
 from rfdan.atomic import atomic_write_json, atomic_write_text, claim_folder, read_json
 from rfdan.errors import RfdanError
 from rfdan.experiments.budgets import BUDGET_NAMES
+from rfdan.experiments.table4 import KEEP_REFUSED
 from rfdan.experiments.grid import Grid
 from rfdan.log import logger
 
@@ -104,6 +105,8 @@ def reproduce(targets: list[str], budget: str = "default", out: str | Path | Non
     ``agent`` and ``q_targets`` are Figures 7-8's (default: the paper's, section 4.3)."""
     targets = check_request(targets, budget)
     grid = grid or Grid(log=log)
+    if grid.keep is not None and "table4" in targets:
+        raise RfdanError(KEEP_REFUSED)
     out = claim_folder(out or f"results/reproduce-{budget}", "--out",
                        only=("report.md", "results.json", "table2", "table3", "table4",
                              "figure6", "feedback"))  # a run of before the mark

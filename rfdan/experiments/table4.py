@@ -73,6 +73,9 @@ def look_names(looks: str, lab_model: Path) -> tuple[str, ...]:
     """The controllers of a look set, the lab model by its path (``rfdan/registry.py``)."""
     return tuple(str(lab_model) if name == "LAB" else name for name in LOOKS[looks])
 LAST = 33                     # block IoU over the last 33 steps
+KEEP_REFUSED = ("--keep: Table 4's cells write stores and reconstructors outside their "
+                "workspace steps, which kept cells do not carry (rfdan/experiments/kept.py); "
+                "run it without --keep")
 PAPER = {"1 Lab spec only": 0.58, "2 Lab + 25 estimated field": 0.53,
          "3 Lab + 50 estimated field": 0.70, "4 Lab + 100 estimated field": 0.72,
          "5 Field spec, ground truth": 0.75, "6 Fine-tuned on partial field observations": 0.43}
@@ -310,6 +313,8 @@ def run_table4(budget: str = "default", out: str | Path | None = None, grid: Gri
     ``rows`` (numbers ``"1"``..``"6"`` or ``"G"``; default all) runs only those rows and the
     stages they need, and writes the table with those rows: a later run of more rows in the
     same folder reads back what is done."""
+    if grid is not None and grid.keep is not None:
+        raise RfdanError(KEEP_REFUSED)
     b, grid, root = open_experiment(BUDGETS, budget, out, f"results/table4-{budget}", grid,
                                     log, table=4)
     clock = InvocationClock(grid)

@@ -32,12 +32,13 @@ from typing import Any, Callable
 import numpy as np
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
+from rfdan.errors import RfdanError
 from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
 from rfdan.experiments.cells import Cell, cell_log
 from rfdan.experiments.grid import Grid
 from rfdan.experiments.report import InvocationClock, fmt, markdown_table, summarise
 from rfdan.experiments import table4
-from rfdan.experiments.table4 import LOOKS, look_names
+from rfdan.experiments.table4 import KEEP_REFUSED, LOOKS, look_names
 from rfdan.experiments.workspace import Workspace
 from rfdan.feedback.estimate import SearchSpace
 from rfdan.world.spec import Spec
@@ -157,6 +158,8 @@ def lr_cell(root: str, lr: float, seed: int, spec: Spec, budget: SettingsBudget,
 def run_table4_settings(budget: str = "default", out: str | Path | None = None,
                         grid: Grid | None = None, log: Callable[[str], None] = LOG) -> Path:
     """The candidates on S, the choices by the stated rules; returns ``settings.md``."""
+    if grid is not None and grid.keep is not None:
+        raise RfdanError(KEEP_REFUSED)
     b, grid, root = open_experiment(BUDGETS, budget, out, f"results/table4-settings-{budget}",
                                     grid, log, table="4-settings")
     clock = InvocationClock(grid)

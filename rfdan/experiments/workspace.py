@@ -28,6 +28,7 @@ from rfdan.control.controllers import Controller
 from rfdan.control.evaluate import evaluate
 from rfdan.dan.curves import read_curve  # noqa: F401  (the runners read their cells' curves)
 from rfdan.errors import file_name
+from rfdan.experiments.cells import record_output
 from rfdan.feedback.estimate import field_estimate
 from rfdan.world.sources import Source
 from rfdan.log import logger
@@ -70,6 +71,7 @@ class Workspace:
         out = self.root / "runs" / file_name(name, "a workspace step")
         if (out / "done.json").is_file():
             self.done += 1
+            record_output(self.root, out)
             return out / "best.pt"
         if self.threads:
             config = config.replace(threads=self.threads)
@@ -79,6 +81,7 @@ class Workspace:
         summary = train(source, config, out, resume=resume,
                         progress=lambda n, row: self._progress(name, config.episodes, row))
         atomic_write_json(out / "done.json", summary)
+        record_output(self.root, out)
         self._finished(name, start, f", eval cumulative IoU {summary['eval_cumulative_iou']}")
         return out / "best.pt"
 
@@ -89,6 +92,7 @@ class Workspace:
         out = self.root / "runs" / file_name(name, "a workspace step")
         if (out / "done.json").is_file():
             self.done += 1
+            record_output(self.root, out)
             return out / "best.pt"
         config = retrain_config(read_checkpoint(parent, "model")["train_config"], parent,
                                 episodes, seed)
@@ -102,11 +106,13 @@ class Workspace:
         path = self.root / "evals" / f"{file_name(name, 'a workspace step')}.json"
         if path.is_file():
             self.done += 1
+            record_output(self.root, path)
             return read_json(path, "a stored evaluation")
         start = self._step(f"evaluate {name}")
         result = evaluate(make(), source, episodes=episodes, seed=seed, label=label,
                           last_block=last_block).to_json()
         atomic_write_json(path, result)
+        record_output(self.root, path)
         self._finished(name, start, f", cumulative IoU {result['cumulative_iou']:.3f}")
         return result
 
@@ -117,6 +123,7 @@ class Workspace:
         path = self.root / "estimates" / f"{file_name(name, 'a workspace step')}.yaml"
         if path.is_file():
             self.done += 1
+            self._record_estimate(name)
             return path
         start = self._step(f"deploy and estimate {name}: {episodes} field episodes")
         # An experiment goes on past a deployment that saw nothing (its estimate is then
@@ -130,7 +137,13 @@ class Workspace:
             report["accuracy"] = accuracy
         atomic_write_json(self.root / "estimates" / f"{name}.json", report)
         atomic_write_text(path, estimate.spec.to_yaml())
+        self._record_estimate(name)
         self._finished(name, start, "".join(f"; {note}" for note in estimate.notes))
         return path
+
+    def _record_estimate(self, name: str) -> None:
+        for suffix in (".yaml", ".json", ".records.npz"):
+            if (self.root / "estimates" / f"{name}{suffix}").is_file():
+                record_output(self.root, self.root / "estimates" / f"{name}{suffix}")
 
 

@@ -1,0 +1,78 @@
+"""Kept cells: a grid's finished cells in a folder small enough to commit, restored elsewhere.
+
+Not a paper concept, but how a grid longer than a session (the long Tables 2-3 and
+Figures 7-8) is finished over several sessions and machines: only what is committed
+travels. With ``--keep DIR``, each cell that finishes is copied, as it finishes, to
+``DIR/ROOT-NAME/`` (the grid root's folder name, e.g. ``table3`` under ``rfdan reproduce``).
+What is copied:
+
+- its result, ``cells/NAME.json``, and the list of what it made (``cells/NAME.outputs.json``:
+  the runs, evaluations and estimates its workspace steps made or read, recorded by
+  ``rfdan/experiments/workspace.py``);
+- of each run, the final and best weights, its config and spec, its curves, ``done.json``
+  and ``curve.png``. Not ``checkpoint.pt``, which holds the replay buffer: 160 MB a cell.
+
+A grid started on a fresh clone with the same ``--keep DIR`` restores every kept cell into
+its root before it runs anything, so it reads them back and runs only what is missing. An
+unfinished cell resumes from its checkpoint where the machine still has it, and starts over
+where it does not. Cells that write outside workspace steps (Table 4's stores and
+reconstructors) are not covered: ``--keep`` refuses them in one line.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+from rfdan.atomic import atomic_write_bytes, atomic_write_json, read_json
+
+RUN_FILES = ("model.pt", "best.pt", "config.yaml", "spec.yaml", "metrics.csv", "timing.csv",
+             "done.json", "curve.png")
+
+
+def kept_root(keep: str | Path, root: str | Path) -> Path:
+    """Where a grid root's cells are kept: ``KEEP/ROOT-NAME``."""
+    return Path(keep) / Path(root).name
+
+
+def outputs_path(root: str | Path, name: str) -> Path:
+    return Path(root) / "cells" / f"{name}.outputs.json"
+
+
+def _copy(source: Path, target: Path) -> None:
+    atomic_write_bytes(target, source.read_bytes())
+
+
+def _files(root: Path, outputs: list[str]) -> list[str]:
+    """The root-relative files that keep a cell's outputs: a run folder's kept files, or
+    the file itself."""
+    files = []
+    for rel in outputs:
+        path = root / rel
+        if path.is_dir():
+            files += [f"{rel}/{name}" for name in RUN_FILES if (path / name).is_file()]
+        elif path.is_file():
+            files.append(rel)
+    return files
+
+
+def keep_cell(root: str | Path, keep: str | Path, name: str) -> None:
+    """Copy a finished cell (its result, its outputs' kept files) to the keep folder; the
+    result last, so a cell kept halfway is not taken as kept."""
+    root, target = Path(root), kept_root(keep, root)
+    outputs = read_json(outputs_path(root, name), "a cell's list of outputs")
+    for rel in _files(root, outputs):
+        _copy(root / rel, target / rel)
+    atomic_write_json(outputs_path(target, name), outputs)
+    _copy(root / "cells" / f"{name}.json", target / "cells" / f"{name}.json")
+
+
+def restore_cell(root: str | Path, keep: str | Path, name: str) -> bool:
+    """A kept cell back into ``root`` (its outputs, then its result); False if not kept."""
+    root, source = Path(root), kept_root(keep, root)
+    if not (source / "cells" / f"{name}.json").is_file():
+        return False
+    outputs = read_json(outputs_path(source, name), "a kept cell's list of outputs")
+    for rel in _files(source, outputs):
+        _copy(source / rel, root / rel)
+    atomic_write_json(outputs_path(root, name), outputs)
+    _copy(source / "cells" / f"{name}.json", root / "cells" / f"{name}.json")
+    return True

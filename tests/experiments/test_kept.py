@@ -1,0 +1,57 @@
+"""Kept cells (rfdan/experiments/kept.py): a grid finished on a second clone from the
+committed cells of a first, interrupted one."""
+from __future__ import annotations
+
+import json
+import shutil
+
+import pytest
+
+
+@pytest.mark.slow
+def test_a_grid_finishes_on_a_second_clone_from_the_cells_the_first_kept(run_cli, tmp_path):
+    first, second = tmp_path / "clone1", tmp_path / "clone2"
+    keep = tmp_path / "committed"  # what the first clone commits
+    args = ("table", "2", "--budget", "quick", "--jobs", "1", "--keep")
+    whole = run_cli("table", "2", "--budget", "quick", "--jobs", "1", "--out",
+                    tmp_path / "whole" / "table2")
+    assert whole.code == 0, whole.err
+    r = run_cli(*args, keep, "--out", first / "table2")
+    assert r.code == 0, r.err
+    kept = keep / "table2"
+    names = sorted(p.stem for p in (kept / "cells").glob("*.json") if ".outputs" not in p.name)
+    assert len(names) == 3
+    # Small enough to commit: results, weights and curves, never a checkpoint.
+    assert not list(kept.rglob("checkpoint.pt")) and list(kept.rglob("best.pt"))
+    assert sum(p.stat().st_size for p in kept.rglob("*") if p.is_file()) < 5_000_000
+    # The first clone was interrupted after two cells: the third was never kept.
+    lost = names[0]
+    (kept / "cells" / f"{lost}.json").unlink()
+    for run in json.loads((kept / "cells" / f"{lost}.outputs.json").read_text()):
+        shutil.rmtree(kept / run, ignore_errors=True)
+        (kept / run).unlink(missing_ok=True)
+    # A fresh clone: nothing but the committed folder. Two cells restored, one run.
+    r = run_cli(*args, keep, "--out", second / "table2")
+    assert r.code == 0, r.err
+    assert "1 cells to run (2 read back, 2 restored from" in r.err
+    assert (kept / "cells" / f"{lost}.json").is_file()  # kept now, as it finished
+    # The same results as one uninterrupted run (wall-clock times aside).
+    def untimed(value):
+        if isinstance(value, dict):
+            return {k: untimed(v) for k, v in value.items() if "wall" not in k and k != "seconds"}
+        return [untimed(v) for v in value] if isinstance(value, list) else value
+    results = [untimed(json.loads((root / "table2" / "results.json").read_text()))
+               for root in (second, tmp_path / "whole")]
+    assert results[0] == results[1]
+    # A third run reads everything back and runs nothing.
+    r = run_cli(*args, keep, "--out", tmp_path / "clone3" / "table2")
+    assert r.code == 0 and "cells to run" not in r.err
+
+
+def test_keep_refuses_table_4_in_one_line(run_cli, tmp_path):
+    r = run_cli("table", "4", "--budget", "quick", "--keep", tmp_path / "k", "--out", tmp_path / "t")
+    assert r.code == 2 and "--keep: Table 4's cells write stores" in r.err
+    r = run_cli("reproduce", "table4", "--budget", "quick", "--keep", tmp_path / "k",
+                "--out", tmp_path / "r")
+    assert r.code == 2 and "--keep: Table 4's cells" in r.err
+    assert not (tmp_path / "t").exists() and not (tmp_path / "k").exists()
