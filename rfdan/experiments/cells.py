@@ -117,22 +117,24 @@ def one_run_at_a_time(root: str, name: str) -> Iterator[None]:
                 fcntl.lockf(handle, fcntl.LOCK_UN)
 
 
-_outputs: list[str] | None = None  # what the running cell's workspace steps made or read
+# What the running cell's workspace steps made or read, per thread (a Dask worker may run
+# cells in several threads).
+_outputs = threading.local()
 
 
 def record_output(root: str | Path, path: str | Path) -> None:
     """A workspace step's file or run folder, for the cell that is running (``kept.py``)."""
-    if _outputs is not None:
+    made = getattr(_outputs, "paths", None)
+    if made is not None:
         rel = Path(path).resolve().relative_to(Path(root).resolve()).as_posix()
-        if rel not in _outputs:
-            _outputs.append(rel)
+        if rel not in made:
+            made.append(rel)
 
 
 def run_cell(root: str, cell: Cell, threads: int, version: str | None = None,
              keep: str | None = None) -> dict[str, Any]:
     """Run one cell here and write its result: what every backend's worker calls. With
     ``keep``, the finished cell is also copied there (``rfdan/experiments/kept.py``)."""
-    global _outputs
     if version is not None and code_version() != version:
         raise RfdanError(f"--address: this worker runs rfdan {code_version()}, the client "
                          f"{version} (install the same rfdan on every worker)")
@@ -145,12 +147,12 @@ def run_cell(root: str, cell: Cell, threads: int, version: str | None = None,
             done = result_path(root, cell.name)
             if done.is_file():  # a run before ours finished it while we waited
                 return read_json(done, "a finished cell's result")
-            _outputs = []
+            _outputs.paths = []
             try:
                 result = cell.function(root, **cell.kwargs)
-                atomic_write_json(outputs_path(root, cell.name), _outputs)
+                atomic_write_json(outputs_path(root, cell.name), _outputs.paths)
             finally:
-                _outputs = None
+                _outputs.paths = None
             atomic_write_json(done, result)
             if keep is not None:
                 keep_cell(root, keep, cell.name)
