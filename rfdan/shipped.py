@@ -3,9 +3,9 @@
 Not a paper concept: the house's plumbing. The shipped folders (``specs/``, ``configs/``,
 ``zoo/``) and :func:`parse_yaml`, which every YAML file rfdan reads goes through (specs,
 pools, episode sets, training configs). A file that is not UTF-8, is not valid YAML,
-writes a key twice in one mapping or uses an alias (``*name``) is one :class:`~rfdan.errors.RfdanError` line naming the
-file, and where it can the line and the key, never a traceback and never a silent
-choice between the two values.
+writes a key twice in one mapping or uses an alias (``*name``) is one
+:class:`~rfdan.errors.RfdanError` line naming the file, and where it can the line and the
+key, never a traceback and never a silent choice between the two values.
 """
 from __future__ import annotations
 

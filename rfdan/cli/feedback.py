@@ -7,8 +7,9 @@ from pathlib import Path
 
 import click
 
-from rfdan.cli.options import (THREADS, COUNT, EXPERIMENT_BUDGETS, SEED, budget_option, feedback_agent_options,
-                               grid_options, make_grid, renamed, spec_option)
+from rfdan.cli.options import (COUNT, EXPERIMENT_BUDGETS, SEED, THREADS, budget_option,
+                               feedback_agent_options, grid_options, make_grid, renamed,
+                               spec_option)
 from rfdan.feedback.estimate import deploy_and_estimate
 from rfdan.registry import make_controller
 from rfdan.world.pool import parse_pool_args
@@ -22,7 +23,8 @@ def feedback_group() -> None:
 @feedback_group.command("estimate")
 @click.option("--controller", "controller_name", default="expert", show_default=True,
               help="the deployed controller: random, scan, scan-and-dwell, expert, or a model.pt")
-@spec_option("--field", "field_ref", required=True, help="the field spec (simulates the field only)")
+@spec_option("--field", "field_ref", required=True,
+             help="the field spec (simulates the field only)")
 @spec_option("--assume-spec", "assume_ref", default=None,
               help="what scan-and-dwell and expert assume [default: the search space, since "
                    "the field spec is hidden]")

@@ -181,7 +181,8 @@ def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = Fal
     also writes each iteration's numbers to ``out/tensorboard/`` (``rfdan/dan/tensorboard.py``).
     """
     resolve_device(device or config.device)  # refuse a missing CUDA before touching --out
-    check_threads(threads or config.threads, "threads (the config's, or --threads)")  # beyond the cores: thrashing
+    # Beyond the cores only thrashes (or crashes OpenMP): refused before --out is touched.
+    check_threads(threads or config.threads, "threads (the config's, or --threads)")
     if tensorboard:
         check_tensorboard()  # a missing extra is one line before --out is touched
     run = RunDirectory(out)

@@ -8,11 +8,11 @@ whose rfdan (its version and a hash of its source files) differs from this proce
 worker that dies mid-cell is Dask's to reschedule (``allowed-failures`` is the grid's
 ``retries``); a cell stopped by a signal saved a checkpoint and is submitted again.
 
-**A worker asked to stop** (retired by ``adapt``, at its ``--lifetime``, closed) runs :class:`StopCellsOnClose`'s teardown, which
-asks the process's cells to stop (``rfdan/stop.py``): a training run saves a checkpoint at
-the end of its iteration. The scheduler may already have moved the cell to another worker;
-that run waits for the first to let go of the cell's lock (``cells.one_run_at_a_time``)
-and resumes from what it saved.
+**A worker asked to stop** (retired by ``adapt``, at its ``--lifetime``, closed) runs
+:class:`StopCellsOnClose`'s teardown, which asks the process's cells to stop
+(``rfdan/stop.py``): a training run saves a checkpoint at the end of its iteration. The
+scheduler may already have moved the cell to another worker; that run waits for the first
+to let go of the cell's lock (``cells.one_run_at_a_time``) and resumes from what it saved.
 """
 from __future__ import annotations
 
@@ -21,7 +21,8 @@ import time
 from typing import TYPE_CHECKING, Any
 
 from rfdan.errors import Interrupted, RfdanError
-from rfdan.experiments.cells import Cell, Progress, cells_running, code_version, describe, timed_cell
+from rfdan.experiments.cells import (Cell, Progress, cells_running, code_version, describe,
+                                     timed_cell)
 from rfdan.stop import clear_stop, request_stop
 
 try:  # the [cluster] extra; without it the backend refuses in open()

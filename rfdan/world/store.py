@@ -33,8 +33,9 @@ cells only read that one, opened ``readonly``. Provenance keys that name another
 the same store (:data:`ID_KEYS`) are renumbered by the copy.
 
 ``rfdan store ls | show`` reads stores; ``rfdan store export | import`` moves them
-(``rfdan/world/store_export.py``: to ``.npz`` and back). A missing file, a file that is not SQLite and an SQLite file that is not an
-rfdan store each give one line and exit code 2.
+(``rfdan/world/store_export.py``: to ``.npz`` and back). A missing file, a file that is
+not SQLite, an SQLite file that is not an rfdan store and a damaged episode each give one
+line and exit code 2.
 """
 from __future__ import annotations
 
