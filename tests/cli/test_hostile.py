@@ -203,7 +203,7 @@ def test_an_empty_result_file_in_a_grid_folder_is_one_line(run_cli, tmp_path, da
     args = ("table", "2", "--budget", "quick", "--jobs", "1", "--out", out)
     assert run_cli(*args).code == 0
     target = out / "settings.json" if damage == "settings.json" else \
-        sorted((out / "cells").glob("*.json"))[0]
+        sorted(p for p in (out / "cells").glob("*.json") if ".outputs" not in p.name)[0]
     target.write_text("")
     res = run_cli("-q", *args)  # -q: the error line alone, no progress lines before it
     one_line(res, f"{target.name}: ")
@@ -305,7 +305,8 @@ def test_sigterm_to_a_grid_stops_its_workers_and_the_grid_resumes(tmp_path):
              and "(Z)" not in Path(f"/proc/{pid}/stat").read_text()[:200]
              and " Z " not in Path(f"/proc/{pid}/stat").read_text()[:200]}
     assert not alive, alive
-    finished = len(list((out / "cells").glob("*.json")))
+    finished = len([p for p in (out / "cells").glob("*.json")
+                    if not p.name.endswith(".outputs.json")])  # results, not outputs lists
     again = subprocess.run(args, capture_output=True, text=True, env=env, cwd=tmp_path,
                            timeout=600)
     assert again.returncode == 0, again.stderr
