@@ -54,25 +54,25 @@ def _files(root: Path, outputs: list[str]) -> list[str]:
     return files
 
 
-def keep_cell(root: str | Path, keep: str | Path, name: str) -> None:
-    """Copy a finished cell (its result, its outputs' kept files) to the keep folder; the
-    result last, so a cell kept halfway is not taken as kept."""
-    root, target = Path(root), kept_root(keep, root)
-    outputs = read_json(outputs_path(root, name), "a cell's list of outputs")
-    for rel in _files(root, outputs):
-        _copy(root / rel, target / rel)
+def _copy_cell(source: Path, target: Path, name: str) -> None:
+    """A finished cell from one root to another: its outputs' kept files, its outputs list,
+    and its result last, so that a cell copied halfway is not taken as done."""
+    outputs = read_json(outputs_path(source, name), "a cell's list of outputs")
+    for rel in _files(source, outputs):
+        _copy(source / rel, target / rel)
     atomic_write_json(outputs_path(target, name), outputs)
-    _copy(root / "cells" / f"{name}.json", target / "cells" / f"{name}.json")
+    _copy(source / "cells" / f"{name}.json", target / "cells" / f"{name}.json")
+
+
+def keep_cell(root: str | Path, keep: str | Path, name: str) -> None:
+    """Copy a finished cell to the keep folder."""
+    _copy_cell(Path(root), kept_root(keep, root), name)
 
 
 def restore_cell(root: str | Path, keep: str | Path, name: str) -> bool:
-    """A kept cell back into ``root`` (its outputs, then its result); False if not kept."""
-    root, source = Path(root), kept_root(keep, root)
+    """A kept cell back into ``root``; False if it was not kept."""
+    source = kept_root(keep, root)
     if not (source / "cells" / f"{name}.json").is_file():
         return False
-    outputs = read_json(outputs_path(source, name), "a kept cell's list of outputs")
-    for rel in _files(source, outputs):
-        _copy(source / rel, root / rel)
-    atomic_write_json(outputs_path(root, name), outputs)
-    _copy(source / "cells" / f"{name}.json", root / "cells" / f"{name}.json")
+    _copy_cell(source, Path(root), name)
     return True
