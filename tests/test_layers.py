@@ -11,7 +11,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "rfdan"
 # Lowest first; a module may import its own layer and those before it, never one after.
-LAYERS = [("errors", "atomic", "shipped", "log", "stop", "limits"), ("world",), ("control",), ("envs",), ("dan",),
+LAYERS = [("errors", "atomic", "shipped", "log", "stop", "limits"), ("world",), ("control",), ("envs",), ("dan",), ("zoo",),
           ("feedback",), ("fieldstate",), ("registry",), ("experiments",), ("cli",)]
 RANK = {name: i for i, names in enumerate(LAYERS) for name in names}
 
@@ -122,6 +122,10 @@ def test_the_scan_sees_an_upward_import(tmp_path):
         ("rfdan.dan.agent", False), ("rfdan.dan.agent.load_agent", False)]
 
 
+# Adapters to torch libraries, torch by design: SB3 is built on it.
+TORCH_BY_DESIGN = ("rfdan.envs.sb3_vector",)
+
+
 @pytest.mark.parametrize("packages", [
     "rfdan.world rfdan.control rfdan.envs rfdan.feedback.deploy rfdan.feedback.estimate "
     "rfdan.registry rfdan.shipped",
@@ -131,7 +135,7 @@ def test_the_lower_layers_and_the_package_face_import_without_torch(packages):
             f"for name in {packages.split()!r}:\n"
             "    pkg = importlib.import_module(name)\n"
             "    for m in pkgutil.iter_modules(getattr(pkg, '__path__', [])):\n"
-            "        if name != 'rfdan':\n"
+            f"        if name != 'rfdan' and f'{{name}}.{{m.name}}' not in {TORCH_BY_DESIGN!r}:\n"
             "            importlib.import_module(f'{name}.{m.name}')\n"
             "print(sorted(m for m in sys.modules if m.split('.')[0] == 'torch')[:3])\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)

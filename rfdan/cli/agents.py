@@ -196,11 +196,16 @@ def spec_check_command(files: tuple[str, ...]) -> None:
 
 @click.command("zoo")
 def zoo_command() -> None:
-    """List the trained agents shipped with rfdan (--controller zoo:NAME) and their commands."""
-    from rfdan.dan.zoo import listing
+    """List the trained agents shipped with rfdan (--controller zoo:NAME), their scores and
+    the commands that made them."""
+    from rfdan.dan.zoo import SCORE_EPISODES, SCORE_SEED, listing
     rows = listing()
     if not rows:
         click.echo("no trained agents are shipped in this version")
     for row in rows:
-        click.echo(f"{row['name']}  {row['about']}{'' if row['present'] else '  [file missing]'}\n"
-                   f"    made by: {row['command']}")
+        click.echo(f"{row['name']}  {row['about']}{'' if row['present'] else '  [file missing]'}")
+        for spec, s in row["scores"].items():
+            click.echo(f"    on {spec}: cumulative IoU {s['cumulative_iou']:.3f} "
+                       f"+- {s['cumulative_iou_sem']:.3f}, late block IoU {s['block_iou_late']:.3f}"
+                       f"  ({SCORE_EPISODES} fresh episodes, rfdan eval seed {SCORE_SEED})")
+        click.echo(f"    made by: {row['command']}")

@@ -10,19 +10,27 @@ recorded in the entry, and ``tests/dan/test_zoo.py`` reruns the first iterations
 command and checks them against the shipped ``metrics.csv``.
 
 ``--controller zoo:NAME`` in ``rfdan eval`` and ``rfdan show`` loads one
-(``rfdan/registry.py``); ``rfdan zoo`` lists them. Their measured figures are in
-``docs/notebook/zoo.md``.
+(``rfdan/registry.py``), ``rfdan.zoo.load_policy`` gives one as a policy on the Gymnasium
+environment; ``rfdan zoo`` lists them with their scores. The scores (A and B1, ``rfdan
+eval``'s 100 fresh episodes of seed 0) are measured by :func:`measure_scores` and stored in
+``rfdan/zoo/scores.json`` beside the weights (``python docs/make_zoo.py`` writes it and
+``docs/zoo.md``'s table from it); ``tests/dan/test_zoo.py`` measures them again.
 """
 from __future__ import annotations
 
 import hashlib
+import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from rfdan.errors import RfdanError
 from rfdan.shipped import ZOO_DIR
 
 PREFIX = "zoo:"
+SCORES_PATH = ZOO_DIR / "scores.json"
+SCORED_SPECS = ("A", "B1")  # the training spec and Figure 6b's out-of-distribution one
+SCORE_EPISODES, SCORE_SEED = 100, 0  # rfdan eval's defaults: episodes never trained on
 
 
 @dataclass(frozen=True)
@@ -107,7 +115,36 @@ def weights_digest(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def listing() -> list[dict[str, str | bool]]:
-    """What ``rfdan zoo`` prints: one row per entry."""
+def measure_scores(name: str) -> dict[str, dict[str, float]]:
+    """``zoo:NAME``'s scores as ``rfdan eval --controller zoo:NAME --spec S`` measures them,
+    for each spec of ``SCORED_SPECS``: cumulative IoU, its standard error, late block IoU."""
+    from rfdan.control.evaluate import evaluate
+    from rfdan.dan.agent import load_agent
+    from rfdan.world.sources import load_source
+    scores = {}
+    for spec in SCORED_SPECS:
+        result = evaluate(load_agent(zoo_path(name)), load_source(spec),
+                          episodes=SCORE_EPISODES, seed=SCORE_SEED)
+        scores[spec] = {"cumulative_iou": round(result.cumulative_iou, 6),
+                        "cumulative_iou_sem": round(result.cumulative_iou_sem, 6),
+                        "block_iou_late": round(result.block_iou_late, 6)}
+    return scores
+
+
+def stored_scores() -> dict[str, Any]:
+    """``rfdan/zoo/scores.json``: ``{"episodes", "seed", "agents": {NAME: {SPEC: {...}}}}``
+    ({} when the file is missing)."""
+    try:
+        return json.loads(SCORES_PATH.read_text())
+    except FileNotFoundError:
+        return {}
+    except ValueError:
+        raise RfdanError(f"{SCORES_PATH}: not valid JSON; rewrite it with "
+                         "python docs/make_zoo.py") from None
+
+
+def listing() -> list[dict[str, Any]]:
+    """What ``rfdan zoo`` prints: one row per entry, with its stored scores ({} if none)."""
+    agents = stored_scores().get("agents", {})
     return [{"name": PREFIX + e.name, "about": e.about, "command": e.command(),
-             "present": e.path.is_file()} for e in ENTRIES]
+             "present": e.path.is_file(), "scores": agents.get(e.name, {})} for e in ENTRIES]

@@ -9,8 +9,11 @@ F)`` for ``n`` episodes at once), asks the policy where to look, and reports the
 persistent state, as the environment does by default. So an agent scores here what it
 scored in the environment with ``report="persistent"``.
 
-``--controller`` takes ``MODEL.zip`` (a stable-baselines3 model; extra ``[sb3]``) or
-``MODULE:NAME`` (a callable, imported), for example ``rfdan.envs.external:stalest_window``.
+``--controller`` takes ``MODEL.zip`` (a stable-baselines3 or sb3-contrib model; extra
+``[sb3]``) or ``MODULE:NAME`` (a callable, imported), for example
+``rfdan.envs.external:stalest_window``. A model is asked through SB3's
+``predict(obs, state, episode_start)`` (:class:`PredictPolicy`), so a recurrent policy
+(sb3-contrib's ``RecurrentPPO``) carries its state through each episode, as it did in training.
 """
 from __future__ import annotations
 
@@ -18,7 +21,7 @@ import importlib
 import json
 import zipfile
 from pathlib import Path
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -41,6 +44,8 @@ class PolicyController(Controller):
 
     def reset(self, geometry: Geometry, n: int, rng: np.random.Generator) -> None:
         super().reset(geometry, n, rng)
+        if hasattr(self.policy, "reset"):  # a stateful policy begins new episodes
+            self.policy.reset()
         shape = (channels(geometry.n_classes), geometry.bands)
         if self.observation_shape is not None and tuple(self.observation_shape) != shape:
             raise RfdanError(f"--controller: {self.name} was trained on observations of shape "
@@ -71,6 +76,30 @@ class PolicyController(Controller):
         return self.persistent.class_probabilities() if self.geometry.n_classes else None
 
 
+class PredictPolicy:
+    """An object with SB3's ``predict(obs, state, episode_start, deterministic)`` (an SB3 or
+    sb3-contrib model, ``rfdan.zoo.load_policy``'s agents) as a policy: the state it returns
+    is passed back at the next step, and ``episode_start`` is true at each episode's
+    first step only, as SB3's ``evaluate_policy`` does. Stateless models ignore both."""
+
+    def __init__(self, model: Any):
+        self.model = model
+        self.reset()
+
+    def reset(self) -> None:
+        self.state: Any = None
+        self.episode_start: np.ndarray | None = None
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        if self.episode_start is None or len(self.episode_start) != len(obs):
+            self.episode_start = np.ones(len(obs), bool)
+        looks, self.state = self.model.predict(obs, state=self.state,
+                                               episode_start=self.episode_start,
+                                               deterministic=True)
+        self.episode_start = np.zeros(len(obs), bool)
+        return looks
+
+
 def stalest_window(obs: np.ndarray) -> np.ndarray:
     """A hand-written policy on the environment's observations, as an example: look at the
     window whose bands have gone longest unseen (ties: the lowest). ``(n, C, F) -> (n,)``.
@@ -97,11 +126,17 @@ def load_callable(reference: str, option: str = "--controller") -> PolicyControl
     return PolicyController(policy, name=reference)
 
 
-def sb3_algorithm(path: Path) -> str:
-    """The algorithm class (``DQN``, ``PPO``, ``A2C``, ...) a stable-baselines3 model file was
-    saved by. SB3 records the policy's class, not the algorithm's: DQN's policies live in
-    ``stable_baselines3.dqn.policies``, but PPO and A2C share ``common.policies``, and are
-    told apart by the settings saved beside it (only PPO has ``clip_range``)."""
+# sb3-contrib's policy modules that are not named after their algorithm
+CONTRIB_POLICIES = {"common.recurrent": "RecurrentPPO", "common.maskable": "MaskablePPO",
+                    "qrdqn": "QRDQN", "ars": "ARS", "tqc": "TQC", "crossq": "CrossQ"}
+
+
+def sb3_algorithm(path: Path) -> tuple[str, str]:
+    """The package and algorithm class (``stable_baselines3``/``DQN``, ``sb3_contrib``/
+    ``RecurrentPPO``, ...) a model file was saved by. SB3 records the policy's class, not
+    the algorithm's: DQN's policies live in ``stable_baselines3.dqn.policies``, but PPO, A2C
+    and sb3-contrib's TRPO share ``stable_baselines3.common.policies``, and are told apart by
+    the settings saved beside it (only PPO has ``clip_range``, only TRPO ``cg_max_steps``)."""
     try:
         with zipfile.ZipFile(path) as archive:
             data = json.loads(archive.read("data"))
@@ -109,30 +144,35 @@ def sb3_algorithm(path: Path) -> str:
     except (zipfile.BadZipFile, KeyError, ValueError, TypeError):
         raise RfdanError(f"--controller: {path}: not a stable-baselines3 model file") from None
     parts = module.split(".")
-    if len(parts) < 2 or parts[0] != "stable_baselines3":
+    if len(parts) < 2 or parts[0] not in ("stable_baselines3", "sb3_contrib"):
         raise RfdanError(f"--controller: {path}: not a stable-baselines3 model ({module})")
+    if parts[0] == "sb3_contrib":
+        name = CONTRIB_POLICIES.get(".".join(parts[1:3]), CONTRIB_POLICIES.get(parts[1]))
+        if name is None:
+            raise RfdanError(f"--controller: {path}: an sb3-contrib model rfdan does not know "
+                             f"({module})")
+        return "sb3_contrib", name
     if parts[1] == "common":
-        return "PPO" if "clip_range" in data else "A2C"
-    return parts[1].upper()
+        if "cg_max_steps" in data:
+            return "sb3_contrib", "TRPO"
+        return "stable_baselines3", "PPO" if "clip_range" in data else "A2C"
+    return "stable_baselines3", parts[1].upper()
 
 
 def load_sb3(path: str | Path) -> PolicyController:
-    """A stable-baselines3 model file as a controller (deterministic actions, CPU)."""
+    """A stable-baselines3 or sb3-contrib model file as a controller (deterministic
+    actions, CPU; a recurrent policy's state carried through each episode)."""
     path = Path(path)
     if not path.is_file():
         raise RfdanError(f"--controller: {path}: no such model file")
-    algorithm = sb3_algorithm(path)
+    package, algorithm = sb3_algorithm(path)
     try:
-        import stable_baselines3
+        library = importlib.import_module(package)
     except ImportError:
-        raise RfdanError(f"--controller: {path} is a stable-baselines3 model; install the extra: "
+        raise RfdanError(f"--controller: {path} is a {package} model; install the extra: "
                          "pip install -c constraints.txt -e '.[sb3]'") from None
-    if not hasattr(stable_baselines3, algorithm):
-        raise RfdanError(f"--controller: {path}: stable-baselines3 has no {algorithm}")
-    model = getattr(stable_baselines3, algorithm).load(path, device="cpu")
-
-    def policy(obs: np.ndarray) -> np.ndarray:
-        return model.predict(obs, deterministic=True)[0]
-
-    return PolicyController(policy, name=path.name,
+    if not hasattr(library, algorithm):
+        raise RfdanError(f"--controller: {path}: {package} has no {algorithm}")
+    model = getattr(library, algorithm).load(path, device="cpu")
+    return PolicyController(PredictPolicy(model), name=path.name,
                             observation_shape=model.observation_space.shape)

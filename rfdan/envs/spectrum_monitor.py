@@ -56,12 +56,14 @@ exactly what ``num_envs`` single environments give, but steps them as one batch.
 """
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.envs.registration import EnvSpec
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
@@ -89,6 +91,17 @@ def load_env_source(spec: str | Path | Source) -> Source:
         raise RfdanError(f"spec: must be a shipped spec's name, a spec or pool file, or a "
                          f"Spec / SpecPool / EpisodeSet, got {brief(spec)}")
     return spec
+
+
+def with_episode_steps(spec: EnvSpec | None, calls: int) -> EnvSpec | None:
+    """``spec`` with ``max_episode_steps`` filled in: the episode length is the spec's (and
+    the report's), known only once the environment is built, so the registry cannot hold it.
+    Filled in on the environment's own spec, ``gymnasium.make`` adds no ``TimeLimit`` (that
+    would truncate one call early with ``report="agent"``) and the time-aware wrappers
+    (``TimeAwareObservation``) read the true length."""
+    if spec is None or spec.max_episode_steps is not None:
+        return spec
+    return dataclasses.replace(spec, max_episode_steps=calls)
 
 
 def window_table(bands: int, receiver_bands: int) -> np.ndarray:
@@ -246,6 +259,19 @@ class SpectrumMonitorEnv(gym.Env):
         self.observation_space, self.action_space = self.engine.spaces()
         self.render_mode = render_mode
         self._last: dict[str, np.ndarray] = {}
+        self.spec = EnvSpec(ENV_ID, entry_point="rfdan.envs.spectrum_monitor:SpectrumMonitorEnv",
+                            kwargs=dict(spec=spec, reward=reward, block=block, report=report,
+                                        render_mode=render_mode, backend=backend))
+
+    @property
+    def spec(self) -> EnvSpec | None:
+        """Gymnasium's record of how the environment was made, ``max_episode_steps`` filled
+        in (:func:`with_episode_steps`); ``gymnasium.make`` sets it."""
+        return self._spec
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        self._spec = with_episode_steps(value, self.engine.calls)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -314,6 +340,19 @@ class SpectrumMonitorVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._generators: list[np.random.Generator | None] = [None] * self.num_envs
         self._ended = False
+        self.spec = EnvSpec(ENV_ID, vector_entry_point=(
+            "rfdan.envs.spectrum_monitor:SpectrumMonitorVectorEnv"), kwargs=dict(
+            num_envs=num_envs, spec=spec, reward=reward, block=block, report=report,
+            backend=backend))
+
+    @property
+    def spec(self) -> EnvSpec | None:
+        """As the single environment's: ``max_episode_steps`` filled in."""
+        return self._spec
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        self._spec = with_episode_steps(value, self.engine.calls)
 
     def reset(self, *, seed: int | list[int | None] | None = None,
               options: dict[str, Any] | None = None):

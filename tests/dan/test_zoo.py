@@ -78,3 +78,34 @@ def test_a_missing_zoo_file_is_one_line_naming_the_command_that_remakes_it(run_c
     assert "missing" in result.err and zoo.entry("A-convlstm").command() in result.err
     listed = run_cli("zoo")
     assert listed.code == 0 and "[file missing]" in listed.out
+
+
+def _stored_equal_measured(name):
+    stored = zoo.stored_scores()["agents"][name]
+    measured = zoo.measure_scores(name)
+    assert measured == stored, f"{name}: rfdan/zoo/scores.json is stale; run docs/make_zoo.py"
+
+
+def test_the_stored_scores_are_what_rfdan_eval_measures():
+    _stored_equal_measured("A-infomax")  # one agent here, every agent in the slow suite
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("e", ENTRIES)
+def test_every_stored_score_is_what_rfdan_eval_measures(e):
+    _stored_equal_measured(e.name)
+
+
+def test_rfdan_zoo_prints_the_stored_scores_and_the_page_shows_them(run_cli):
+    import subprocess
+    import sys
+    from pathlib import Path
+    listed = run_cli("zoo")
+    assert listed.code == 0, listed.err
+    for e in zoo.ENTRIES:
+        for spec, s in zoo.stored_scores()["agents"][e.name].items():
+            assert f"on {spec}: cumulative IoU {s['cumulative_iou']:.3f}" in listed.out
+    script = Path(__file__).parents[2] / "docs" / "make_zoo.py"
+    out = subprocess.run([sys.executable, str(script), "--check"], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stdout + out.stderr

@@ -206,7 +206,7 @@ def test_sb3_models_round_trip_into_rfdan_eval(tmp_path, run_cli, algorithm, set
                                     policy_kwargs={"net_arch": [16]}, **settings)
     model.learn(128)
     model.save(tmp_path / "dqn.zip")
-    assert sb3_algorithm(tmp_path / "dqn.zip") == algorithm
+    assert sb3_algorithm(tmp_path / "dqn.zip") == ("stable_baselines3", algorithm)
     result = run_cli("eval", "--controller", tmp_path / "dqn.zip", "--spec", "A",
                      "--episodes", "8")
     assert result.code == 0, result.err
