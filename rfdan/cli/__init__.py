@@ -11,8 +11,8 @@ import sys
 
 import click
 
-from rfdan.cli.agents import (eval_command, plot_command, show_command, spec_group, train_command,
-                              zoo_command)
+from rfdan.cli.agents import (eval_command, plot_command, record_command, show_command, spec_group,
+                              train_command, zoo_command)
 from rfdan.cli.experiments import demo_command, reproduce_command, table_command
 from rfdan.cli.feedback import feedback_group
 from rfdan.cli.field import reconstruct_group, store_group
@@ -32,7 +32,7 @@ def cli(quiet: int, verbose: int) -> None:
 
 
 for command in (eval_command, train_command, plot_command, show_command, spec_group,
-                zoo_command,                                                       # agents.py
+                zoo_command, record_command,                                       # agents.py
                 feedback_group,                                                    # feedback.py
                 store_group, reconstruct_group,                                    # field.py
                 table_command, demo_command, reproduce_command):                   # experiments.py

@@ -1,5 +1,5 @@
 """The commands that run, train and look at controllers (paper sections 3.1 and 3.2): ``rfdan eval``,
-``train``, ``plot``, ``show``, ``zoo`` and ``spec check``. Each parses its options and calls one library function.
+``train``, ``plot``, ``show``, ``zoo``, ``record`` and ``spec check``. Each parses its options and calls one library function.
 """
 from __future__ import annotations
 
@@ -209,3 +209,24 @@ def zoo_command() -> None:
                        f"+- {s['cumulative_iou_sem']:.3f}, late block IoU {s['block_iou_late']:.3f}"
                        f"  ({SCORE_EPISODES} fresh episodes, rfdan eval seed {SCORE_SEED})")
         click.echo(f"    made by: {row['command']}")
+
+
+@click.command("record")
+@click.argument("dataset_id")
+@click.option("--controller", "controller_name", default="expert", show_default=True,
+              help="who looks: a controller name, a model.pt, zoo:NAME, an SB3 MODEL.zip")
+@spec_option("--spec", "spec_ref", default="A", show_default=True,
+             help="the world played (an episode set file: its episodes, in order)")
+@click.option("--episodes", default=100, show_default=True, type=COUNT, help="episodes recorded")
+@click.option("--seed", default=0, show_default=True, type=SEED,
+              help="episode i is the environment's reset(seed=SEED + i)")
+@click.option("--root", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="datasets folder [default: Minari's: MINARI_DATASETS_PATH or ~/.minari/datasets]")
+def record_command(dataset_id: str, controller_name: str, spec_ref: str, episodes: int,
+                   seed: int, root: Path | None) -> None:
+    """Record a controller's episodes as a Minari dataset DATASET_ID (e.g. rfdan/A-expert-v0)."""
+    from rfdan.envs.minari_datasets import record_dataset
+    source = load_source(spec_ref)
+    path = record_dataset(make_controller(controller_name, cover_of(source)), source, spec_ref,
+                          dataset_id, episodes=episodes, seed=seed, root=root)
+    click.echo(f"recorded {episodes} episodes of {controller_name} in {spec_ref} as {path}")

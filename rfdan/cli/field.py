@@ -57,13 +57,39 @@ def store_sample_command(store: Path, collection: str, spec_ref: str, episodes: 
 
 @store_group.command("export")
 @click.argument("store", type=click.Path(path_type=Path))
-@click.argument("npz", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--collection", default=None, help="only this collection [default: all]")
-def store_export_command(store: Path, npz: Path, collection: str | None) -> None:
-    """Write a store's episodes (or one collection's) to an .npz."""
-    check_writable(npz, "NPZ")
+@click.argument("target")
+@click.option("--collection", default=None,
+              help="only this collection [default: all; one is needed with minari]")
+@click.option("--format", "fmt", type=click.Choice(("npz", "minari")), default="npz",
+              show_default=True,
+              help="npz: rfdan's own file, TARGET a path; minari: a Minari dataset, TARGET its id")
+@click.option("--controller", "controller_name", default=None,
+              help="minari, full-state collections: who looks (expert, scan, zoo:NAME, ...)")
+@spec_option("--spec", "spec_ref", default=None,
+             help="minari, full-state collections: the geometry they are played in")
+@click.option("--root", type=click.Path(file_okay=False, path_type=Path), default=None,
+              help="minari: datasets folder [default: Minari's: MINARI_DATASETS_PATH or "
+                   "~/.minari/datasets]")
+def store_export_command(store: Path, target: str, collection: str | None, fmt: str,
+                         controller_name: str | None, spec_ref: str | None,
+                         root: Path | None) -> None:
+    """Write a store's episodes (or one collection's) to an .npz, or one collection to a
+    Minari dataset (full states played by --controller; partial episodes as they are, with
+    NaN rewards: they have no truth)."""
+    if fmt == "npz":
+        check_writable(Path(target), "TARGET")
+        with EpisodeStore(store, readonly=True) as s:
+            click.echo(f"exported {export_npz(s, target, collection)} episodes to {target}")
+        return
+    from rfdan.envs.minari_datasets import export_dataset
+    if collection is None:
+        raise RfdanError("--collection: a Minari dataset holds one collection; name it")
+    geometry = load_source(spec_ref) if spec_ref else None
+    controller = (make_controller(controller_name, cover_of(geometry)) if controller_name
+                  and geometry is not None else None)
     with EpisodeStore(store, readonly=True) as s:
-        click.echo(f"exported {export_npz(s, npz, collection)} episodes to {npz}")
+        path = export_dataset(s, collection, target, controller, geometry, spec_ref, root)
+    click.echo(f"exported collection {collection} of {store} as the Minari dataset {path}")
 
 
 @store_group.command("import")

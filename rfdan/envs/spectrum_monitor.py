@@ -77,19 +77,23 @@ from rfdan.world.observation import StepEncoder, channels
 from rfdan.world.pool import SpecPool
 from rfdan.world.sources import Source, cover_of, load_source, sample_source
 from rfdan.world.spec import Spec
+from rfdan.world.spec_file import spec_from_dict
 
 ENV_ID = "rfdan/SpectrumMonitor-v0"
 REWARDS = ("in_iou", "db_iou")
 REPORTS = ("persistent", "agent")
 
 
-def load_env_source(spec: str | Path | Source) -> Source:
-    """A spec or pool from a shipped name, a file, or the object itself."""
+def load_env_source(spec: str | Path | dict | Source) -> Source:
+    """A spec or pool from a shipped name, a file, a spec mapping (a spec file's contents:
+    what a JSON record of the environment, Minari's ``env_spec``, can hold), or the object."""
     if isinstance(spec, (str, Path)):
         return load_source(spec)
+    if isinstance(spec, dict):
+        return spec_from_dict(spec, "spec")
     if not isinstance(spec, (Spec, SpecPool, EpisodeSet)):
-        raise RfdanError(f"spec: must be a shipped spec's name, a spec or pool file, or a "
-                         f"Spec / SpecPool / EpisodeSet, got {brief(spec)}")
+        raise RfdanError(f"spec: must be a shipped spec's name, a spec or pool file, a spec "
+                         f"mapping, or a Spec / SpecPool / EpisodeSet, got {brief(spec)}")
     return spec
 
 
