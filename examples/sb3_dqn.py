@@ -1,7 +1,8 @@
 """Train stable-baselines3's DQN on rfdan's Gymnasium environment, then score it with rfdan.
 
 Not a paper method: an off-the-shelf agent on the paper's task (section 3.1), to show the
-environment (``rfdan/envs/spectrum_monitor.py``, ``docs/gym.md``) working with a third-party library. The
+environment (``rfdan/envs/spectrum_monitor.py``, ``docs/gym.md``) working with a third-party library, through
+rfdan's SB3 vector env (``rfdan.envs.sb3_vec_env``). The
 agent only chooses where to look; the environment reports the persistent state and
 rewards the instantaneous IoU of that report (``in_iou``), so DQN learns to look where
 the report goes stale. It is then evaluated exactly as ``rfdan eval`` evaluates any
@@ -23,10 +24,10 @@ from pathlib import Path
 import torch
 from stable_baselines3 import DQN
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.env_util import make_vec_env
+from stable_baselines3.common.vec_env import VecMonitor
 
-import rfdan.envs  # noqa: F401  (registers rfdan/SpectrumMonitor-v0)
 from rfdan.control.evaluate import evaluate
+from rfdan.envs import sb3_vec_env
 from rfdan.world.sources import cover_of, load_source
 from rfdan.envs.external import PolicyController
 from rfdan.registry import make_controller
@@ -64,8 +65,9 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)  # one busy core: more threads only contend (docs/dan.md)
 
-    envs = make_vec_env("rfdan/SpectrumMonitor-v0", n_envs=args.n_envs, seed=args.seed,
-                        env_kwargs={"spec": args.spec})
+    # rfdan's SB3 vector env: the episodes make_vec_env's DummyVecEnv gives, on one batched
+    # engine (tests/envs/test_sb3_vector.py holds them equal; benchmarks/sb3_vector.py: faster)
+    envs = VecMonitor(sb3_vec_env(args.spec, n_envs=args.n_envs, seed=args.seed))
     model = DQN("MlpPolicy", envs, learning_rate=5e-4, buffer_size=100_000,
                 learning_starts=2_000, batch_size=128, gamma=0.9, train_freq=8,
                 gradient_steps=2, target_update_interval=2_000, exploration_fraction=0.3,

@@ -67,8 +67,9 @@ def dataset_root(root: str | Path | None = None) -> Path:
     ``~/.minari/datasets``)."""
     if root is not None:
         return Path(root)
-    from minari.storage.datasets_root_dir import get_dataset_path
-    return Path(get_dataset_path())
+    # Minari's rule (minari/storage/datasets_root_dir.py), whose signature changed in 0.5
+    default = Path.home() / ".minari" / "datasets"
+    return Path(os.environ.get("MINARI_DATASETS_PATH") or default)
 
 
 def check_dataset_id(dataset_id: str, root: Path) -> None:

@@ -65,8 +65,9 @@ def test_same_seed_same_dataset_and_an_existing_id_is_refused(root):
         record_dataset(make_controller("scan", source), source, "A", "rfdan/r-v0", episodes=1)
     with pytest.raises(RfdanError, match="not a Minari dataset id"):
         record_dataset(make_controller("scan", source), source, "A", "no version", episodes=1)
-    assert sorted(p.name for p in (root / "rfdan").iterdir()) == [
-        "namespace_metadata.json", "r-v0", "r-v1"]  # nothing half-written left behind
+    # nothing half-written left behind: the two datasets, and no staging folder
+    assert sorted(p.name for p in (root / "rfdan").iterdir() if p.is_dir()) == ["r-v0", "r-v1"]
+    assert not [p for p in root.iterdir() if p.name.startswith(".rfdan-minari-")]
 
 
 def test_a_store_exports_full_states_played_and_field_episodes_without_rewards(root, tmp_path):

@@ -1,0 +1,36 @@
+"""The examples of docs/gym.md end to end, at tiny budgets (the docs give the real ones):
+examples/sb3_recurrent_ppo.py and examples/cleanrl_dqn.py (examples/sb3_dqn.py: test_envs.py)."""
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).parents[2] / "examples"
+
+
+def run(script, *args):
+    out = subprocess.run([sys.executable, str(EXAMPLES / script), *map(str, args)],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return out.stdout
+
+
+def test_the_recurrent_ppo_example_runs_and_its_model_scores_in_rfdan_eval(tmp_path, run_cli):
+    pytest.importorskip("sb3_contrib")
+    out = run("sb3_recurrent_ppo.py", "--timesteps", "2048", "--episodes", "4",
+              "--eval-every", "1024", "--out", tmp_path / "m.zip", "--compare", "scan")
+    assert "1,024 steps" in out and "saved" in out
+    assert [line.split()[0] for line in out.splitlines() if "(late block" in line] == [
+        "RecurrentPPO", "scan"]
+    result = run_cli("eval", "--controller", tmp_path / "m.zip", "--spec", "A", "--episodes", "4")
+    assert result.code == 0, result.err
+
+
+def test_the_cleanrl_style_dqn_runs_on_the_vector_env():
+    pytest.importorskip("gymnasium")
+    out = run("cleanrl_dqn.py", "--total-timesteps", "4000", "--learning-starts", "800",
+              "--eval-episodes", "4")
+    assert "trained for 4,000 steps" in out
+    assert [line.split()[0] for line in out.splitlines() if "cumulative IoU" in line] == [
+        "cleanrl", "stalest"]
