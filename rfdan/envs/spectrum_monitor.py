@@ -108,6 +108,17 @@ def with_episode_steps(spec: EnvSpec | None, calls: int) -> EnvSpec | None:
     return dataclasses.replace(spec, max_episode_steps=calls)
 
 
+def _spec_property() -> property:
+    """Gymnasium's record of how an environment was made (``gymnasium.make`` sets it),
+    stored with ``max_episode_steps`` filled in (:func:`with_episode_steps`)."""
+    def get(env: Any) -> EnvSpec | None:
+        return env._spec
+
+    def set_(env: Any, value: EnvSpec | None) -> None:
+        env._spec = with_episode_steps(value, env.engine.calls)
+    return property(get, set_, doc=_spec_property.__doc__)
+
+
 def window_table(bands: int, receiver_bands: int) -> np.ndarray:
     """``(actions, bands)`` bool: the bands each look covers."""
     looks = np.arange(bands - receiver_bands + 1)[:, None]
@@ -251,6 +262,7 @@ class SpectrumMonitorEnv(gym.Env):
     """One episode at a time (see the module docstring for the template)."""
 
     metadata = {"render_modes": ["ansi", "rgb_array"], "render_fps": 10}
+    spec = _spec_property()
 
     def __init__(self, spec: str | Source = "A", reward: str = "in_iou", block: int = 5,
                  report: str = "persistent", render_mode: str | None = None,
@@ -266,16 +278,6 @@ class SpectrumMonitorEnv(gym.Env):
         self.spec = EnvSpec(ENV_ID, entry_point="rfdan.envs.spectrum_monitor:SpectrumMonitorEnv",
                             kwargs=dict(spec=spec, reward=reward, block=block, report=report,
                                         render_mode=render_mode, backend=backend))
-
-    @property
-    def spec(self) -> EnvSpec | None:
-        """Gymnasium's record of how the environment was made, ``max_episode_steps`` filled
-        in (:func:`with_episode_steps`); ``gymnasium.make`` sets it."""
-        return self._spec
-
-    @spec.setter
-    def spec(self, value: EnvSpec | None) -> None:
-        self._spec = with_episode_steps(value, self.engine.calls)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -330,6 +332,7 @@ class SpectrumMonitorVectorEnv(VectorEnv):
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    spec = _spec_property()
 
     def __init__(self, num_envs: int, spec: str | Source = "A", reward: str = "in_iou",
                  block: int = 5, report: str = "persistent", backend: str = "numba"):
@@ -349,14 +352,6 @@ class SpectrumMonitorVectorEnv(VectorEnv):
             num_envs=num_envs, spec=spec, reward=reward, block=block, report=report,
             backend=backend))
 
-    @property
-    def spec(self) -> EnvSpec | None:
-        """As the single environment's: ``max_episode_steps`` filled in."""
-        return self._spec
-
-    @spec.setter
-    def spec(self, value: EnvSpec | None) -> None:
-        self._spec = with_episode_steps(value, self.engine.calls)
 
     def reset(self, *, seed: int | list[int | None] | None = None,
               options: dict[str, Any] | None = None):
