@@ -177,6 +177,7 @@ def record_dataset(controller: Controller, source: Source, spec_ref: str, datase
                    episodes: int = 100, seed: int = 0, root: str | Path | None = None) -> Path:
     """``controller`` playing ``episodes`` episodes of ``source`` into a Minari dataset;
     episode ``i`` is ``env.reset(seed=seed + i)``'s (an episode set: its episodes in order)."""
+    _minari()  # the extra, before any work
     rng = np.random.default_rng(seed)  # the controller's own draws (random, epsilon)
     if isinstance(source, EpisodeSet):
         if episodes > source.n:
@@ -209,6 +210,7 @@ def export_dataset(store: EpisodeStore, collection: str, dataset_id: str,
                    spec_ref: str | None = None, root: str | Path | None = None) -> Path:
     """A store collection as a Minari dataset: partial episodes as they were, full-state
     ones played by ``controller`` in ``geometry``'s shape (a spec)."""
+    _minari()
     stored = list(store.episodes(collection))
     if not stored:
         raise RfdanError(f"{store.path}: no collection {collection!r} to export")

@@ -70,7 +70,7 @@ class SpectrumMonitorSB3VecEnv(VecEnv):
         if done.all():  # every copy ends on the same call (module docstring)
             for i in range(n):
                 infos[i]["terminal_observation"] = obs[i]
-            obs = self.batch._start()
+            obs = self.batch.start_episodes()
         return obs, reward.astype(np.float32), done, infos
 
     def close(self) -> None:

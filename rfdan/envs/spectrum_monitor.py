@@ -362,9 +362,10 @@ class SpectrumMonitorVectorEnv(VectorEnv):
         for i, s in enumerate(seeds):  # as gymnasium.Env.reset seeds each copy
             if s is not None or self._generators[i] is None:
                 self._generators[i] = seeding.np_random(s)[0]
-        return self._start(), {}
+        return self.start_episodes(), {}
 
-    def _start(self) -> np.ndarray:
+    def start_episodes(self) -> np.ndarray:
+        """One episode per copy, drawn with its own generator, begun: the blank observations."""
         parts = [sample_source(self.source, 1, rng, backend=self.backend)
                  for rng in self._generators]
         stack = {key: (None if getattr(parts[0], key) is None else
@@ -376,7 +377,7 @@ class SpectrumMonitorVectorEnv(VectorEnv):
     def step(self, actions):
         n = self.num_envs
         if self._ended:  # NEXT_STEP autoreset: this call starts the next episodes
-            obs = self._start()
+            obs = self.start_episodes()
             return obs, np.zeros(n), np.zeros(n, bool), np.zeros(n, bool), {}
         if self.engine.report == "agent":
             looks, reports = actions["look"], actions["report"]

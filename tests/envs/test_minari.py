@@ -119,3 +119,17 @@ def test_the_cli_records_and_exports(root, tmp_path, run_cli):
     assert minari.load_dataset("rfdan/lab-v0").total_episodes == 2
     result = run_cli("record", "rfdan/cli-v0", "--episodes", "1")
     assert result.code == 2 and "exists" in result.err and result.err.count("\n") == 1
+
+
+def test_without_minari_the_commands_say_which_extra(monkeypatch, run_cli):
+    import builtins
+    real_import = builtins.__import__
+
+    def no_minari(name, *args, **kwargs):
+        if name == "minari" or name.startswith("minari."):
+            raise ImportError("No module named 'minari'")
+        return real_import(name, *args, **kwargs)
+    monkeypatch.setattr(builtins, "__import__", no_minari)
+    result = run_cli("record", "rfdan/x-v0", "--episodes", "1")
+    assert result.code == 2 and "pip install -c constraints.txt -e '.[minari]'" in result.err
+    assert result.err.count("\n") == 1
