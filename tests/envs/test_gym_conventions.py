@@ -115,3 +115,17 @@ def test_standard_vector_wrapper_runs_two_episodes(name):
         if name == "RecordEpisodeStatistics" and terminated.all():
             np.testing.assert_array_equal(info["episode"]["l"], [7, 7, 7])
     assert ends == 2
+
+
+def test_a_spec_mapping_is_a_spec_as_in_a_json_record_of_the_env():
+    # Minari stores env_spec as JSON; a spec travels there as its mapping
+    from rfdan.world.spec_file import load_spec
+    by_name = SpectrumMonitorEnv("B1")
+    by_mapping = gym.make(ENV_ID, spec=load_spec("B1").to_dict())
+    a, _ = by_name.reset(seed=3)
+    b, _ = by_mapping.reset(seed=3)
+    for look in range(5):
+        a, ra, *_ = by_name.step(look)
+        b, rb, *_ = by_mapping.step(look)
+        np.testing.assert_array_equal(a, b)
+        assert ra == rb
