@@ -19,6 +19,7 @@ training run also logs one at each validation (episodes, validation IoU, its tim
 """
 from __future__ import annotations
 
+import shutil
 import time
 from pathlib import Path
 from typing import Any, Callable
@@ -76,6 +77,10 @@ class Workspace:
         if self.threads:
             config = config.replace(threads=self.threads)
         resume = (out / "checkpoint.pt").is_file()
+        if not resume and (out / "model.pt").is_file():
+            # Stopped inside its first save (model.pt is written before checkpoint.pt):
+            # nothing was learned yet, and this folder is the workspace's own.
+            shutil.rmtree(out)
         start = self._step(f"{'resume' if resume else 'train'} {name}: {config.episodes} episodes"
                            + (f" from {Path(config.parent).parent.name}" if config.parent else ""))
         summary = train(source, config, out, resume=resume,

@@ -98,3 +98,18 @@ def test_ctrl_c_stops_the_grid_in_one_line_and_the_same_command_finishes_it(run_
     assert not (out / "table.md").exists()
     r = run_cli(*args)
     assert r.code == 0 and "| scan |" in r.out
+
+
+def test_a_cell_stopped_inside_its_first_save_trains_afresh(tmp_path):
+    # The race of the Ctrl-C test above: model.pt written, checkpoint.pt not yet.
+    from rfdan.dan.config import TrainConfig
+    from rfdan.experiments.workspace import Workspace
+    from rfdan.world.spec_file import load_spec
+    config = TrainConfig(episodes=32, batch_episodes=16, learn_batch=8, eval_every=1,
+                         eval_episodes=4, channels=4, layers=1)
+    ws = Workspace(tmp_path / "w", 1, log=lambda line: None)
+    out = tmp_path / "w" / "runs" / "cell"
+    out.mkdir(parents=True)
+    (out / "model.pt").write_bytes(b"half a save")
+    assert ws.train("cell", load_spec("A"), config) == out / "best.pt"
+    assert (out / "done.json").is_file() and (out / "checkpoint.pt").is_file()
