@@ -13,7 +13,8 @@ import click
 
 from rfdan.cli.agents import (eval_command, plot_command, record_command, show_command, spec_group,
                               train_command, zoo_command)
-from rfdan.cli.experiments import demo_command, reproduce_command, table_command
+from rfdan.cli.experiments import (demo_command, kept_report_command, reproduce_command,
+                                   table_command)
 from rfdan.cli.feedback import feedback_group
 from rfdan.cli.field import reconstruct_group, store_group
 from rfdan.errors import Interrupted, RfdanError
@@ -35,7 +36,8 @@ for command in (eval_command, train_command, plot_command, show_command, spec_gr
                 zoo_command, record_command,                                       # agents.py
                 feedback_group,                                                    # feedback.py
                 store_group, reconstruct_group,                                    # field.py
-                table_command, demo_command, reproduce_command):                   # experiments.py
+                table_command, demo_command, reproduce_command,                    # experiments.py
+                kept_report_command):
     cli.add_command(command)
 
 

@@ -86,3 +86,18 @@ def reproduce_command(targets: tuple[str, ...], budget: str, agent: str, q_targe
         path = reproduce(list(targets) or ["all"], budget, out, grid, agent=agent,
                          q_targets=q_targets)
     click.echo(str(path))
+
+
+@click.command("kept-report")
+@click.argument("keep", type=click.Path(file_okay=False, path_type=Path))
+@budget_option(EXPERIMENT_BUDGETS, help="the budget the kept grid ran (its cells and episodes)")
+@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
+              help="write the report here (atomically) [default: print it]")
+def kept_report_command(keep: Path, budget: str, out: Path | None) -> None:
+    """Tables 2-3 and Figures 7-8 from a grid's kept cells (--keep KEEP): scores so far,
+    whether each run had flattened, and the cost."""
+    from rfdan.experiments.kept_report import kept_report, write_kept_report
+    if out is None:
+        click.echo(kept_report(keep, budget), nl=False)
+    else:
+        click.echo(str(write_kept_report(keep, out, budget)))

@@ -61,6 +61,9 @@ class RunDirectory:
         self.timing: list[dict[str, Any]] = []
         self.best = -1.0   # best validation cumulative IoU so far (best.pt)
         self.wall_s = 0.0  # seconds of the training loop, evaluation and checkpoints included
+        # ... and this process's CPU seconds over the same loop (all its threads); None when
+        # resumed from a checkpoint made before rfdan counted them (the total is unknown).
+        self.cpu_s: float | None = 0.0
         self._lock: int | None = None
 
     @property
@@ -106,7 +109,7 @@ class RunDirectory:
             save_model(self.out / "best.pt", learner.net, config, learner.source)
         state = {"format": FORMAT, "train_config": config, "spec": learner.source.to_dict(),
                  "net_config": learner.net.config.to_dict(), **learner.state_dict(),
-                 "wall_s": self.wall_s, "best": self.best}
+                 "wall_s": self.wall_s, "cpu_s": self.cpu_s, "best": self.best}
         buffer = io.BytesIO()
         torch.save(state, buffer)
         atomic_write_bytes(self.out / "checkpoint.pt", buffer.getvalue())
@@ -118,6 +121,7 @@ class RunDirectory:
         data = read_checkpoint(self.out / "checkpoint.pt")
         iteration = data["counters"][0]
         self.wall_s, self.best = data["wall_s"], data["best"]
+        self.cpu_s = data.get("cpu_s")  # absent from checkpoints made before 2026-12-20
         self.metrics = _read_csv(self.out / "metrics.csv", iteration)
         self.timing = _read_csv(self.out / "timing.csv", iteration)
         return data

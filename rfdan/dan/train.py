@@ -11,7 +11,9 @@ test episodes of ``rfdan eval``; on an episode set, which has no others, up to a
 own, ``rfdan/world/episode_set.py``) and saves; at the end it saves and validates once more.
 
 Budgets are in episodes, so a run is deterministic. ``wall_s`` in ``timing.csv`` counts
-the whole loop, validation and checkpoints included; ``train_s`` the iteration alone.
+the whole loop, validation and checkpoints included; ``train_s`` the iteration alone. The
+summary (a workspace's ``done.json``) adds ``cpu_s``, the process's CPU seconds over the
+same loop, carried across resumes like ``wall_s``.
 Ctrl-C or SIGTERM stops at the end of the iteration in progress and saves a resumable
 checkpoint (a second Ctrl-C stops at once; the last checkpoint, at worst the one written
 when the run started, still resumes). A finished run draws its learning curve to
@@ -100,7 +102,7 @@ def _loop(learner: DANLearner, run: RunDirectory,
     period = c.eval_every * c.batch_episodes  # episodes between validations
     with deferred_interrupts() as stop:
         while learner.episodes < c.episodes:
-            start, before = time.perf_counter(), learner.episodes
+            start, cpu_start, before = time.perf_counter(), time.process_time(), learner.episodes
             n = learner.next_batch(c.episodes - learner.episodes)  # train what was asked
             row = learner.iterate(n)
             _check_finite(row, learner, run)
@@ -126,6 +128,8 @@ def _loop(learner: DANLearner, run: RunDirectory,
                          best=evaluated and row["eval_cumulative_iou"] > run.best)
             saved = evaluated
             run.wall_s += time.perf_counter() - start
+            if run.cpu_s is not None:
+                run.cpu_s += time.process_time() - cpu_start
             if stopping:
                 why = "" if stop["signal"] is not None else f" ({stop_requested()})"
                 raise Interrupted(f"interrupted{why} after {learner.episodes} of {c.episodes} "
@@ -144,7 +148,7 @@ def _loop(learner: DANLearner, run: RunDirectory,
         plot_runs([run.out], run.out / "curve.png",
                   title=f"{run.out.name}: {c.agent} on {getattr(learner.source, 'name', '')}")
     return {"out": str(run.out), "episodes": learner.episodes, "wall_s": run.wall_s,
-            "device": learner.device.type,
+            "cpu_s": run.cpu_s, "device": learner.device.type,
             "eval_cumulative_iou": final[0], "eval_block_iou_late": final[1]}
 
 

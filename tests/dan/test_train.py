@@ -61,6 +61,27 @@ def test_resume_gives_the_uninterrupted_result(tmp_path):
     assert_same_run(tmp_path / "whole", tmp_path / "cut")
 
 
+def test_cpu_seconds_are_carried_across_a_resume_and_unknown_after_an_older_checkpoint(tmp_path):
+    spec = spec_from_dict(TINY)
+
+    def interrupt(done, row):
+        if row["iteration"] == 2:
+            raise KeyboardInterrupt
+
+    for name in ("new", "old"):
+        with pytest.raises(KeyboardInterrupt):
+            train(spec, quick(), tmp_path / name, progress=interrupt)
+    saved = read_checkpoint(tmp_path / "new" / "checkpoint.pt")
+    assert 0 < saved["cpu_s"]
+    summary = train(spec, quick(), tmp_path / "new", resume=True)
+    assert saved["cpu_s"] < summary["cpu_s"]
+    # A checkpoint made before rfdan counted CPU seconds: the total is unknown, not a part.
+    old = torch.load(tmp_path / "old" / "checkpoint.pt", weights_only=False)
+    del old["cpu_s"]
+    torch.save(old, tmp_path / "old" / "checkpoint.pt")
+    assert train(spec, quick(), tmp_path / "old", resume=True)["cpu_s"] is None
+
+
 def test_a_stop_request_in_a_worker_thread_saves_and_resumes(tmp_path):
     """Where no signal reaches the loop (a Dask worker thread), rfdan/stop.py's request
     does: the run saves at the end of its iteration, off the validation schedule, and

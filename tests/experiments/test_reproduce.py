@@ -13,7 +13,7 @@ TABLES = ["table2", "table3", "table4", "figure6", "feedback/estimate", "feedbac
 def without_times(value):
     """A results tree without its wall-clock fields, which no two runs share."""
     if isinstance(value, dict):
-        return {k: without_times(v) for k, v in value.items() if k != "wall_s"}
+        return {k: without_times(v) for k, v in value.items() if k not in ("wall_s", "cpu_s")}
     if isinstance(value, list):
         return [without_times(v) for v in value]
     return value

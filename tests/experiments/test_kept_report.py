@@ -1,0 +1,95 @@
+"""The report of a kept grid (rfdan/experiments/kept_report.py): the flattening rule by hand,
+and a report read from a small kept folder made here."""
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from rfdan.experiments.kept_report import flattening, is_flat, kept_report
+
+
+def test_flattening_is_the_change_of_the_median_over_the_last_fifth_by_hand():
+    # Budget 100 episodes: the fifth before is (60, 80], the last fifth (80, 100].
+    curve = [{"episodes": e, "eval_cumulative_iou": v} for e, v in [
+        (40, 0.0), (60, 0.99),                 # outside both windows (60 is not in (60, 80])
+        (65, 0.30), (70, 0.31), (80, 0.50),    # before: median 0.31 (mean 0.37)
+        (85, 0.32), (90, 0.325), (100, 0.90),  # last: median 0.325 (mean 0.515)
+    ]]
+    change = flattening(curve, episodes=100)
+    assert change == pytest.approx(0.015)
+    assert is_flat(change)
+    rising = curve[:-3] + [{"episodes": e, "eval_cumulative_iou": 0.40} for e in (85, 90, 100)]
+    assert flattening(rising, 100) == pytest.approx(0.09) and not is_flat(0.09)
+    assert not is_flat(-0.03) and is_flat(-0.019)  # a fall counts as not flat too
+
+
+def test_flattening_without_a_validation_in_a_window_is_unknown():
+    curve = [{"episodes": e, "eval_cumulative_iou": 0.5} for e in (20, 40, 90, 100)]
+    assert flattening(curve, 100) is None and not is_flat(None)
+
+
+def _run(folder, episodes, values, cpu_s=None):
+    """A finished run folder as the trainer leaves it: validations every tenth of the budget."""
+    folder.mkdir(parents=True)
+    with (folder / "metrics.csv").open("w", newline="") as f:
+        writer = csv.DictWriter(f, ["iteration", "episodes", "eval_cumulative_iou",
+                                    "eval_block_iou_late"])
+        writer.writeheader()
+        for i, v in enumerate(values, 1):
+            writer.writerow({"iteration": i, "episodes": episodes * i // len(values),
+                             "eval_cumulative_iou": v, "eval_block_iou_late": v})
+    (folder / "done.json").write_text(json.dumps(
+        {"episodes": episodes, "wall_s": 100.0 * len(values), "cpu_s": cpu_s,
+         "eval_cumulative_iou": values[-1]}))
+
+
+def _cell(root, name, score, values=None, cpu_s=None):
+    (root / "cells").mkdir(parents=True, exist_ok=True)
+    outputs = []
+    if values is not None:
+        _run(root / "runs" / name, 40_000, values, cpu_s)
+        outputs.append(f"runs/{name}")
+    (root / "cells" / f"{name}.json").write_text(json.dumps({"cumulative_iou": score}))
+    (root / "cells" / f"{name}.outputs.json").write_text(json.dumps(outputs))
+
+
+FLAT = [0.1] * 6 + [0.5, 0.5, 0.5, 0.5]
+RISING = [0.1] * 6 + [0.4, 0.4, 0.5, 0.5]  # the last fifth moved +0.10
+
+
+@pytest.fixture
+def keep(tmp_path):
+    keep = tmp_path / "cells"
+    t3 = keep / "table3"
+    _cell(t3, "stationary-infomax-in_iou-seed0", 0.4, FLAT, cpu_s=390.0)
+    _cell(t3, "stationary-infomax-in_iou-seed1", 0.6, RISING)
+    _cell(t3, "scan-stationary-seed0", 0.3)
+    _cell(t3, "scan-stationary-seed1", 0.3)
+    _cell(t3, "scan-stationary-seed2", 0.3)
+    return keep
+
+
+def test_a_kept_report_tabulates_the_finished_seeds_and_marks_what_had_not_flattened(keep):
+    report = kept_report(keep, "long")
+    assert "5 of 102 cells finished" in report
+    row = next(line for line in report.splitlines() if line.startswith("| InfoMax-DAN |"))
+    # mean 0.5, sample sd 0.1414 over two of three seeds; seed 1's last fifth rose 0.10
+    assert "| 0.500 ± 0.141 (2 of 3 seeds) (paper 0.75); not flat: seed 1 +0.100 |" in row
+    scan = next(line for line in report.splitlines() if line.startswith("| scan |"))
+    assert "| 0.300 ± 0.000 |" in scan  # three seeds: no count, no paper figure
+    assert "| Table 3 | stationary-infomax-in_iou-seed0 | 40,000 | +0.000 | yes |" in report
+    assert "1 of 2 runs had flattened" in report
+    # cost: two runs of 1,000 s; CPU seconds only where the run recorded them
+    assert "| Table 3 | 5 of 81 | 2 | 2,000 | 0.56 | 390 (1 of 2 runs) |" in report
+    assert "- Figure 8 (bootstrap): 0 of 3 seeds finished." in report
+
+
+def test_kept_report_on_the_command_line(run_cli, keep, tmp_path):
+    out = tmp_path / "report.md"
+    r = run_cli("kept-report", keep, "--budget", "long", "--out", out)
+    assert r.code == 0, r.err
+    assert out.read_text() == kept_report(keep, "long")
+    r = run_cli("kept-report", tmp_path / "nowhere")
+    assert r.code == 2 and len(r.err.strip().splitlines()) == 1 and "nowhere" in r.err
