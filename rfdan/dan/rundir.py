@@ -121,7 +121,8 @@ class RunDirectory:
         data = read_checkpoint(self.out / "checkpoint.pt")
         iteration = data["counters"][0]
         self.wall_s, self.best = data["wall_s"], data["best"]
-        self.cpu_s = data.get("cpu_s")  # absent from checkpoints made before 2026-12-20
+        # Absent from checkpoints made before 2026-12-20: unknown, unless none was spent yet.
+        self.cpu_s = data.get("cpu_s", 0.0 if iteration == 0 else None)
         self.metrics = _read_csv(self.out / "metrics.csv", iteration)
         self.timing = _read_csv(self.out / "timing.csv", iteration)
         return data

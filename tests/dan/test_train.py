@@ -68,9 +68,14 @@ def test_cpu_seconds_are_carried_across_a_resume_and_unknown_after_an_older_chec
         if row["iteration"] == 2:
             raise KeyboardInterrupt
 
+    def interrupt_before_the_first_save(done, row):
+        raise KeyboardInterrupt  # the checkpoint left is the one written at the start
+
     for name in ("new", "old"):
         with pytest.raises(KeyboardInterrupt):
             train(spec, quick(), tmp_path / name, progress=interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        train(spec, quick(), tmp_path / "start", progress=interrupt_before_the_first_save)
     saved = read_checkpoint(tmp_path / "new" / "checkpoint.pt")
     assert 0 < saved["cpu_s"]
     summary = train(spec, quick(), tmp_path / "new", resume=True)
@@ -80,6 +85,11 @@ def test_cpu_seconds_are_carried_across_a_resume_and_unknown_after_an_older_chec
     del old["cpu_s"]
     torch.save(old, tmp_path / "old" / "checkpoint.pt")
     assert train(spec, quick(), tmp_path / "old", resume=True)["cpu_s"] is None
+    start = torch.load(tmp_path / "start" / "checkpoint.pt", weights_only=False)
+    assert start["counters"][0] == 0
+    del start["cpu_s"]  # ... but before its first iteration nothing was spent
+    torch.save(start, tmp_path / "start" / "checkpoint.pt")
+    assert 0 < train(spec, quick(), tmp_path / "start", resume=True)["cpu_s"]
 
 
 def test_a_stop_request_in_a_worker_thread_saves_and_resumes(tmp_path):
