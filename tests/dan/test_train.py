@@ -146,6 +146,12 @@ def test_run_directory_is_not_overwritten(tmp_path):
     files = sorted(p.name for p in (tmp_path / "run").iterdir())
     assert files == [".lock", ".rfdan", "best.pt", "checkpoint.pt", "config.yaml", "curve.png",
                      "metrics.csv", "model.pt", "spec.yaml", "timing.csv"]
+    # Without its checkpoint (a kept cell's run) it is not resumable: say so, not "--resume".
+    (tmp_path / "run" / "checkpoint.pt").unlink()
+    with pytest.raises(RfdanError, match="holds a model.pt but no checkpoint.pt") as refused:
+        train(spec, quick(episodes=16), tmp_path / "run")
+    assert "--resume" not in str(refused.value)
+    assert (tmp_path / "run" / "model.pt").is_file()  # nothing of it lost
 
 
 def test_config_validation(tmp_path):
