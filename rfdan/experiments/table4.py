@@ -43,13 +43,13 @@ from typing import Any, Callable
 
 import numpy as np
 
-from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.errors import RfdanError
-from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment, overrides_text
+from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
 from rfdan.experiments.cells import Cell, cell_log
 from rfdan.experiments.grid import Grid
-from rfdan.experiments.report import InvocationClock, fmt, markdown_table, save_png, summarise
+from rfdan.experiments.report import InvocationClock
+from rfdan.experiments.table4_report import EXTRA, LAST, PAPER, ROWS, SLUG, write_table
 from rfdan.experiments.workspace import Workspace
 from rfdan.registry import make_controller, make_controllers
 from rfdan.world.episode_set import store_spec_episodes
@@ -72,17 +72,11 @@ LOOKS = {"scan+random": ("scan", "random"), "lab+scan+random": ("LAB", "scan", "
 def look_names(looks: str, lab_model: Path) -> tuple[str, ...]:
     """The controllers of a look set, the lab model by its path (``rfdan/registry.py``)."""
     return tuple(str(lab_model) if name == "LAB" else name for name in LOOKS[looks])
-LAST = 33                     # block IoU over the last 33 steps
+
+
 KEEP_REFUSED = ("--keep: Table 4's cells write stores and reconstructors outside their "
                 "workspace steps, which kept cells do not carry (rfdan/experiments/kept.py); "
                 "run it without --keep")
-PAPER = {"1 Lab spec only": 0.58, "2 Lab + 25 estimated field": 0.53,
-         "3 Lab + 50 estimated field": 0.70, "4 Lab + 100 estimated field": 0.72,
-         "5 Field spec, ground truth": 0.75, "6 Fine-tuned on partial field observations": 0.43}
-ROWS = list(PAPER)
-EXTRA = "G Lab + generated field"
-SLUG = dict(zip([*ROWS, EXTRA], ["lab-only", "est-25", "est-50", "est-100", "field-truth",
-                                 "partial-finetune", "generated"]))
 
 
 @dataclass(frozen=True)
@@ -356,92 +350,3 @@ def pick_rows(keys: tuple[str, ...] | None) -> list[str]:
         raise RfdanError(f"--rows: unknown row {unknown[0]!r} (choose from {', '.join(ROW_KEYS)})"
                          if unknown else "--rows: name at least one row")
     return [row for key, row in zip(ROW_KEYS, [*ROWS, EXTRA]) if key in keys]
-
-
-def write_table(root: Path, b: Table4Budget, budget: str, rows: list[str], done: dict,
-                fields: dict, timing: str) -> Path:
-    lines, data = [], {}
-    for row in rows:
-        results = [done[f"{SLUG[row]}-seed{s}"] for s in b.seeds]
-        last = summarise([r["block_iou_last33"] for r in results])
-        pooled = summarise([r["pooled_iou_last33"] for r in results])
-        data[row] = {"block_iou_last33": last, "pooled_iou_last33": pooled,
-                     "cumulative_iou": summarise([r["cumulative_iou"] for r in results]),
-                     "gradient_steps": [r["gradient_steps"] for r in results]}
-        rule = "taken-action DQN" if row == ROWS[5] else "all-action targets"
-        paper = f"{PAPER[row]:.2f}" if row in PAPER else "- (rfdan's extra row)"
-        lines.append([row, fmt(last), fmt(pooled), paper, rule])
-    for name in ("scan", "expert"):
-        r = done[f"reference-{name}"]
-        data[name] = {"block_iou_last33": r["block_iou_last33"],
-                      "pooled_iou_last33": r["pooled_iou_last33"]}
-        lines.append([f"{name} (reference{', assumes C2' if name == 'expert' else ''})",
-                      f"{r['block_iou_last33']:.3f}", f"{r['pooled_iou_last33']:.3f}", "", ""])
-    recon_rows = []
-    methods = list(next(iter(fields.values()))["reconstruction"]) if fields else []
-    for method in methods:
-        per = [fields[f"field-data-seed{s}"]["reconstruction"][method] for s in b.seeds]
-        means = {k: float(np.mean([p[k] for p in per])) for k in per[0]}
-        data.setdefault("reconstruction", {})[method] = means
-        recon_rows.append([method] + [f"{means[k]:.3f}" for k in
-                                      ("iou_all", "iou_unobserved", "brier_all", "brier_unobserved")])
-    seeds = ", ".join(map(str, b.seeds))
-    text = (f"# Table 4: field state estimation (block IoU over the last {LAST} steps)\n\n"
-            f"Budget {budget}: lab C1, field C2, Predictive-DAN; rows 1 and 5 train on "
-            f"{b.train_episodes} episodes drawn from {b.unique} stored episodes; rows 2-4 and G "
-            f"retrain the lab model for {b.retrain_episodes} episodes, rows 2-4 on N = "
-            f"{' / '.join(map(str, b.estimated))} reconstructed + N lab episodes (the paper's "
-            f"25 / 50 / 100), row G on {b.generated} generated + {b.generated} lab episodes; "
-            f"row 6 fine-tunes it on "
-            f"{b.finetune_episodes} field episodes. Every row tested on the same "
-            f"{b.test_episodes} held-out field episodes; mean ± sd over seeds {seeds}. "
-            f"Trainer overrides of configs/predictive.yaml: "
-            f"{overrides_text(b.config)}"
-            + (" (rfdan's M warm-up, not the paper's: the expert looks at the first episodes "
-               "of rows 1 and 5; retraining has none)" if dict(b.config).get("m_warmup_episodes")
-               else "") + ". "
-            f"{timing}\n\n"
-            + "Two readings of the paper's \"block IoU over the last 33 steps\" "
-              "(docs/metrics.md): the mean of the 5-step block IoU curve over steps "
-              f"{'67-99' if LAST == 33 else f'the last {LAST}'} (the headline) and one IoU "
-              "pooled over those steps (the paper's definition of a block IoU, section "
-              "3.2.2).\n\n"
-            + markdown_table(["row", "block IoU, last 33 steps (mean of 5-step curve)",
-                              "pooled IoU, last 33 steps", "paper", "Q rule"], lines)
-            + (f"\nReconstruction of the {b.deployed} deployed field episodes (the lab model's "
-               f"looks; mean over seeds; binarised at 0.5):\n\n"
-               + markdown_table(["estimate", "IoU, all cells", "IoU, unobserved cells",
-                                 "Brier, all", "Brier, unobserved"], recon_rows)
-               if recon_rows else "\nThe rows asked for (`--rows`) need no reconstruction.\n"))
-    if fields and plot_example(root / "example.npz", root / "episode.png"):
-        text += ("\n![one field episode: truth, looks, reconstruction, generated](episode.png)\n")
-    atomic_write_text(root / "table.md", text)
-    atomic_write_json(root / "results.json", {"budget": budget, "seeds": list(b.seeds),
-                                              "rows": data, "paper": PAPER})
-    return root / "table.md"
-
-
-def plot_example(example: Path, png: Path) -> bool:
-    """Four panels of one field episode (bands across, time down): the truth, the looks
-    (detected / looked and nothing), the reconstruction P(signal), and a generated
-    episode primed with its first 10 steps. False without matplotlib."""
-    try:
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
-        return False
-    with np.load(example) as data:
-        looks = data["looked"] * (1 + data["detected"])  # 0 unseen, 1 looked, 2 detected
-        panels = [("truth (for the picture only)", data["truth"], "Greys"),
-                  ("looks: grey looked, black detected", looks / 2, "Greys"),
-                  ("reconstruction P(signal)", data["reconstruction"], "viridis"),
-                  ("generated (primed with 10 steps)", data["generated"], "Greys")]
-    fig, axes = plt.subplots(1, 4, figsize=(10, 5), sharey=True)
-    for ax, (title, image, cmap) in zip(axes, panels):
-        ax.imshow(image, aspect="auto", cmap=cmap, vmin=0, vmax=1, interpolation="nearest")
-        ax.set_title(title, fontsize=8)
-        ax.set_xlabel("band")
-    axes[0].set_ylabel("time step")
-    save_png(fig, png)
-    return True
