@@ -76,15 +76,18 @@ def figure6() -> str:
          "late block IoU kept on B1"], rows)
 
 
-def table2() -> str:
-    f = "reproduce-default/results.json"
-    r = load(f)["results"]["table2"]
-    rows = [[name, ms(row["cumulative_iou"]), seeds(row["cumulative_iou"]), f"{row['paper']['iou']:.2f}",
-             f"{row['parameters']:,}", f"{row['paper']['parameters']:,}"]
-            for name, row in r["rows"].items()]
-    return source_line(f, "rfdan reproduce table2 table4 fig6 fig7 fig8 --budget default --jobs 2") + table(
-        ["model", "rfdan: cumulative IoU", "seeds 0 / 1 / 2", "paper", "rfdan: parameters",
-         "paper: parameters"], rows)
+def table2(relative: str, command: str, key: str | None = "table2") -> Callable[[], str]:
+    """Table 2 from a results.json: ``rfdan reproduce``'s (under ``results``) or the table's own."""
+    def make() -> str:
+        r = load(relative)
+        r = r["results"][key] if key else r
+        rows = [[name, ms(row["cumulative_iou"]), seeds(row["cumulative_iou"]),
+                 f"{row['paper']['iou']:.2f}", f"{row['parameters']:,}",
+                 f"{row['paper']['parameters']:,}"] for name, row in r["rows"].items()]
+        return source_line(relative, command) + table(
+            ["model", "rfdan: cumulative IoU", "seeds 0 / 1 / 2", "paper", "rfdan: parameters",
+             "paper: parameters"], rows)
+    return make
 
 
 def table3() -> str:
@@ -195,7 +198,11 @@ def table4_settings(relative: str, command: str) -> Callable[[], str]:
 
 GENERATORS: dict[str, Callable[[], str]] = {
     "figure6": figure6,
-    "table2": table2,
+    "table2": table2("reproduce-default/results.json",
+                     "rfdan reproduce table2 table4 fig6 fig7 fig8 --budget default --jobs 2"),
+    "table2-long": table2("reproduce-long/table2/results.json",
+                          "rfdan reproduce table2 table3 fig7 fig8 --budget long --jobs 2 "
+                          "--threads 1 --keep docs/reproduce-long/cells", key=None),
     "table3": table3,
     "figure7a": feedback("feedback/estimate", ["test"]),
     "figure7b": feedback("feedback/retrain", ["mix", "A", "F1"]),
