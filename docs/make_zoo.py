@@ -1,8 +1,8 @@
 """The zoo's scores: measured into rfdan/zoo/scores.json, and docs/zoo.md's table from them.
 
 Not a paper concept: one source for the zoo's figures. ``python docs/make_zoo.py`` evaluates
-every shipped agent as ``rfdan eval --controller zoo:NAME --spec S`` does (A and B1, 100
-fresh episodes, seed 0; a few seconds), writes ``rfdan/zoo/scores.json`` (which ``rfdan zoo``
+every shipped agent as ``rfdan eval --controller zoo:NAME --spec S`` does (on each spec it
+is scored on, 100 fresh episodes, seed 0; a few seconds), writes ``rfdan/zoo/scores.json`` (which ``rfdan zoo``
 prints) and rewrites the table between ``<!-- generated: zoo-scores -->`` and
 ``<!-- end generated -->`` in docs/zoo.md from that file. ``--check`` measures nothing and
 exits 1 when the page's table is not what the file says (the test suite runs it);
@@ -16,26 +16,27 @@ import sys
 from pathlib import Path
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
-from rfdan.dan.zoo import (ENTRIES, SCORE_EPISODES, SCORE_SEED, SCORES_PATH, SCORED_SPECS,
-                           measure_scores, stored_scores)
+from rfdan.dan.zoo import (ENTRIES, SCORE_EPISODES, SCORE_SEED, SCORES_PATH, measure_scores,
+                           stored_scores)
 
 PAGE = Path(__file__).resolve().parent / "zoo.md"
 MARK = re.compile(r"(<!-- generated: zoo-scores -->\n)(?P<body>.*?)(<!-- end generated -->)", re.S)
 
 
 def render_table(scores: dict) -> str:
-    header = ["name", "config", *(f"{s}: cumulative IoU (± s.e.)" for s in SCORED_SPECS),
-              *(f"{s}: late block IoU" for s in SCORED_SPECS)]
+    header = ["name", "config", "reward, Q rule", "weights", "scored on",
+              "cumulative IoU (± s.e.)", "late block IoU"]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     for e in ENTRIES:
         row = scores["agents"].get(e.name)
         if row is None:
             continue
-        cells = [f"`zoo:{e.name}`", f"`{e.config}`"]
-        cells += [f"{row[s]['cumulative_iou']:.3f} ± {row[s]['cumulative_iou_sem']:.3f}"
-                  for s in SCORED_SPECS]
-        cells += [f"{row[s]['block_iou_late']:.3f}" for s in SCORED_SPECS]
-        lines.append("| " + " | ".join(cells) + " |")
+        for spec in e.scored:
+            cells = [f"`zoo:{e.name}`", f"`{e.config}`",
+                     f"{e.reward or 'preset'}, {e.q_targets}", e.weights, spec,
+                     f"{row[spec]['cumulative_iou']:.3f} ± {row[spec]['cumulative_iou_sem']:.3f}",
+                     f"{row[spec]['block_iou_late']:.3f}"]
+            lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -61,7 +62,7 @@ def main() -> int:
                   "run python docs/make_zoo.py", file=sys.stderr)
             return 1
         return 0
-    scores = {"episodes": SCORE_EPISODES, "seed": SCORE_SEED, "specs": list(SCORED_SPECS),
+    scores = {"episodes": SCORE_EPISODES, "seed": SCORE_SEED,
               "command": "rfdan eval --controller zoo:NAME --spec SPEC",
               "agents": {e.name: measure_scores(e.name) for e in ENTRIES}}
     atomic_write_json(SCORES_PATH, scores)

@@ -208,7 +208,8 @@ def zoo_command() -> None:
             click.echo(f"    on {spec}: cumulative IoU {s['cumulative_iou']:.3f} "
                        f"+- {s['cumulative_iou_sem']:.3f}, late block IoU {s['block_iou_late']:.3f}"
                        f"  ({SCORE_EPISODES} fresh episodes, rfdan eval seed {SCORE_SEED})")
-        click.echo(f"    made by: {row['command']}")
+        click.echo(f"    made by: {row['command']}"
+                   + (f"  (shipped: its {row['weights']})" if row["weights"] != "model.pt" else ""))
 
 
 @click.command("record")

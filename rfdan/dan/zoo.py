@@ -11,8 +11,9 @@ command and checks them against the shipped ``metrics.csv``.
 
 ``--controller zoo:NAME`` in ``rfdan eval`` and ``rfdan show`` loads one
 (``rfdan/registry.py``), ``rfdan.zoo.load_policy`` gives one as a policy on the Gymnasium
-environment; ``rfdan zoo`` lists them with their scores. The scores (A and B1, ``rfdan
-eval``'s 100 fresh episodes of seed 0) are measured by :func:`measure_scores` and stored in
+environment; ``rfdan zoo`` lists them with their scores. The scores (``rfdan eval``'s 100
+fresh episodes of seed 0, on A and B1 for the spec-A agents and on their own world for
+Table 3's) are measured by :func:`measure_scores` and stored in
 ``rfdan/zoo/scores.json`` beside the weights (``python docs/make_zoo.py`` writes it and
 ``docs/zoo.md``'s table from it); ``tests/dan/test_zoo.py`` measures them again.
 """
@@ -50,6 +51,9 @@ class ZooEntry:
     # step-by-step engine, before the sequence engine existed (docs/dan.md).
     q_targets: str = "all"
     engine: str = "step"
+    reward: str | None = None  # named in the command where the agent's preset's is not used
+    scored: tuple[str, ...] = SCORED_SPECS  # the specs its scores are measured on
+    weights: str = "model.pt"  # which of the run's files is shipped (best.pt: Table 3's)
 
     @property
     def path(self) -> Path:
@@ -61,7 +65,8 @@ class ZooEntry:
 
     def command(self, out: str | None = None) -> str:
         """The ``rfdan train`` command that reproduces this agent."""
-        return (f"rfdan train --spec {self.spec} --config {self.config} "
+        reward = f"--reward {self.reward} " if self.reward else ""
+        return (f"rfdan train --spec {self.spec} --config {self.config} {reward}"
                 f"--q-targets {self.q_targets} --engine {self.engine} "
                 f"--episodes {self.episodes} --seed {self.seed} --threads {self.threads} "
                 f"--device cpu --out {out or 'runs/zoo-' + self.name}")
@@ -79,6 +84,25 @@ ENTRIES: tuple[ZooEntry, ...] = (
     ZooEntry("A-infomax", "A", "infomax", 40_000, 0, 1,
              "508db0c1df67084163f5cc47f9f3024a50350af4196a3a687da406b7d9331473",
              "InfoMax-DAN on spec A, the trainer's default budget (40,000 episodes)"),
+    # Table 3's long grid (issue 34), one agent per world and agent: of the world's cells of
+    # that agent (both rewards, both Q rules, seeds 0-2), the run whose best validation IoU
+    # was highest; shipped is its best.pt, which Table 3 tested (docs/zoo.md).
+    ZooEntry("stationary-convlstm", "stationary", "convlstm", 40_000, 0, 1,
+             "397aee0154f8e4690002264c2864d3bdeb71871e7869719e4f80958e71f65b78",
+             "ConvLSTM-DAN w/ in_iou, rfdan's all-action Q rule, in Table 3's stationary "
+             "world (40,000 episodes)",
+             q_targets="all", engine="sequence", reward="in_iou", scored=("stationary",),
+             weights="best.pt"),
+    ZooEntry("stationary-predictive", "stationary", "predictive", 40_000, 0, 1,
+             "0fb7ab9b71c79f2260cdca4a282d14fd5ef8dcd0b77102460d3a1946aa2702a5",
+             "Predictive-DAN, the paper's Q rule, in Table 3's stationary world (40,000 "
+             "episodes)", q_targets="taken", engine="sequence", reward="in_iou",
+             scored=("stationary",), weights="best.pt"),
+    ZooEntry("stationary-infomax", "stationary", "infomax", 40_000, 2, 1,
+             "f9e347c1614c227a497e8cb1f2c6f48ffd2fbdce9d1545ca63b8614d6b9c9643",
+             "InfoMax-DAN in Table 3's stationary world (40,000 episodes)",
+             q_targets="all", engine="sequence", reward="in_iou", scored=("stationary",),
+             weights="best.pt"),
 )
 
 
@@ -117,12 +141,12 @@ def weights_digest(path: str | Path) -> str:
 
 def measure_scores(name: str) -> dict[str, dict[str, float]]:
     """``zoo:NAME``'s scores as ``rfdan eval --controller zoo:NAME --spec S`` measures them,
-    for each spec of ``SCORED_SPECS``: cumulative IoU, its standard error, late block IoU."""
+    for each spec it is scored on: cumulative IoU, its standard error, late block IoU."""
     from rfdan.control.evaluate import evaluate
     from rfdan.dan.agent import load_agent
     from rfdan.world.sources import load_source
     scores = {}
-    for spec in SCORED_SPECS:
+    for spec in entry(name).scored:
         result = evaluate(load_agent(zoo_path(name)), load_source(spec),
                           episodes=SCORE_EPISODES, seed=SCORE_SEED)
         scores[spec] = {"cumulative_iou": round(result.cumulative_iou, 6),
@@ -147,4 +171,5 @@ def listing() -> list[dict[str, Any]]:
     """What ``rfdan zoo`` prints: one row per entry, with its stored scores ({} if none)."""
     agents = stored_scores().get("agents", {})
     return [{"name": PREFIX + e.name, "about": e.about, "command": e.command(),
-             "present": e.path.is_file(), "scores": agents.get(e.name, {})} for e in ENTRIES]
+             "present": e.path.is_file(), "weights": e.weights,
+             "scores": agents.get(e.name, {})} for e in ENTRIES]

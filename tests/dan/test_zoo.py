@@ -2,6 +2,8 @@
 and their commands reproduce the start of the runs that made them."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -37,6 +39,31 @@ def test_the_command_reproduces_the_start_of_the_shipped_run(e, run_cli, tmp_pat
     ours = (tmp_path / "run" / "metrics.csv").read_text().splitlines()
     shipped = e.metrics_path.read_text().splitlines()
     assert len(ours) == 3 and ours == shipped[:3]
+
+
+KEPT_TABLE3 = Path(__file__).parents[2] / "docs" / "reproduce-long" / "cells" / "table3" / "runs"
+TABLE3_ENTRIES = [pytest.param(e, id=e.name) for e in zoo.ENTRIES if e.weights == "best.pt"]
+RUNS_PER_WORLD = {"convlstm": 12, "predictive": 6, "infomax": 3}  # rewards x Q rules x seeds
+
+
+def test_the_zoo_ships_convlstm_predictive_and_infomax_for_the_stationary_world():
+    assert {e.config for e in zoo.ENTRIES if e.spec == "stationary"} == set(RUNS_PER_WORLD)
+
+
+@pytest.mark.parametrize("e", TABLE3_ENTRIES)
+def test_a_table3_agent_is_the_best_validated_run_of_its_world_and_agent(e):
+    """Chosen on validation episodes only, from the long grid's committed cells: of every
+    run of that agent in that world, the one whose best validation IoU is highest."""
+    from rfdan.dan.curves import read_curve
+    runs = sorted(KEPT_TABLE3.glob(f"{e.spec}-{e.config}-*"))
+    assert len(runs) == RUNS_PER_WORLD[e.config]  # the world's cells of this agent are all done
+    best = {run: max(p["eval_cumulative_iou"] for p in read_curve(run)) for run in runs}
+    chosen = max(best, key=best.get)
+    assert zoo.weights_digest(chosen / "best.pt") == e.digest
+    assert chosen.name.startswith(f"{e.spec}-{e.config}-{e.reward}-")
+    assert chosen.name.endswith(f"seed{e.seed}") and ("-taken-" in chosen.name) == \
+        (e.q_targets == "taken")
+    assert (chosen / "metrics.csv").read_bytes() == e.metrics_path.read_bytes()
 
 
 @pytest.mark.parametrize("e", ENTRIES[:1])
