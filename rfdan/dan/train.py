@@ -211,13 +211,13 @@ def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = Fal
                 run.write_run_files(learner.config.to_dict(), learner.net.config.to_dict(),
                                     learner.source)
         else:
-            if run.has_run and not (run.out / "checkpoint.pt").exists():
-                # A finished run whose checkpoint was removed (kept cells do not copy it),
-                # or one stopped inside its first save: nothing to resume from.
-                raise RfdanError(f"--out: {run.out} holds a model.pt but no checkpoint.pt, "
-                                 "so it cannot be resumed; choose another --out, or delete "
-                                 "the folder to train afresh")
             if run.has_run:
+                if not (run.out / "checkpoint.pt").exists():
+                    # A finished run whose checkpoint was removed (kept cells do not copy
+                    # it), or one stopped inside its first save: nothing to resume from.
+                    raise RfdanError(f"--out: {run.out} holds a model.pt but no checkpoint.pt, "
+                                     "so it cannot be resumed; choose another --out, or delete "
+                                     "the folder to train afresh")
                 raise RfdanError(f"--out: {run.out} already holds a run; pass --resume to "
                                  "continue it or choose another --out")
             learner = DANLearner(spec, config)

@@ -75,15 +75,15 @@ class KeptTarget:
         done = read_json(folder / "done.json", "a kept run's summary")
         change = flattening(read_curve(folder), int(done["episodes"]))
         return {"name": folder.name, "episodes": int(done["episodes"]),
-                "wall_s": float(done["wall_s"]), "cpu_s": done.get("cpu_s"),
-                "final": done.get("eval_cumulative_iou"), "change": change}
+                "wall_s": float(done["wall_s"]), "cpu_s": done.get("cpu_s"), "change": change}
 
     @property
     def finished(self) -> int:
         return len(self.results)
 
-    def values(self, names: list[str], key: str = "cumulative_iou") -> list[float]:
-        return [self.results[n][key] for n in names if n in self.results]
+    def values(self, names: list[str]) -> list[float]:
+        """The cumulative IoU of each of these cells that is finished."""
+        return [self.results[n]["cumulative_iou"] for n in names if n in self.results]
 
     def not_flat(self, names: list[str]) -> list[str]:
         """``seed N +0.031`` for each run of these cells that had not flattened."""
@@ -155,9 +155,9 @@ def table3_section(keep: Path, budget: table3.TableBudget) -> tuple[str, KeptTar
 
 
 def feedback_section(keep: Path, budget: figure7_8.FeedbackBudget) -> tuple[str, KeptTarget]:
-    names = [f"lab-A-seed{s}" for s in budget.seeds]
-    names += [f"{e}-seed{s}" for e in figure7_8.EXPERIMENTS for s in budget.seeds]
-    target = KeptTarget(keep, FEEDBACK_ROOT, names)
+    labs = [f"lab-A-seed{s}" for s in budget.seeds]
+    target = KeptTarget(keep, FEEDBACK_ROOT, labs + [f"{e}-seed{s}" for e in figure7_8.EXPERIMENTS
+                                                     for s in budget.seeds])
     text = ("## Figures 7a, 7b and 8: experience feedback (Predictive-DAN, the paper's Q "
             "rule)\n\n")
     for experiment, title in FEEDBACK_TITLES.items():
@@ -168,8 +168,8 @@ def feedback_section(keep: Path, budget: figure7_8.FeedbackBudget) -> tuple[str,
             text += f"### {title}\n\n" + table.read_text().split("\n", 1)[-1].lstrip() + "\n"
         else:
             text += f"- {title} ({experiment}): {done} of {len(cells)} seeds finished.\n"
-    labs = sum(n in target.results for n in names[:len(budget.seeds)])
-    return text + f"- Lab models (shared): {labs} of {len(budget.seeds)} finished.\n", target
+    labs_done = sum(n in target.results for n in labs)
+    return text + f"- Lab models (shared): {labs_done} of {len(labs)} finished.\n", target
 
 
 def flattening_section(targets: dict[str, KeptTarget]) -> str:

@@ -126,7 +126,6 @@ def test_every_stored_score_is_what_rfdan_eval_measures(e):
 def test_rfdan_zoo_prints_the_stored_scores_and_the_page_shows_them(run_cli):
     import subprocess
     import sys
-    from pathlib import Path
     listed = run_cli("zoo")
     assert listed.code == 0, listed.err
     for e in zoo.ENTRIES:
