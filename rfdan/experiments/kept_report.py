@@ -18,7 +18,6 @@ runs' curves and ``done.json``. It writes:
 """
 from __future__ import annotations
 
-import statistics
 from pathlib import Path
 from typing import Any
 
@@ -26,30 +25,13 @@ from rfdan.atomic import atomic_write_text, read_json
 from rfdan.dan.curves import read_curve
 from rfdan.errors import RfdanError
 from rfdan.experiments import figure7_8, table2, table3
+from rfdan.experiments.flattening import (FIT_AFTER, FLAT_TOLERANCE, fit_saturation,
+                                          fitted_change, flattening, is_flat, pooled_curve,
+                                          proposed_budget)
 from rfdan.experiments.report import markdown_table, summarise
 
-FLAT_FRACTION = 0.2    # the last fifth of the budget ...
-FLAT_TOLERANCE = 0.02  # ... moved the median validation IoU by less than this: flat
 FEEDBACK_ROOT = "feedback"  # rfdan reproduce's folder of Figures 7-8
 FEEDBACK_TITLES = {"estimate": "Figure 7a", "retrain": "Figure 7b", "bootstrap": "Figure 8"}
-
-
-def flattening(curve: list[dict[str, float]], episodes: int,
-               fraction: float = FLAT_FRACTION) -> float | None:
-    """How much the last ``fraction`` of a run's ``episodes`` moved its validation IoU: the
-    median over validations in (1 - f, 1] of the budget minus the median over (1 - 2f,
-    1 - f]. Positive: still rising. None when a window holds no validation."""
-    def window(low: float, high: float) -> list[float]:
-        return [p["eval_cumulative_iou"] for p in curve
-                if low * episodes < p["episodes"] <= high * episodes]
-    last, before = window(1 - fraction, 1.0), window(1 - 2 * fraction, 1 - fraction)
-    if not last or not before:
-        return None
-    return statistics.median(last) - statistics.median(before)
-
-
-def is_flat(change: float | None) -> bool:
-    return change is not None and abs(change) < FLAT_TOLERANCE
 
 
 class KeptTarget:
@@ -73,9 +55,11 @@ class KeptTarget:
     def _run(self, rel: str) -> dict[str, Any]:
         folder = self.folder / rel
         done = read_json(folder / "done.json", "a kept run's summary")
-        change = flattening(read_curve(folder), int(done["episodes"]))
+        curve = read_curve(folder)
+        change = flattening(curve, int(done["episodes"]))
         return {"name": folder.name, "episodes": int(done["episodes"]),
-                "wall_s": float(done["wall_s"]), "cpu_s": done.get("cpu_s"), "change": change}
+                "wall_s": float(done["wall_s"]), "cpu_s": done.get("cpu_s"), "change": change,
+                "curve": curve}
 
     @property
     def finished(self) -> int:
@@ -189,6 +173,56 @@ def flattening_section(targets: dict[str, KeptTarget]) -> str:
             + markdown_table(["target", "run", "episodes", "last fifth moved", "flat"], rows))
 
 
+def budget_section(targets: dict[str, KeptTarget]) -> str:
+    """Per configuration (a cell without its seed), the saturating fit to the seeds' mean
+    curve and the budget at which it would flatten (``rfdan/experiments/flattening.py``)."""
+    rows, worst = [], {}
+    for label, target in targets.items():
+        groups: dict[str, list[dict[str, Any]]] = {}
+        for runs in target.runs.values():
+            for run in runs:
+                groups.setdefault(run["name"].rsplit("-seed", 1)[0], []).append(run)
+        for group, runs in groups.items():
+            budget = runs[0]["episodes"]
+            episodes, iou = pooled_curve([r["curve"] for r in runs], budget)
+            if len(episodes) < 3:
+                continue
+            fit = fit_saturation(episodes, iou, budget)
+            proposal = proposed_budget(fit, budget)
+            flat = all(is_flat(r["change"]) for r in runs)
+            scope = f"{label}, {group.split('-')[0]}" if label == "Table 3" else label
+            if not flat:
+                worst.setdefault(scope, []).append(proposal)
+            changes = [r["change"] for r in runs if r["change"] is not None]
+            rows.append([label, group, str(len(runs)), "yes" if flat else "no",
+                         f"{sum(changes) / len(changes):+.3f}" if changes else "-",
+                         f"{fitted_change(fit, budget):+.3f}",
+                         f"{fit.plateau:.3f}" if fit.bend_seen else "-",
+                         f"{fit.tau:,.0f}" if fit.bend_seen else "no bend",
+                         "-" if proposal is None else f"{proposal:,}"])
+    lines = []
+    for scope, proposals in worst.items():
+        known = [p for p in proposals if p is not None]
+        unknown = len(proposals) - len(known)
+        text = f"{max(known):,} episodes" if known else "no budget"
+        if unknown:
+            text += f" ({unknown} of {len(proposals)} configurations: no bend in sight)"
+        lines.append(f"- {scope}: {text}.")
+    return ("## What budget would flatten them?\n\n"
+            f"An extrapolation, not a measurement. For each configuration, the seeds' mean "
+            f"validation curve after the first {FIT_AFTER:.0%} of the budget is fitted with "
+            f"`plateau - rise * exp(-episodes / tau)`; the proposal is the smallest budget, "
+            f"in steps of a twentieth of this one, at which the fitted curve's last fifth "
+            f"would move less than {FLAT_TOLERANCE}. \"Fitted change\" is that move at this "
+            f"budget, beside the seeds' measured one; \"no bend\": the best fit is a "
+            f"straight line, and no budget is proposed.\n\n"
+            + markdown_table(["target", "configuration", "seeds", "all flat",
+                              "last fifth moved (mean)", "fitted change", "plateau",
+                              "tau (episodes)", "proposed budget"], rows)
+            + ("\nThe largest proposal among the configurations that had not flattened:\n\n"
+               + "\n".join(lines) + "\n" if lines else ""))
+
+
 def cost_section(targets: dict[str, KeptTarget]) -> str:
     rows, total = [], 0.0
     for label, target in targets.items():
@@ -228,7 +262,8 @@ def kept_report(keep: str | Path, budget: str = "default") -> str:
     head = (f"# Tables 2-3 and Figures 7-8, {budget} budget: {finished} of {cells} cells "
             f"finished\n\nWritten by `rfdan kept-report {keep.as_posix()} --budget {budget}` "
             f"from the cells kept in that folder.\n")
-    return "\n".join([head, *sections, flattening_section(targets), cost_section(targets)])
+    return "\n".join([head, *sections, flattening_section(targets), budget_section(targets),
+                      cost_section(targets)])
 
 
 def write_kept_report(keep: str | Path, out: str | Path, budget: str = "default") -> Path:

@@ -1,5 +1,5 @@
-"""The report of a kept grid (rfdan/experiments/kept_report.py): the flattening rule by hand,
-and a report read from a small kept folder made here."""
+"""The report of a kept grid (rfdan/experiments/kept_report.py), read from a small kept folder
+made here (the flattening rules themselves: test_flattening.py)."""
 from __future__ import annotations
 
 import csv
@@ -7,27 +7,7 @@ import json
 
 import pytest
 
-from rfdan.experiments.kept_report import flattening, is_flat, kept_report
-
-
-def test_flattening_is_the_change_of_the_median_over_the_last_fifth_by_hand():
-    # Budget 100 episodes: the fifth before is (60, 80], the last fifth (80, 100].
-    curve = [{"episodes": e, "eval_cumulative_iou": v} for e, v in [
-        (40, 0.0), (60, 0.99),                 # outside both windows (60 is not in (60, 80])
-        (65, 0.30), (70, 0.31), (80, 0.50),    # before: median 0.31 (mean 0.37)
-        (85, 0.32), (90, 0.325), (100, 0.90),  # last: median 0.325 (mean 0.515)
-    ]]
-    change = flattening(curve, episodes=100)
-    assert change == pytest.approx(0.015)
-    assert is_flat(change)
-    rising = curve[:-3] + [{"episodes": e, "eval_cumulative_iou": 0.40} for e in (85, 90, 100)]
-    assert flattening(rising, 100) == pytest.approx(0.09) and not is_flat(0.09)
-    assert not is_flat(-0.03) and is_flat(-0.019)  # a fall counts as not flat too
-
-
-def test_flattening_without_a_validation_in_a_window_is_unknown():
-    curve = [{"episodes": e, "eval_cumulative_iou": 0.5} for e in (20, 40, 90, 100)]
-    assert flattening(curve, 100) is None and not is_flat(None)
+from rfdan.experiments.kept_report import kept_report
 
 
 def _run(folder, episodes, values, cpu_s=None):
@@ -81,6 +61,9 @@ def test_a_kept_report_tabulates_the_finished_seeds_and_marks_what_had_not_flatt
     assert "| 0.300 ± 0.000 |" in scan  # three seeds: no count, no paper figure
     assert "| Table 3 | stationary-infomax-in_iou-seed0 | 40,000 | +0.000 | yes |" in report
     assert "1 of 2 runs had flattened" in report
+    # the budget proposal pools the two seeds; measured mean change (0.000 + 0.100) / 2
+    assert "| Table 3 | stationary-infomax-in_iou | 2 | no | +0.050 |" in report
+    assert "- Table 3, stationary: " in report
     # cost: two runs of 1,000 s; CPU seconds only where the run recorded them
     assert "| Table 3 | 5 of 81 | 2 | 2,000 | 0.56 | 390 (1 of 2 runs) |" in report
     assert "- Figure 8 (bootstrap): 0 of 3 seeds finished." in report
