@@ -66,7 +66,8 @@ def main() -> int:
               "command": "rfdan eval --controller zoo:NAME --spec SPEC",
               "agents": {e.name: measure_scores(e.name) for e in ENTRIES}}
     atomic_write_json(SCORES_PATH, scores)
-    atomic_write_text(PAGE, render(page, scores))
+    # read again: the page may have been edited during the minutes of measuring
+    atomic_write_text(PAGE, render(PAGE.read_text(), scores))
     print(f"wrote {SCORES_PATH} and the table of {PAGE}")
     return 0
 

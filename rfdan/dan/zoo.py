@@ -103,6 +103,22 @@ ENTRIES: tuple[ZooEntry, ...] = (
              "InfoMax-DAN in Table 3's stationary world (40,000 episodes)",
              q_targets="all", engine="sequence", reward="in_iou", scored=("stationary",),
              weights="best.pt"),
+    ZooEntry("nonstationary-convlstm", "nonstationary", "convlstm", 40_000, 0, 1,
+             "db6a2b612b293b8f9cd81b34c276c774d50cf3526c3c37fe40e6832ad67420af",
+             "ConvLSTM-DAN w/ in_iou, the paper's Q rule, in Table 3's non-stationary world "
+             "(40,000 episodes)",
+             q_targets="taken", engine="sequence", reward="in_iou", scored=("nonstationary",),
+             weights="best.pt"),
+    ZooEntry("nonstationary-predictive", "nonstationary", "predictive", 40_000, 0, 1,
+             "6f3778d4fa538e8041d1291ed89598e8221545f1abfb5207f071c1f33af2321c",
+             "Predictive-DAN, rfdan's all-action Q rule, in Table 3's non-stationary world "
+             "(40,000 episodes)", q_targets="all", engine="sequence", reward="in_iou",
+             scored=("nonstationary",), weights="best.pt"),
+    ZooEntry("nonstationary-infomax", "nonstationary", "infomax", 40_000, 0, 1,
+             "1d9487a4c115f93e071d5eefb9b3609d60a0c5e903bfdda2f4c84c3aacf17b2f",
+             "InfoMax-DAN in Table 3's non-stationary world (40,000 episodes)",
+             q_targets="all", engine="sequence", reward="in_iou", scored=("nonstationary",),
+             weights="best.pt"),
 )
 
 

@@ -46,8 +46,9 @@ TABLE3_ENTRIES = [pytest.param(e, id=e.name) for e in zoo.ENTRIES if e.weights =
 RUNS_PER_WORLD = {"convlstm": 12, "predictive": 6, "infomax": 3}  # rewards x Q rules x seeds
 
 
-def test_the_zoo_ships_convlstm_predictive_and_infomax_for_the_stationary_world():
-    assert {e.config for e in zoo.ENTRIES if e.spec == "stationary"} == set(RUNS_PER_WORLD)
+@pytest.mark.parametrize("world", ["stationary", "nonstationary"])  # the worlds finished
+def test_the_zoo_ships_convlstm_predictive_and_infomax_for_a_finished_table3_world(world):
+    assert sorted(e.config for e in zoo.ENTRIES if e.spec == world) == sorted(RUNS_PER_WORLD)
 
 
 @pytest.mark.parametrize("e", TABLE3_ENTRIES)
