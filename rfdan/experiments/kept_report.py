@@ -12,7 +12,8 @@ runs' curves and ``done.json``. It writes:
   median validation IoU over the last fifth of the episodes against the fifth before; a
   change under 0.02 is flat), beside its number where it had not;
 - **Figures 7-8**: the cells finished, and each experiment's table where the finished
-  target's ``table.md`` was copied beside the cells (``KEEP/../feedback/NAME/table.md``);
+  target's ``table.md`` was copied beside the cells (``KEEP/../feedback/NAME/table.md``),
+  with its ``curves.png`` linked relative to ``KEEP/..``, where the report is written;
 - **the cost**: per target, the training runs' wall seconds (``done.json``, carried across
   resumes) and their CPU seconds where the run recorded them (runs since 2026-12-20).
 """
@@ -150,6 +151,8 @@ def feedback_section(keep: Path, budget: figure7_8.FeedbackBudget) -> tuple[str,
         done = sum(n in target.results for n in cells)
         if table.is_file():
             text += f"### {title}\n\n" + table.read_text().split("\n", 1)[-1].lstrip() + "\n"
+            if (table.parent / "curves.png").is_file():  # linked from KEEP/../report.md
+                text += f"\n![{title}]({FEEDBACK_ROOT}/{experiment}/curves.png)\n\n"
         else:
             text += f"- {title} ({experiment}): {done} of {len(cells)} seeds finished.\n"
     labs_done = sum(n in target.results for n in labs)

@@ -69,6 +69,18 @@ def test_a_kept_report_tabulates_the_finished_seeds_and_marks_what_had_not_flatt
     assert "- Figure 8 (bootstrap): 0 of 3 seeds finished." in report
 
 
+def test_a_finished_figure_copied_beside_the_cells_is_shown_with_its_curves(keep):
+    folder = keep.parent / "feedback" / "bootstrap"
+    folder.mkdir(parents=True)
+    (folder / "table.md").write_text("## Figure 8\n\n| controller | test |\n|---|---|\n"
+                                     "| 1 Lab | 0.300 ± 0.010 |\n")
+    report = kept_report(keep, "long")
+    assert "### Figure 8\n\n| controller | test |" in report and "(bootstrap): 0 of" not in report
+    assert "![Figure 8]" not in report  # no curves.png yet
+    (folder / "curves.png").write_bytes(b"\x89PNG")
+    assert "![Figure 8](feedback/bootstrap/curves.png)" in kept_report(keep, "long")
+
+
 def test_kept_report_on_the_command_line(run_cli, keep, tmp_path):
     out = tmp_path / "report.md"
     r = run_cli("kept-report", keep, "--budget", "long", "--out", out)
