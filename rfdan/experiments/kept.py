@@ -17,6 +17,10 @@ its root before it runs anything, so it reads them back and runs only what is mi
 unfinished cell resumes from its checkpoint where the machine still has it, and starts over
 where it does not. Cells that write outside workspace steps (Table 4's stores and
 reconstructors) are not covered: ``--keep`` refuses them in one line.
+
+When ``rfdan reproduce`` finishes a target, its tables (``table.md``, ``results.json`` and
+the figures beside them) are copied too, beside the keep folder: ``DIR/../TARGET/``
+(``DIR/../feedback/NAME/`` for Figures 7-8), where ``rfdan kept-report`` reads them.
 """
 from __future__ import annotations
 
@@ -76,3 +80,20 @@ def restore_cell(root: str | Path, keep: str | Path, name: str) -> bool:
         return False
     _copy_cell(source, Path(root), name)
     return True
+
+
+TABLE_FILES = ("table.md", "results.json")  # and every .png beside them
+
+
+def keep_tables(tables: list[Path], out: str | Path, keep: str | Path) -> list[Path]:
+    """A finished target's tables from its ``out`` folder to beside the keep folder
+    (``KEEP/../`` plus the table's folder under ``out``); returns the files written."""
+    written = []
+    for table in tables:
+        folder = Path(table).parent
+        target = Path(keep).parent / folder.relative_to(out)
+        for path in sorted(folder.iterdir()):
+            if path.is_file() and (path.name in TABLE_FILES or path.suffix == ".png"):
+                _copy(path, target / path.name)
+                written.append(target / path.name)
+    return written

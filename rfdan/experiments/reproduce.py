@@ -22,6 +22,7 @@ from rfdan.errors import RfdanError
 from rfdan.experiments.budgets import BUDGET_NAMES
 from rfdan.experiments.table4 import KEEP_REFUSED
 from rfdan.experiments.grid import Grid
+from rfdan.experiments.kept import keep_tables
 from rfdan.log import logger
 
 LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
@@ -119,6 +120,8 @@ def reproduce(targets: list[str], budget: str = "default", out: str | Path | Non
         log(f"reproduce: {label} ({budget} budget)")
         tables = _run_target(target, order, budget, out, grid, log, agent, q_targets)
         times[label] = time.perf_counter() - began
+        if grid.keep is not None:  # the finished tables travel with the kept cells
+            keep_tables(tables, out, grid.keep)
         for table in tables:
             sections.append(_section(table, out))
             name = table.parent.name

@@ -55,3 +55,19 @@ def test_keep_refuses_table_4_in_one_line(run_cli, tmp_path):
                 "--out", tmp_path / "r")
     assert r.code == 2 and "--keep: Table 4's cells" in r.err
     assert not (tmp_path / "t").exists() and not (tmp_path / "k").exists()
+
+
+def test_a_finished_targets_tables_are_copied_beside_the_keep_folder(tmp_path):
+    from rfdan.experiments.kept import keep_tables
+    out, keep = tmp_path / "results", tmp_path / "docs" / "cells"
+    folder = out / "feedback" / "estimate"
+    folder.mkdir(parents=True)
+    for name, data in [("table.md", b"# Figure 7a\n"), ("results.json", b"{}"),
+                       ("curves.png", b"\x89PNG"), ("notes.txt", b"not a table")]:
+        (folder / name).write_bytes(data)
+    written = keep_tables([folder / "table.md"], out, keep)
+    copied = tmp_path / "docs" / "feedback" / "estimate"
+    assert sorted(p.name for p in written) == ["curves.png", "results.json", "table.md"]
+    assert (copied / "table.md").read_bytes() == b"# Figure 7a\n"
+    assert (copied / "curves.png").read_bytes() == b"\x89PNG"
+    assert not (copied / "notes.txt").exists()
