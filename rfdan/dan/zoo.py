@@ -72,6 +72,26 @@ class ZooEntry:
                 f"--device cpu --out {out or 'runs/zoo-' + self.name}")
 
 
+TABLE3_WORLDS = {"stationary": "stationary", "nonstationary": "non-stationary",
+                 "multiclass": "multi-class"}
+TABLE3_AGENTS = {"convlstm": "ConvLSTM-DAN", "predictive": "Predictive-DAN",
+                 "infomax": "InfoMax-DAN"}
+
+
+def _table3_entry(world: str, config: str, seed: int, q_targets: str, digest: str,
+                  reward: str = "in_iou") -> ZooEntry:
+    """A Table 3 agent: a long-grid cell's run (40,000 episodes, one thread, the sequence
+    engine), scored on its own world, its best.pt shipped."""
+    rule = "" if config == "infomax" else (
+        ", the paper's Q rule," if q_targets == "taken" else ", rfdan's all-action Q rule,")
+    with_reward = f" w/ {reward}" if config == "convlstm" else ""
+    about = (f"{TABLE3_AGENTS[config]}{with_reward}{rule} in Table 3's {TABLE3_WORLDS[world]} "
+             f"world (40,000 episodes)")
+    return ZooEntry(f"{world}-{config}", world, config, 40_000, seed, 1, digest, about,
+                    q_targets=q_targets, engine="sequence", reward=reward, scored=(world,),
+                    weights="best.pt")
+
+
 # Trained with commit d534dda's code (the trainer's default lr 0.005), three runs side by
 # side on this project's 2-core machine, beside other jobs; figures: docs/notebook/zoo.md.
 ENTRIES: tuple[ZooEntry, ...] = (
@@ -87,38 +107,20 @@ ENTRIES: tuple[ZooEntry, ...] = (
     # Table 3's long grid (issue 34), one agent per world and agent: of the world's cells of
     # that agent (both rewards, both Q rules, seeds 0-2), the run whose best validation IoU
     # was highest; shipped is its best.pt, which Table 3 tested (docs/zoo.md).
-    ZooEntry("stationary-convlstm", "stationary", "convlstm", 40_000, 0, 1,
-             "397aee0154f8e4690002264c2864d3bdeb71871e7869719e4f80958e71f65b78",
-             "ConvLSTM-DAN w/ in_iou, rfdan's all-action Q rule, in Table 3's stationary "
-             "world (40,000 episodes)",
-             q_targets="all", engine="sequence", reward="in_iou", scored=("stationary",),
-             weights="best.pt"),
-    ZooEntry("stationary-predictive", "stationary", "predictive", 40_000, 0, 1,
-             "0fb7ab9b71c79f2260cdca4a282d14fd5ef8dcd0b77102460d3a1946aa2702a5",
-             "Predictive-DAN, the paper's Q rule, in Table 3's stationary world (40,000 "
-             "episodes)", q_targets="taken", engine="sequence", reward="in_iou",
-             scored=("stationary",), weights="best.pt"),
-    ZooEntry("stationary-infomax", "stationary", "infomax", 40_000, 2, 1,
-             "f9e347c1614c227a497e8cb1f2c6f48ffd2fbdce9d1545ca63b8614d6b9c9643",
-             "InfoMax-DAN in Table 3's stationary world (40,000 episodes)",
-             q_targets="all", engine="sequence", reward="in_iou", scored=("stationary",),
-             weights="best.pt"),
-    ZooEntry("nonstationary-convlstm", "nonstationary", "convlstm", 40_000, 0, 1,
-             "db6a2b612b293b8f9cd81b34c276c774d50cf3526c3c37fe40e6832ad67420af",
-             "ConvLSTM-DAN w/ in_iou, the paper's Q rule, in Table 3's non-stationary world "
-             "(40,000 episodes)",
-             q_targets="taken", engine="sequence", reward="in_iou", scored=("nonstationary",),
-             weights="best.pt"),
-    ZooEntry("nonstationary-predictive", "nonstationary", "predictive", 40_000, 0, 1,
-             "6f3778d4fa538e8041d1291ed89598e8221545f1abfb5207f071c1f33af2321c",
-             "Predictive-DAN, rfdan's all-action Q rule, in Table 3's non-stationary world "
-             "(40,000 episodes)", q_targets="all", engine="sequence", reward="in_iou",
-             scored=("nonstationary",), weights="best.pt"),
-    ZooEntry("nonstationary-infomax", "nonstationary", "infomax", 40_000, 0, 1,
-             "1d9487a4c115f93e071d5eefb9b3609d60a0c5e903bfdda2f4c84c3aacf17b2f",
-             "InfoMax-DAN in Table 3's non-stationary world (40,000 episodes)",
-             q_targets="all", engine="sequence", reward="in_iou", scored=("nonstationary",),
-             weights="best.pt"),
+    *(_table3_entry(world, config, seed, rule, digest) for world, config, seed, rule, digest in (
+        ("stationary", "convlstm", 0, "all",
+         "397aee0154f8e4690002264c2864d3bdeb71871e7869719e4f80958e71f65b78"),
+        ("stationary", "predictive", 0, "taken",
+         "0fb7ab9b71c79f2260cdca4a282d14fd5ef8dcd0b77102460d3a1946aa2702a5"),
+        ("stationary", "infomax", 2, "all",
+         "f9e347c1614c227a497e8cb1f2c6f48ffd2fbdce9d1545ca63b8614d6b9c9643"),
+        ("nonstationary", "convlstm", 0, "taken",
+         "db6a2b612b293b8f9cd81b34c276c774d50cf3526c3c37fe40e6832ad67420af"),
+        ("nonstationary", "predictive", 0, "all",
+         "6f3778d4fa538e8041d1291ed89598e8221545f1abfb5207f071c1f33af2321c"),
+        ("nonstationary", "infomax", 0, "all",
+         "1d9487a4c115f93e071d5eefb9b3609d60a0c5e903bfdda2f4c84c3aacf17b2f"),
+    )),
 )
 
 
