@@ -11,10 +11,11 @@ converged). Two rules, both on a run's validation curve (``metrics.csv``'s
   ``a - b * exp(-n / tau)`` to the validations after the first fifth (the first fifth
   holds the all-off plateau and the first climb), then find the smallest budget whose
   last fifth would move the fitted curve by less than 0.02. For a monotone curve the
-  median over a window of evenly spaced validations is the curve at the middle validation
-  (about the window's middle), so the rule becomes ``|f(0.9 E) - f(0.7 E)| < 0.02``. Where the best fit has no bend in
-  sight (``tau`` at the top of the searched range, a curve still rising in a straight
-  line) no budget is proposed: the data do not say.
+  median over a window of evenly spaced validations is the curve at the middle
+  validation (about the window's middle), so the rule becomes ``|f(0.9 E) - f(0.7 E)| <
+  0.02``. Where the best fit has no bend in sight (``tau`` at the top of the searched
+  range, a curve still rising in a straight line) no budget is proposed: the data do not
+  say.
 """
 from __future__ import annotations
 

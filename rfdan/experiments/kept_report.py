@@ -30,6 +30,7 @@ from rfdan.experiments.flattening import (FIT_AFTER, FLAT_TOLERANCE, fit_saturat
                                           fitted_change, flattening, is_flat, pooled_curve,
                                           proposed_budget)
 from rfdan.experiments.report import markdown_table, summarise
+from rfdan.experiments.reproduce import PAPER_CLAIMS
 
 FEEDBACK_ROOT = "feedback"  # rfdan reproduce's folder of Figures 7-8
 FEEDBACK_TITLES = {"estimate": "Figure 7a", "retrain": "Figure 7b", "bootstrap": "Figure 8"}
@@ -153,6 +154,7 @@ def feedback_section(keep: Path, budget: figure7_8.FeedbackBudget) -> tuple[str,
             text += f"### {title}\n\n" + table.read_text().split("\n", 1)[-1].lstrip() + "\n"
             if (table.parent / "curves.png").is_file():  # linked from KEEP/../report.md
                 text += f"\n![{title}]({FEEDBACK_ROOT}/{experiment}/curves.png)\n\n"
+            text += f"The paper's claim: {PAPER_CLAIMS[experiment]} Verdicts: docs/results.md.\n\n"
         else:
             text += f"- {title} ({experiment}): {done} of {len(cells)} seeds finished.\n"
     labs_done = sum(n in target.results for n in labs)

@@ -77,6 +77,7 @@ def test_a_finished_figure_copied_beside_the_cells_is_shown_with_its_curves(keep
     report = kept_report(keep, "long")
     assert "### Figure 8\n\n| controller | test |" in report and "(bootstrap): 0 of" not in report
     assert "![Figure 8]" not in report  # no curves.png yet
+    assert "The paper's claim: the detection rate of Retrain Estimated" in report
     (folder / "curves.png").write_bytes(b"\x89PNG")
     assert "![Figure 8](feedback/bootstrap/curves.png)" in kept_report(keep, "long")
 
