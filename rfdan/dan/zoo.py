@@ -54,6 +54,7 @@ class ZooEntry:
     reward: str | None = None  # named in the command where the agent's preset's is not used
     scored: tuple[str, ...] = SCORED_SPECS  # the specs its scores are measured on
     weights: str = "model.pt"  # which of the run's files is shipped (best.pt: Table 3's)
+    agent: str | None = None  # named where the config is not the agent's own (multi-class)
 
     @property
     def path(self) -> Path:
@@ -66,7 +67,8 @@ class ZooEntry:
     def command(self, out: str | None = None) -> str:
         """The ``rfdan train`` command that reproduces this agent."""
         reward = f"--reward {self.reward} " if self.reward else ""
-        return (f"rfdan train --spec {self.spec} --config {self.config} {reward}"
+        agent = f"--agent {self.agent} " if self.agent else ""
+        return (f"rfdan train --spec {self.spec} --config {self.config} {agent}{reward}"
                 f"--q-targets {self.q_targets} --engine {self.engine} "
                 f"--episodes {self.episodes} --seed {self.seed} --threads {self.threads} "
                 f"--device cpu --out {out or 'runs/zoo-' + self.name}")

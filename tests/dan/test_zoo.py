@@ -31,14 +31,24 @@ def test_a_shipped_agent_is_the_one_recorded(e):
 def test_the_command_reproduces_the_start_of_the_shipped_run(e, run_cli, tmp_path):
     """Two iterations of the entry's own command write the shipped metrics.csv's first rows
     (losses to every printed digit): the run that made the agent is the one stated."""
+    shipped = e.metrics_path.read_text().splitlines()
+    header = shipped[0].split(",")
+    two_iterations = shipped[2].split(",")[header.index("episodes")]  # 2 batches' episodes
     args = e.command(out=str(tmp_path / "run")).split()[2:]
-    at = args.index("--episodes")
-    args[at + 1] = "128"
+    args[args.index("--episodes") + 1] = two_iterations
     result = run_cli("train", *args)
     assert result.code == 0, result.err
     ours = (tmp_path / "run" / "metrics.csv").read_text().splitlines()
-    shipped = e.metrics_path.read_text().splitlines()
     assert len(ours) == 3 and ours == shipped[:3]
+
+
+def test_a_command_names_the_agent_where_the_config_is_not_the_agents_own():
+    e = zoo.ZooEntry("multiclass-predictive", "multiclass", "multiclass", 10_000, 0, 1, "0" * 64,
+                     "", q_targets="taken", engine="sequence", reward="in_iou",
+                     agent="predictive")
+    assert e.command().startswith("rfdan train --spec multiclass --config multiclass "
+                                  "--agent predictive --reward in_iou --q-targets taken ")
+    assert "--agent" not in zoo.ENTRIES[0].command()
 
 
 KEPT_TABLE3 = Path(__file__).parents[2] / "docs" / "reproduce-long" / "cells" / "table3" / "runs"
