@@ -20,11 +20,13 @@ demo: $(STAMP)
 train: $(STAMP)
 	$(BIN)/rfdan train --spec specs/A.yaml
 
+# One test worker per core (pytest-xdist); a worker that finishes early takes queued tests.
+TEST_WORKERS ?= auto
 test: $(STAMP)
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist worksteal
 
 test-all: $(STAMP)
-	$(BIN)/python -m pytest -m ''
+	$(BIN)/python -m pytest -m '' -n $(TEST_WORKERS) --dist worksteal
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/sim_throughput.py

@@ -51,8 +51,18 @@ class LocalBackend:
             for cell in todo:
                 progress.start(cell.name)
                 # A cell that raises here stops the grid, traceback and all (a bug).
-                results[cell.name], seconds = timed_cell(root, cell, self.grid.threads,
-                                                        keep=self.grid.keep)
+                try:
+                    results[cell.name], seconds = timed_cell(root, cell, self.grid.threads,
+                                                            keep=self.grid.keep)
+                except Interrupted as exc:
+                    # A training cell stopped by Ctrl-C or SIGTERM says how to resume its own
+                    # run; in a grid the way on is the same command, which resumes that run.
+                    done = sum(1 for c in todo if c.name in results)
+                    raise Interrupted(
+                        f"grid: interrupted after {done} of {len(todo)} cells, in "
+                        f"{cell.name} ({str(exc).split(';')[0]}; it continues from its "
+                        f"checkpoint); the finished cells are kept in {root}/cells, run the "
+                        "command again to continue") from None
                 progress.finish(cell.name, seconds)
 
     def _local_pool(self) -> Any:

@@ -10,7 +10,7 @@ import time
 import grid_cells
 import pytest
 
-from rfdan.errors import RfdanError
+from rfdan.errors import Interrupted, RfdanError
 from rfdan.experiments.cells import Cell, code_version, result_path
 from rfdan.experiments.grid import Grid
 
@@ -159,6 +159,23 @@ def test_a_cell_that_raises_fails_alone(tmp_path):
         Grid(jobs=2, log=lambda line: None).run(tmp_path, cells)
     assert result_path(tmp_path, "square-0").is_file() and result_path(tmp_path, "square-1").is_file()
     assert not result_path(tmp_path, "broken").exists()
+
+
+def test_a_cell_interrupted_in_this_process_stops_the_grid_with_the_grids_way_on(tmp_path):
+    # jobs == 1: a training cell's own message would say "rfdan train --resume ..."; in a
+    # grid the same command is the way on, and it resumes that cell.
+    cells = [*squares(1), Cell("stopped", grid_cells.interrupted_once, {"name": "stopped"}),
+             *squares(2)[1:]]
+    grid = Grid(jobs=1, log=lambda line: None)
+    with pytest.raises(Interrupted) as stopped:
+        grid.run(tmp_path, cells)
+    message = str(stopped.value)
+    assert message.startswith("grid: interrupted after 1 of 3 cells, in stopped (interrupted "
+                              "after 1 of 2 steps; it continues from its checkpoint)")
+    assert message.endswith("run the command again to continue") and "train --resume" not in message
+    assert not result_path(tmp_path, "square-1").exists()
+    results = grid.run(tmp_path, cells)
+    assert results["stopped"]["resumed_from"] == "half" and results["square-1"]["square"] == 1
 
 
 # -- Dask ------------------------------------------------------------------------------

@@ -37,6 +37,12 @@ def test_reproduce_quick_on_the_local_pool_and_a_local_cluster_agree(run_cli, tm
         assert f"]({png})" in report and (local / png).stat().st_size > 1000
     everything = json.loads((local / "results.json").read_text())
     assert sorted(everything["results"]) == sorted(TABLES)
+    table3 = (local / "table3" / "table.md").read_text()  # every row of both Q rules
+    assert table3.startswith("# Table 3")
+    for row in ("ConvLSTM-DAN w/ db_iou", "InfoMax-DAN", "scan", "expert",
+                "| Predictive-DAN (paper's DQN) | taken-action DQN (paper) |",
+                "| Predictive-DAN | all-action (rfdan) |", "| InfoMax-DAN | supervised (no RL) |"):
+        assert row in table3, row
 
     # Two targets on the cluster keep the suite short: a table of independent cells and
     # the bootstrapping chain, whose cells wait on each other.
@@ -49,6 +55,7 @@ def test_reproduce_quick_on_the_local_pool_and_a_local_cluster_agree(run_cli, tm
 
     r = run_cli("reproduce", "table3", "--budget", "quick", "--out", local)
     assert r.code == 0 and "cells to run" not in r.err  # every cell read back
+    assert not any(line.lstrip().startswith("train ") for line in r.err.splitlines())
 
 
 def test_reproduce_refusals_are_one_line(run_cli, tmp_path):
@@ -82,8 +89,10 @@ def test_ctrl_c_stops_the_grid_in_one_line_and_the_same_command_finishes_it(run_
     import signal
     import subprocess
     import sys
-    out = tmp_path / "t3"
-    args = ["table", "3", "--budget", "quick", "--jobs", "2", "--out", str(out)]
+    out = tmp_path / "t2"
+    # Table 2's three cells on the pool: the shortest grid still running a second after its
+    # first cell started (jobs == 1 runs them in this process: test_grid.py).
+    args = ["table", "2", "--budget", "quick", "--jobs", "2", "--out", str(out)]
     # A terminal's Ctrl-C meets SIGINT's default handler; a suite started in the background
     # by a non-interactive shell inherits SIGINT ignored, which would make this test moot.
     p = subprocess.Popen([sys.executable, "-m", "rfdan.cli", *args], start_new_session=True,
@@ -91,13 +100,13 @@ def test_ctrl_c_stops_the_grid_in_one_line_and_the_same_command_finishes_it(run_
                          preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     while not (out / "runs").exists() and p.poll() is None:
         time.sleep(0.05)
-    time.sleep(1.0)
+    time.sleep(0.5)  # a cell under way (its run folder is made as it starts)
     os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C does: the command and its workers
     _, err = p.communicate(timeout=60)
-    assert p.returncode == 130 and err.strip().splitlines()[-1] == "rfdan table 3: interrupted"
+    assert p.returncode == 130 and err.strip().splitlines()[-1] == "rfdan table 2: interrupted"
     assert not (out / "table.md").exists()
     r = run_cli(*args)
-    assert r.code == 0 and "| scan |" in r.out
+    assert r.code == 0 and "| Shared Conv. |" in r.out
 
 
 def test_a_cell_stopped_inside_its_first_save_trains_afresh(tmp_path):

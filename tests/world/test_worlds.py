@@ -198,22 +198,6 @@ def test_agents_train_on_the_multiclass_world_and_resume(tmp_path, agent, extra)
     assert "class_cumulative_iou" in r.extra
 
 
-@pytest.mark.slow
-def test_table3_quick_runs_and_resumes(tmp_path):
-    from rfdan.experiments.table3 import run_table3
-    lines: list[str] = []
-    path = run_table3("quick", tmp_path / "t3", log=lines.append)
-    table = path.read_text()
-    assert table.startswith("# Table 3")
-    for row in ("ConvLSTM-DAN w/ db_iou", "InfoMax-DAN", "scan", "expert",
-                "| Predictive-DAN (paper's DQN) | taken-action DQN (paper) |",
-                "| Predictive-DAN | all-action (rfdan) |", "| InfoMax-DAN | supervised (no RL) |"):
-        assert row in table
-    lines.clear()
-    run_table3("quick", tmp_path / "t3", log=lines.append)
-    assert not any(line.lstrip().startswith("train ") for line in lines)
-
-
 def test_table3_multiclass_cells_take_the_multiclass_preset():
     from rfdan.dan.config import load_config
     from rfdan.experiments.table3 import BUDGETS, cell_config
