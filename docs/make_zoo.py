@@ -32,7 +32,8 @@ def render_table(scores: dict) -> str:
         if row is None:
             continue
         for spec in e.scored:
-            cells = [f"`zoo:{e.name}`", f"`{e.config}`",
+            config = f"`{e.config}` `--agent {e.agent}`" if e.agent else f"`{e.config}`"
+            cells = [f"`zoo:{e.name}`", config,
                      f"{e.reward or 'preset'}, {e.q_targets}", e.weights, spec,
                      f"{row[spec]['cumulative_iou']:.3f} ± {row[spec]['cumulative_iou_sem']:.3f}",
                      f"{row[spec]['block_iou_late']:.3f}"]

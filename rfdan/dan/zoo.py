@@ -80,18 +80,23 @@ TABLE3_AGENTS = {"convlstm": "ConvLSTM-DAN", "predictive": "Predictive-DAN",
                  "infomax": "InfoMax-DAN"}
 
 
-def _table3_entry(world: str, config: str, seed: int, q_targets: str, digest: str,
+def _table3_entry(world: str, agent: str, seed: int, q_targets: str, digest: str,
                   reward: str = "in_iou") -> ZooEntry:
-    """A Table 3 agent: a long-grid cell's run (40,000 episodes, one thread, the sequence
-    engine), scored on its own world, its best.pt shipped."""
-    rule = "" if config == "infomax" else (
+    """A Table 3 agent: a long-grid cell's run (one thread, the sequence engine), scored on
+    its own world, its best.pt shipped. Its config is the agent's preset with 40,000
+    episodes, or in the multi-class world configs/multiclass.yaml with the agent named and
+    10,000 episodes, as the grid's cells (rfdan/experiments/table3.py)."""
+    multiclass = world == "multiclass"
+    episodes = 10_000 if multiclass else 40_000
+    rule = "" if agent == "infomax" else (
         ", the paper's Q rule," if q_targets == "taken" else ", rfdan's all-action Q rule,")
-    with_reward = f" w/ {reward}" if config == "convlstm" else ""
-    about = (f"{TABLE3_AGENTS[config]}{with_reward}{rule} in Table 3's {TABLE3_WORLDS[world]} "
-             f"world (40,000 episodes)")
-    return ZooEntry(f"{world}-{config}", world, config, 40_000, seed, 1, digest, about,
-                    q_targets=q_targets, engine="sequence", reward=reward, scored=(world,),
-                    weights="best.pt")
+    with_reward = f" w/ {reward}" if agent == "convlstm" else ""
+    about = (f"{TABLE3_AGENTS[agent]}{with_reward}{rule} in Table 3's {TABLE3_WORLDS[world]} "
+             f"world ({episodes:,} episodes)")
+    return ZooEntry(f"{world}-{agent}", world, "multiclass" if multiclass else agent, episodes,
+                    seed, 1, digest, about, q_targets=q_targets, engine="sequence",
+                    reward=reward, scored=(world,), weights="best.pt",
+                    agent=agent if multiclass else None)
 
 
 # Trained with commit d534dda's code (the trainer's default lr 0.005), three runs side by
@@ -109,7 +114,7 @@ ENTRIES: tuple[ZooEntry, ...] = (
     # Table 3's long grid (issue 34), one agent per world and agent: of the world's cells of
     # that agent (both rewards, both Q rules, seeds 0-2), the run whose best validation IoU
     # was highest; shipped is its best.pt, which Table 3 tested (docs/zoo.md).
-    *(_table3_entry(world, config, seed, rule, digest) for world, config, seed, rule, digest in (
+    *(_table3_entry(world, agent, seed, rule, digest) for world, agent, seed, rule, digest in (
         ("stationary", "convlstm", 0, "all",
          "397aee0154f8e4690002264c2864d3bdeb71871e7869719e4f80958e71f65b78"),
         ("stationary", "predictive", 0, "taken",
@@ -122,6 +127,12 @@ ENTRIES: tuple[ZooEntry, ...] = (
          "6f3778d4fa538e8041d1291ed89598e8221545f1abfb5207f071c1f33af2321c"),
         ("nonstationary", "infomax", 0, "all",
          "1d9487a4c115f93e071d5eefb9b3609d60a0c5e903bfdda2f4c84c3aacf17b2f"),
+        ("multiclass", "convlstm", 1, "taken",
+         "efb44494ef66222c0249ae7e0205dc0863fa5277af165368c681518ec3fdab71"),
+        ("multiclass", "predictive", 0, "taken",
+         "08339e49f5839611ec0e824dcbdd7ca0808191f089206d611c71fd3eacf03c99"),
+        ("multiclass", "infomax", 1, "all",
+         "32e3afc05f36a7f8281c931140ad22d89d90dd7d9a973abde143d2b038b058b1"),
     )),
 )
 

@@ -56,9 +56,10 @@ TABLE3_ENTRIES = [pytest.param(e, id=e.name) for e in zoo.ENTRIES if e.weights =
 RUNS_PER_WORLD = {"convlstm": 12, "predictive": 6, "infomax": 3}  # rewards x Q rules x seeds
 
 
-@pytest.mark.parametrize("world", ["stationary", "nonstationary"])  # the worlds finished
+@pytest.mark.parametrize("world", ["stationary", "nonstationary", "multiclass"])
 def test_the_zoo_ships_convlstm_predictive_and_infomax_for_a_finished_table3_world(world):
-    assert sorted(e.config for e in zoo.ENTRIES if e.spec == world) == sorted(RUNS_PER_WORLD)
+    assert sorted(e.agent or e.config for e in zoo.ENTRIES if e.spec == world) == \
+        sorted(RUNS_PER_WORLD)
 
 
 @pytest.mark.parametrize("e", TABLE3_ENTRIES)
@@ -66,12 +67,13 @@ def test_a_table3_agent_is_the_best_validated_run_of_its_world_and_agent(e):
     """Chosen on validation episodes only, from the long grid's committed cells: of every
     run of that agent in that world, the one whose best validation IoU is highest."""
     from rfdan.dan.curves import read_curve
-    runs = sorted(KEPT_TABLE3.glob(f"{e.spec}-{e.config}-*"))
-    assert len(runs) == RUNS_PER_WORLD[e.config]  # the world's cells of this agent are all done
+    agent = e.agent or e.config  # a multi-class entry names its agent beside its config
+    runs = sorted(KEPT_TABLE3.glob(f"{e.spec}-{agent}-*"))
+    assert len(runs) == RUNS_PER_WORLD[agent]  # the world's cells of this agent are all done
     best = {run: max(p["eval_cumulative_iou"] for p in read_curve(run)) for run in runs}
     chosen = max(best, key=best.get)
     assert zoo.weights_digest(chosen / "best.pt") == e.digest
-    assert chosen.name.startswith(f"{e.spec}-{e.config}-{e.reward}-")
+    assert chosen.name.startswith(f"{e.spec}-{agent}-{e.reward}-")
     assert chosen.name.endswith(f"seed{e.seed}") and ("-taken-" in chosen.name) == \
         (e.q_targets == "taken")
     assert (chosen / "metrics.csv").read_bytes() == e.metrics_path.read_bytes()
