@@ -211,7 +211,8 @@ def budget_section(targets: dict[str, KeptTarget]) -> str:
         unknown = len(proposals) - len(known)
         text = f"{max(known):,} episodes" if known else "no budget"
         if unknown:
-            text += f" ({unknown} of {len(proposals)} configurations: no bend in sight)"
+            text += (f" ({unknown} of the {len(proposals)} configurations not yet flat: "
+                     "no bend in sight)")
         lines.append(f"- {scope}: {text}.")
     return ("## What budget would flatten them?\n\n"
             f"An extrapolation, not a measurement. For each configuration, the seeds' mean "
