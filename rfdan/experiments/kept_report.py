@@ -43,12 +43,20 @@ class KeptTarget:
         self.folder, self.names = keep / root, names
         self.results: dict[str, dict[str, Any]] = {}
         self.runs: dict[str, list[dict[str, Any]]] = {}  # cell -> its training runs
+        listed: dict[str, list[str]] = {}
+        owner: dict[str, str] = {}  # run -> the one cell it is counted in
         for name in names:
             path = self.folder / "cells" / f"{name}.json"
             if path.is_file():
                 self.results[name] = read_json(path, "a kept cell's result")
-                self.runs[name] = [self._run(rel) for rel in self._outputs(name)
-                                   if rel.startswith("runs/")]
+                listed[name] = [rel for rel in self._outputs(name) if rel.startswith("runs/")]
+                for rel in listed[name]:
+                    # A later cell also lists the runs it started from (Figure 8's lab
+                    # model): a run counts once, in its own cell where there is one.
+                    if rel not in owner or rel == f"runs/{name}":
+                        owner[rel] = name
+        for name, rels in listed.items():
+            self.runs[name] = [self._run(rel) for rel in rels if owner[rel] == name]
 
     def _outputs(self, name: str) -> list[str]:
         path = self.folder / "cells" / f"{name}.outputs.json"

@@ -82,6 +82,19 @@ def test_a_finished_figure_copied_beside_the_cells_is_shown_with_its_curves(keep
     assert "![Figure 8](feedback/bootstrap/curves.png)" in kept_report(keep, "long")
 
 
+def test_a_run_listed_by_two_cells_counts_once_in_its_own_cell(keep):
+    # Figure 8's bootstrap cell lists the lab model it started from among its outputs.
+    fb = keep / "feedback"
+    _cell(fb, "lab-A-seed0", 0.5, RISING)
+    _cell(fb, "bootstrap-seed0", 0.6, FLAT)
+    listed = fb / "cells" / "bootstrap-seed0.outputs.json"
+    listed.write_text(json.dumps(["runs/lab-A-seed0", "runs/bootstrap-seed0"]))
+    report = kept_report(keep, "long")
+    assert report.count("| Figures 7-8 | lab-A-seed0 | 40,000 |") == 1
+    assert "2 of 4 runs had flattened" in report  # two Table 3 runs, two Figure 7-8 runs
+    assert "| Figures 7-8 | 2 of 12 | 2 | 2,000 |" in report
+
+
 def test_kept_report_on_the_command_line(run_cli, keep, tmp_path):
     out = tmp_path / "report.md"
     r = run_cli("kept-report", keep, "--budget", "long", "--out", out)
