@@ -128,7 +128,12 @@ def claim_folder(path: str | Path, option: str = "--out",
         raise RfdanError(f"{option}: {path} is a file, not a folder")
     if path.is_dir():
         names = sorted(p.name for p in path.iterdir())
-        ours = (MARK in names or bool(made_by_rfdan and set(made_by_rfdan) <= set(names))
+        # The mark's own temporary file: a process killed while marking the folder (a
+        # grid's worker stopped by SIGTERM) left it, so the folder is rfdan's. Left in
+        # place: another process may be marking the folder this moment.
+        half_marks = [n for n in names if n.startswith(f".{MARK}.") and n.endswith(".tmp")]
+        ours = (MARK in names or bool(half_marks)
+                or bool(made_by_rfdan and set(made_by_rfdan) <= set(names))
                 or bool(only and set(names) <= set(only)))
         if names and not ours:
             shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")

@@ -97,6 +97,22 @@ def test_an_out_folder_rfdan_made_is_used_again(run_cli, tmp_path):
     assert run_cli("train", "--resume", "--episodes", "32", "--out", out).code == 0
 
 
+def test_a_folder_whose_marking_was_cut_off_is_rfdans(run_cli, tmp_path):
+    # A grid's worker stopped by SIGTERM inside its cell's first save left only the mark's
+    # temporary file: the grid's next run must train that cell there, not refuse it.
+    spec = write(tmp_path / "tiny.yaml", TINY)
+    config = write(tmp_path / "quick.yaml", {**QUICK, "episodes": 16})
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "..rfdan.a5q11okv.tmp").write_bytes(b"")
+    assert run_cli("train", "--spec", spec, "--config", config, "--out", out).code == 0
+    assert (out / ".rfdan").is_file() and (out / "metrics.csv").is_file()
+    (tmp_path / "mine").mkdir()
+    (tmp_path / "mine" / ".rfdan.txt").write_text("a user's file, not the mark's")
+    one_line(run_cli("train", "--spec", spec, "--config", config, "--out", tmp_path / "mine"),
+             "holds files rfdan did not write")
+
+
 # -- settings that are not numbers, or absurd --------------------------------------------
 @pytest.mark.parametrize("setting, message", [
     ({"lr": float("inf")}, "lr: must be a finite number, got inf"),
