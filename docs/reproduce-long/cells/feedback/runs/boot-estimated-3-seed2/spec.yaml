@@ -1,0 +1,65 @@
+name: boot-estimated-3
+pool:
+- spec:
+    name: A
+    bands: 20
+    steps: 100
+    number: 2
+    width: 2
+    period: [8, 9]
+    duty_cycle: 4
+    freq: rand
+    start: 0
+    phase: rand
+    receiver_bands: 1
+    p_miss: 0.0
+    p_false_alarm: 0.0
+  weight: 0.30000000000000004
+- spec:
+    name: boot-estimated-1-F1-seed2
+    description: estimated from 50 deployment episodes of predictive (/work/main/results/reproduce-long/feedback/runs/lab-A-seed2/best.pt)
+    bands: 20
+    steps: 100
+    number: 1
+    width: 3
+    period: [8, 9]
+    duty_cycle: 4
+    freq: rand
+    start: 0
+    phase: rand
+    receiver_bands: 1
+    p_miss: 0.0
+    p_false_alarm: 0.0
+  weight: 0.23333333333333334
+- spec:
+    name: boot-estimated-2-F2-seed2
+    description: estimated from 50 deployment episodes of predictive (/work/main/results/reproduce-long/feedback/runs/boot-estimated-1-seed2/best.pt)
+    bands: 20
+    steps: 100
+    number: [1, 2]
+    width: 2
+    period: [8, 9]
+    duty_cycle: 7
+    freq: rand
+    start: [4, 9]
+    phase: rand
+    receiver_bands: 1
+    p_miss: 0.0
+    p_false_alarm: 0.0
+  weight: 0.23333333333333334
+- spec:
+    name: boot-estimated-3-F3-seed2
+    description: estimated from 50 deployment episodes of predictive (/work/main/results/reproduce-long/feedback/runs/boot-estimated-2-seed2/best.pt)
+    bands: 20
+    steps: 100
+    number: [1, 2]
+    width: [2, 3]
+    period: [6, 7]
+    duty_cycle: [3, 4]
+    freq: rand
+    start: [0, 4]
+    phase: rand
+    receiver_bands: 1
+    p_miss: 0.0
+    p_false_alarm: 0.0
+  weight: 0.23333333333333334
