@@ -1,0 +1,13 @@
+name: F1
+bands: 20
+steps: 100
+number: 1
+width: 3
+period: [8, 9]
+duty_cycle: 4
+freq: rand
+start: 0
+phase: rand
+receiver_bands: 1
+p_miss: 0.0
+p_false_alarm: 0.0
