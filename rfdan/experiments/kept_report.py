@@ -186,6 +186,11 @@ def flattening_section(targets: dict[str, KeptTarget]) -> str:
             + markdown_table(["target", "run", "episodes", "last fifth moved", "flat"], rows))
 
 
+def _scope(label: str, group: str) -> str:
+    """Where a configuration's proposal is pooled: Table 3 per world, else per target."""
+    return f"{label}, {group.split('-')[0]}" if label == "Table 3" else label
+
+
 def budget_section(targets: dict[str, KeptTarget]) -> str:
     """Per configuration (a cell without its seed), the saturating fit to the seeds' mean
     curve and the budget at which it would flatten (``rfdan/experiments/flattening.py``)."""
@@ -195,6 +200,11 @@ def budget_section(targets: dict[str, KeptTarget]) -> str:
         for runs in target.runs.values():
             for run in runs:
                 groups.setdefault(run["name"].rsplit("-seed", 1)[0], []).append(run)
+        # Figures 7-8 mix 40,000-episode training runs with 10,000-episode retrainings: a
+        # proposal is in its own runs' episodes, so each budget gets its own line.
+        budgets: dict[str, set[int]] = {}
+        for group, runs in groups.items():
+            budgets.setdefault(_scope(label, group), set()).add(runs[0]["episodes"])
         for group, runs in groups.items():
             budget = runs[0]["episodes"]
             episodes, iou = pooled_curve([r["curve"] for r in runs], budget)
@@ -203,7 +213,9 @@ def budget_section(targets: dict[str, KeptTarget]) -> str:
             fit = fit_saturation(episodes, iou, budget)
             proposal = proposed_budget(fit, budget)
             flat = all(is_flat(r["change"]) for r in runs)
-            scope = f"{label}, {group.split('-')[0]}" if label == "Table 3" else label
+            scope = _scope(label, group)
+            if len(budgets[scope]) > 1:
+                scope += f", runs of {budget:,} episodes"
             if not flat:
                 worst.setdefault(scope, []).append(proposal)
             changes = [r["change"] for r in runs if r["change"] is not None]
@@ -217,7 +229,11 @@ def budget_section(targets: dict[str, KeptTarget]) -> str:
     for scope, proposals in worst.items():
         known = [p for p in proposals if p is not None]
         unknown = len(proposals) - len(known)
-        text = f"{max(known):,} episodes" if known else "no budget"
+        if not known:
+            lines.append(f"- {scope}: no budget (none of the {unknown} configurations not "
+                         "yet flat shows a bend).")
+            continue
+        text = f"{max(known):,} episodes"
         if unknown:
             text += (f" ({unknown} of the {len(proposals)} configurations not yet flat: "
                      "no bend in sight)")

@@ -25,11 +25,11 @@ def _run(folder, episodes, values, cpu_s=None):
          "eval_cumulative_iou": values[-1]}))
 
 
-def _cell(root, name, score, values=None, cpu_s=None):
+def _cell(root, name, score, values=None, cpu_s=None, episodes=40_000):
     (root / "cells").mkdir(parents=True, exist_ok=True)
     outputs = []
     if values is not None:
-        _run(root / "runs" / name, 40_000, values, cpu_s)
+        _run(root / "runs" / name, episodes, values, cpu_s)
         outputs.append(f"runs/{name}")
     (root / "cells" / f"{name}.json").write_text(json.dumps({"cumulative_iou": score}))
     (root / "cells" / f"{name}.outputs.json").write_text(json.dumps(outputs))
@@ -93,6 +93,19 @@ def test_a_run_listed_by_two_cells_counts_once_in_its_own_cell(keep):
     assert report.count("| Figures 7-8 | lab-A-seed0 | 40,000 |") == 1
     assert "2 of 4 runs had flattened" in report  # two Table 3 runs, two Figure 7-8 runs
     assert "| Figures 7-8 | 2 of 12 | 2 | 2,000 |" in report
+
+
+def test_runs_of_two_budgets_in_one_target_get_a_budget_proposal_each(keep):
+    # Figures 7-8: lab models of 40,000 episodes, retrainings of 10,000.
+    fb = keep / "feedback"
+    _cell(fb, "lab-A-seed0", 0.5, RISING)
+    _cell(fb, "bootstrap-seed0", 0.6, RISING, episodes=10_000)
+    (fb / "cells" / "bootstrap-seed0.outputs.json").write_text(
+        json.dumps(["runs/lab-A-seed0", "runs/bootstrap-seed0"]))
+    report = kept_report(keep, "long")
+    assert "- Figures 7-8, runs of 40,000 episodes: " in report
+    assert "- Figures 7-8, runs of 10,000 episodes: " in report
+    assert "- Table 3, stationary: " in report  # one budget: no episodes named
 
 
 def test_kept_report_on_the_command_line(run_cli, keep, tmp_path):
