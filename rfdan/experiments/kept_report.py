@@ -162,7 +162,8 @@ def feedback_section(keep: Path, budget: figure7_8.FeedbackBudget) -> tuple[str,
             text += f"### {title}\n\n" + table.read_text().split("\n", 1)[-1].lstrip() + "\n"
             if (table.parent / "curves.png").is_file():  # linked from KEEP/../report.md
                 text += f"\n![{title}]({FEEDBACK_ROOT}/{experiment}/curves.png)\n\n"
-            text += f"The paper's claim: {PAPER_CLAIMS[experiment]} Verdicts: docs/results.md.\n\n"
+            text += (f"The paper's claim: {PAPER_CLAIMS[experiment]} Verdicts, with their "
+                     "figures: docs/results.md, section \"Figures 7a, 7b and 8\".\n\n")
         else:
             text += f"- {title} ({experiment}): {done} of {len(cells)} seeds finished.\n"
     labs_done = sum(n in target.results for n in labs)
