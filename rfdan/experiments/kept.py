@@ -85,13 +85,18 @@ def restore_cell(root: str | Path, keep: str | Path, name: str) -> bool:
 TABLE_FILES = ("table.md", "results.json")  # and every .png beside them
 
 
-def keep_tables(tables: list[Path], out: str | Path, keep: str | Path) -> list[Path]:
+def keep_tables(tables: list[Path], out: str | Path, keep: str | Path,
+                replace: bool = True) -> list[Path]:
     """A finished target's tables from its ``out`` folder to beside the keep folder
-    (``KEEP/../`` plus the table's folder under ``out``); returns the files written."""
+    (``KEEP/../`` plus the table's folder under ``out``); returns the files written.
+    ``replace=False`` (an invocation that ran none of the target's cells) leaves a table
+    already kept: it says what the invocation that ran the cells cost, this one cannot."""
     written = []
     for table in tables:
         folder = Path(table).parent
         target = Path(keep).parent / folder.relative_to(out)
+        if not replace and (target / Path(table).name).is_file():
+            continue
         for path in sorted(folder.iterdir()):
             if path.is_file() and (path.name in TABLE_FILES or path.suffix == ".png"):
                 _copy(path, target / path.name)

@@ -118,10 +118,14 @@ def reproduce(targets: list[str], budget: str = "default", out: str | Path | Non
         began = time.perf_counter()
         label = "fig7+fig8" if target == "fig7" and "fig8" in order else target
         log(f"reproduce: {label} ({budget} budget)")
+        ran_before = len(grid.ran)
         tables = _run_target(target, order, budget, out, grid, log, agent, q_targets)
         times[label] = time.perf_counter() - began
         if grid.keep is not None:  # the finished tables travel with the kept cells
-            keep_tables(tables, out, grid.keep)
+            ran = len(grid.ran) > ran_before
+            if not keep_tables(tables, out, grid.keep, replace=ran) and not ran:
+                log(f"reproduce: {label}: the kept tables are left as they were (this "
+                    "invocation ran none of its cells)")
         for table in tables:
             sections.append(_section(table, out))
             name = table.parent.name

@@ -71,3 +71,36 @@ def test_a_finished_targets_tables_are_copied_beside_the_keep_folder(tmp_path):
     assert (copied / "table.md").read_bytes() == b"# Figure 7a\n"
     assert (copied / "curves.png").read_bytes() == b"\x89PNG"
     assert not (copied / "notes.txt").exists()
+
+
+def test_a_kept_table_is_left_when_the_invocation_ran_none_of_its_cells(tmp_path):
+    from rfdan.experiments.kept import keep_tables
+    out, keep = tmp_path / "results", tmp_path / "docs" / "cells"
+    folder = out / "table2"
+    folder.mkdir(parents=True)
+    (folder / "table.md").write_text("This invocation took 0 s and ran 0 cells.\n")
+    kept = tmp_path / "docs" / "table2" / "table.md"
+    kept.parent.mkdir(parents=True)
+    kept.write_text("This invocation took 2298 s and ran 9 cells.\n")
+    assert keep_tables([folder / "table.md"], out, keep, replace=False) == []
+    assert kept.read_text() == "This invocation took 2298 s and ran 9 cells.\n"
+    kept.unlink()  # nothing kept yet: the table is written, whatever it ran
+    assert keep_tables([folder / "table.md"], out, keep, replace=False) == [kept]
+    keep_tables([folder / "table.md"], out, keep)  # an invocation that ran cells replaces
+    assert kept.read_text().startswith("This invocation took 0 s")
+
+
+@pytest.mark.slow
+def test_reproduce_run_again_on_finished_kept_cells_leaves_their_kept_table(run_cli, tmp_path):
+    keep = tmp_path / "docs" / "cells"
+    args = ("reproduce", "table2", "--budget", "quick", "--jobs", "1", "--keep", keep, "--out")
+    r = run_cli(*args, tmp_path / "first")
+    assert r.code == 0, r.err
+    kept = tmp_path / "docs" / "table2" / "table.md"
+    made = kept.read_bytes()
+    assert b"and ran 3 cells" in made
+    r = run_cli(*args, tmp_path / "second")  # a fresh clone: every cell read back
+    assert r.code == 0, r.err
+    assert "table2: the kept tables are left as they were" in r.err
+    assert b"ran 0 cells" in (tmp_path / "second" / "table2" / "table.md").read_bytes()
+    assert kept.read_bytes() == made
