@@ -237,12 +237,16 @@ import sys, numpy as np
 from rfdan.world.store import EpisodeStore
 path, batches, size = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
 rng = np.random.default_rng(0)
-slow = len(sys.argv) > 4  # SQLite made slow, so that a batch takes seconds to insert
+mode = sys.argv[4] if len(sys.argv) > 4 else ""
+slow = mode == "slow"  # SQLite made slow, so that a batch takes seconds to insert
+lockstep = mode == "lockstep"  # each batch waits for a line on stdin, sent by the reader
 with EpisodeStore(path, create=True) as store:
     if slow:
         import time
         store.db.set_progress_handler(lambda: time.sleep(0.001) or 0, 100)
     for b in range(batches):
+        if lockstep:
+            sys.stdin.readline()
         state = rng.integers(0, 2, (size, 100, 20)).astype(np.uint8)
         print(f"begin {b}", flush=True)
         store.add_states("gen", "generated", state, {"batch": b})
@@ -251,19 +255,25 @@ with EpisodeStore(path, create=True) as store:
 
 
 def test_readers_work_while_a_writer_inserts(tmp_path):
+    # In lockstep, so that a reader starved of CPU cannot miss the writer's life (it once
+    # did on CI: the writer had committed all 40 batches before the first read).
     path = tmp_path / "s.sqlite"
     EpisodeStore(path, create=True).close()
-    writer = subprocess.Popen([sys.executable, "-c", WRITER, str(path), "40", "50"],
-                              stdout=subprocess.PIPE, text=True)
+    writer = subprocess.Popen([sys.executable, "-c", WRITER, str(path), "40", "50", "lockstep"],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
     seen = []
     with EpisodeStore(path) as reader:
-        while writer.poll() is None or not seen or seen[-1] < 2000:
-            seen.append(reader.count())  # never "database is locked", never half a batch
-            assert seen[-1] % 50 == 0
-            if writer.poll() is not None and seen[-1] == 2000:
-                break
+        for b in range(40):
+            writer.stdin.write("go\n")
+            writer.stdin.flush()
+            assert writer.stdout.readline().strip() == f"begin {b}"
+            seen.append(reader.count())  # while it inserts: never "database is locked"
+            assert seen[-1] in (50 * b, 50 * (b + 1))  # never half a batch
+            assert writer.stdout.readline().strip() == f"committed {50 * (b + 1)}"
+            seen.append(reader.count())
+            assert seen[-1] == 50 * (b + 1)  # a committed batch is seen at once
+    writer.stdin.close()
     assert writer.wait() == 0 and seen == sorted(seen) and seen[-1] == 2000
-    assert len(set(seen)) > 2  # it read while the writer was writing
 
 
 @pytest.mark.slow
