@@ -15,7 +15,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from rfdan.experiments.grid import Grid
+from rfdan.grid import Grid
 from rfdan.experiments.reproduce import reproduce
 
 

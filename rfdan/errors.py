@@ -21,7 +21,7 @@ class ConfigError(RfdanError, ValueError):
 
 
 class Terminated(BaseException):
-    """SIGTERM reached a grid's client (``rfdan/experiments/grid.py``): raised in its main
+    """SIGTERM reached a grid's client (``rfdan/grid/runner.py``): raised in its main
     thread, like KeyboardInterrupt, so that the backend stops its workers on the way out."""
 
 

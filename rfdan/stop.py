@@ -5,7 +5,7 @@ iteration, saves a resumable checkpoint and raises ``Interrupted``; ``rfdan/dan/
 but a signal handler can be set only in a process's main thread, and a Dask worker runs a
 cell in a thread of its own. So the loop also reads this process-wide flag: a Dask worker
 that is asked to stop (retired, reaching its ``--lifetime``, sent SIGTERM) sets it from
-``rfdan/experiments/grid_dask.py``'s worker plugin, and every run in the process saves and
+``rfdan/grid/dask.py``'s worker plugin, and every run in the process saves and
 stops at the end of its iteration.
 """
 from __future__ import annotations

@@ -11,7 +11,7 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "rfdan"
 # Lowest first; a module may import its own layer and those before it, never one after.
-LAYERS = [("errors", "atomic", "shipped", "log", "stop", "limits"), ("world",), ("control",), ("envs",), ("dan",), ("zoo",),
+LAYERS = [("errors", "atomic", "shipped", "log", "stop", "limits"), ("grid",), ("world",), ("control",), ("envs",), ("dan",), ("zoo",),
           ("feedback",), ("fieldstate",), ("registry",), ("experiments",), ("cli",)]
 RANK = {name: i for i, names in enumerate(LAYERS) for name in names}
 
@@ -122,13 +122,34 @@ def test_the_scan_sees_an_upward_import(tmp_path):
         ("rfdan.dan.agent", False), ("rfdan.dan.agent.load_agent", False)]
 
 
+def test_the_grid_knows_nothing_of_the_paper():
+    """rfdan/grid/ imports only the plumbing, even for annotations (no TYPE_CHECKING
+    circle either): the experiments build on it, never it on them."""
+    plumbing = set(LAYERS[0])
+    found = []
+    for path in sorted((PACKAGE / "grid").glob("*.py")):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):  # every import, TYPE_CHECKING blocks included
+            if isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+                names = [node.module]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            else:
+                continue
+            for name in names:
+                parts = name.split(".")
+                if parts[0] == "rfdan" and len(parts) > 1 and parts[1] not in plumbing | {"grid"}:
+                    found.append(f"{path.name}:{node.lineno} imports {name}")
+    assert not found, found
+
+
 # Adapters to torch libraries, torch by design: SB3 is built on it.
 TORCH_BY_DESIGN = ("rfdan.envs.sb3_vector",)
 
 
 @pytest.mark.parametrize("packages", [
-    "rfdan.world rfdan.control rfdan.envs rfdan.feedback.deploy rfdan.feedback.estimate "
-    "rfdan.registry rfdan.shipped",
+    "rfdan.grid rfdan.world rfdan.control rfdan.envs rfdan.feedback.deploy "
+    "rfdan.feedback.estimate rfdan.registry rfdan.shipped",
     "rfdan"])
 def test_the_lower_layers_and_the_package_face_import_without_torch(packages):
     code = ("import importlib, pkgutil, sys\n"

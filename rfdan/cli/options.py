@@ -108,7 +108,7 @@ def renamed(old: str, new: str) -> Callable:
 
 
 def grid_options(command: Callable) -> Callable:
-    """The grid runner's options (``rfdan/experiments/grid.py``), shared by every experiment command."""
+    """The grid runner's options (``rfdan/grid/runner.py``), shared by every experiment command."""
     options = [
         click.option("--backend", type=click.Choice(["local", "dask"]), default="local",
                      show_default=True, help="local process pool, or Dask distributed"),
@@ -136,7 +136,7 @@ def grid_options(command: Callable) -> Callable:
 
 def make_grid(backend: str, address: str | None, jobs: int | None, threads: int,
               wait_for_workers: float = 600.0, keep: Path | None = None):
-    from rfdan.experiments.grid import Grid
+    from rfdan.grid import Grid
     return Grid(backend=backend, address=address, jobs=jobs, threads=threads,
                 wait_for_workers=wait_for_workers, keep=None if keep is None else str(keep))
 

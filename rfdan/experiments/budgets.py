@@ -14,7 +14,7 @@ from typing import Any, Callable
 
 from rfdan.atomic import atomic_write_json, claim_folder, read_json
 from rfdan.errors import RfdanError
-from rfdan.experiments.grid import Grid
+from rfdan.grid import Grid
 
 
 BUDGET_NAMES = ("quick", "default", "long")  # every experiment command has these three

@@ -8,7 +8,7 @@ no numbers for this figure; its text says the expert and scan-and-dwell "correct
 predict the signal from t = 35" on A, and that on B1 the hand-coded controllers degrade
 more than the DAN. ``docs/results.md`` says which of the two hold here.
 
-One grid cell (``rfdan/experiments/grid.py``) per DAN seed (train on A, test on A and B1) and per
+One grid cell (``rfdan/grid/runner.py``) per DAN seed (train on A, test on A and B1) and per
 baseline and seed; the table gives mean ± sd over seeds of the cumulative and the late
 block IoU, and the relative drop from A to B1 that the paper's claim is about.
 """
@@ -21,8 +21,8 @@ from typing import Any, Callable
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment, overrides_text
-from rfdan.experiments.cells import Cell, cell_log
-from rfdan.experiments.grid import Grid
+from rfdan.grid.cells import Cell, cell_log
+from rfdan.grid import Grid
 from rfdan.experiments.report import InvocationClock, fmt, markdown_table, mean_curve, plot_curves, summarise
 from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.world.spec_file import load_spec

@@ -2,7 +2,7 @@
 
 Each is a function of one seed over a :class:`~rfdan.experiments.workspace.Workspace` (its steps in
 order: train, deploy, estimate, retrain, test), run as one cell per seed by the grid runner
-(``rfdan/experiments/grid.py``), and a function that tabulates the seeds. So it is cached and
+(``rfdan/grid/runner.py``), and a function that tabulates the seeds. So it is cached and
 resumable, and all three share one workspace: the lab model of a seed is trained once, by
 a first grid of one cell per seed.
 
@@ -37,8 +37,8 @@ from rfdan.dan.config import TrainConfig, load_config
 from rfdan.errors import RfdanError
 from rfdan.experiments.budgets import (SHORT_BUDGET, budget_settings, claim_workspace,
                                        overrides_text, pick_budget)
-from rfdan.experiments.cells import Cell, cell_log
-from rfdan.experiments.grid import Grid
+from rfdan.grid.cells import Cell, cell_log
+from rfdan.grid import Grid
 from rfdan.experiments.report import fmt, markdown_table, mean_curve, plot_curves, summarise
 from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.feedback.estimate import SearchSpace

@@ -3,7 +3,7 @@
 Not a paper concept, but how the long grid of issue 34 (``rfdan reproduce table2 table3
 fig7 fig8 --budget long --keep docs/reproduce-long/cells``) is read while it runs over many
 sessions, and once it is done. ``rfdan kept-report KEEP --budget long`` reads only what is committed
-(``rfdan/experiments/kept.py``): each target's finished cells, their results and their
+(``rfdan/grid/kept.py``): each target's finished cells, their results and their
 runs' curves and ``done.json``. It writes:
 
 - **Table 2 and Table 3** as the runners would (mean ± sd over the seeds finished so far,

@@ -4,7 +4,7 @@ Not a paper concept but the paper's results section as one run: Table 2
 (``rfdan/experiments/table2.py``), Table 3 (``rfdan/experiments/table3.py``), Table 4 (``rfdan/experiments/table4.py``),
 Figure 6 (``rfdan/experiments/figure6.py``),
 Figures 7a and 7b and Figure 8 (``rfdan/experiments/figure7_8.py``), each through the same
-grid runner (``rfdan/experiments/grid.py``: a local process pool or a Dask cluster), each in its own
+grid runner (``rfdan/grid/runner.py``: a local process pool or a Dask cluster), each in its own
 folder under ``--out``. Then one markdown report (``report.md``: for every number the
 paper's beside ours, mean ± sd over seeds, and the PNG curves) and one JSON of everything
 (``results.json``). Resumable like its parts: run it again and finished cells are read
@@ -21,8 +21,8 @@ from rfdan.atomic import atomic_write_json, atomic_write_text, claim_folder, rea
 from rfdan.errors import RfdanError
 from rfdan.experiments.budgets import BUDGET_NAMES
 from rfdan.experiments.table4 import KEEP_REFUSED
-from rfdan.experiments.grid import Grid
-from rfdan.experiments.kept import keep_tables
+from rfdan.grid import Grid
+from rfdan.grid.kept import keep_tables
 from rfdan.log import logger
 
 LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging

@@ -12,7 +12,7 @@ The paper does not say on which spec, for how long, or which IoU; rfdan trains e
 network on spec A (Table 1), for the budget's episodes, and scores the cumulative IoU on
 fresh test episodes (mean and standard deviation over seeds; ``docs/worlds.md``). Every
 row uses rfdan's all-action Q targets (``q_targets: all``). ``rfdan table 2`` runs its
-cells through the grid runner (``rfdan/experiments/grid.py``), so it is resumable.
+cells through the grid runner (``rfdan/grid/runner.py``), so it is resumable.
 """
 from __future__ import annotations
 
@@ -22,8 +22,8 @@ from typing import Any, Callable
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.experiments.budgets import open_experiment, overrides_text
-from rfdan.experiments.cells import Cell, cell_log
-from rfdan.experiments.grid import Grid
+from rfdan.grid.cells import Cell, cell_log
+from rfdan.grid import Grid
 from rfdan.experiments.report import InvocationClock, fmt, markdown_table, summarise
 from rfdan.experiments.table3 import BUDGETS as TABLE3_BUDGETS, TableBudget
 from rfdan.experiments.workspace import Workspace, read_curve
@@ -61,7 +61,7 @@ def cell_name(row: str, seed: int) -> str:
 
 def train_and_test(root: str, row: str, seed: int, budget: TableBudget,
                    threads: int) -> dict[str, Any]:
-    """One cell of the grid: train a row's network and test it (``rfdan/experiments/grid.py``)."""
+    """One cell of the grid: train a row's network and test it (``rfdan/grid/runner.py``)."""
     from rfdan.dan.agent import load_agent
     ws = Workspace(root, 0, log=cell_log)
     spec = load_spec(SPEC)

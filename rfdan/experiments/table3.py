@@ -14,7 +14,7 @@ The 20-band cells use the agent's preset (``configs/``) and the multi-class cell
 ``configs/multiclass.yaml`` with the row's agent and reward; a budget may override named
 keys, and the table says which.
 
-``rfdan table 3`` runs its cells through the grid runner (``rfdan/experiments/grid.py``: a local
+``rfdan table 3`` runs its cells through the grid runner (``rfdan/grid/runner.py``: a local
 process pool or Dask), so it is resumable: finished cells are read back, an interrupted
 one resumes from its checkpoint. Every cell's learning curve (evaluation IoU against
 episodes and seconds) is kept in ``results.json``, to show how far from convergence the
@@ -29,8 +29,8 @@ from typing import Any, Callable
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
-from rfdan.experiments.cells import Cell, cell_log
-from rfdan.experiments.grid import Grid
+from rfdan.grid.cells import Cell, cell_log
+from rfdan.grid import Grid
 from rfdan.experiments.report import InvocationClock, fmt, markdown_table, summarise
 from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.world.spec_file import load_spec
@@ -113,7 +113,7 @@ def cell_name(row: str, env: str, seed: int) -> str:
 
 def train_and_test(root: str, row: str, env: str, seed: int, budget: TableBudget,
                    threads: int) -> dict[str, Any]:
-    """One cell of the grid: train a DAN and test it (``rfdan/experiments/grid.py`` runs it)."""
+    """One cell of the grid: train a DAN and test it (``rfdan/grid/runner.py`` runs it)."""
     from rfdan.dan.agent import load_agent
     ws = Workspace(root, 0, log=cell_log)
     spec = load_spec(env)

@@ -33,7 +33,7 @@ rate were chosen on a simulated world that is not C2 (``table4_settings.py``), s
 targets; row 6 the taken-action DQN (the table says so). The reconstruction table scores
 the reconstructor on the deployed episodes (the truth used for scoring only) beside the
 persistent state and the elimination estimator under the broad search space. Cells run
-through the grid runner (``rfdan/experiments/grid.py``) and are resumable.
+through the grid runner (``rfdan/grid/runner.py``) and are resumable.
 """
 from __future__ import annotations
 
@@ -46,8 +46,8 @@ import numpy as np
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.errors import RfdanError
 from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
-from rfdan.experiments.cells import Cell, cell_log
-from rfdan.experiments.grid import Grid
+from rfdan.grid.cells import Cell, cell_log
+from rfdan.grid import Grid
 from rfdan.experiments.report import InvocationClock
 from rfdan.experiments.table4_report import EXTRA, LAST, PAPER, ROWS, SLUG, write_table
 from rfdan.experiments.workspace import Workspace
@@ -75,7 +75,7 @@ def look_names(looks: str, lab_model: Path) -> tuple[str, ...]:
 
 
 KEEP_REFUSED = ("--keep: Table 4's cells write stores and reconstructors outside their "
-                "workspace steps, which kept cells do not carry (rfdan/experiments/kept.py); "
+                "workspace steps, which kept cells do not carry (rfdan/grid/kept.py); "
                 "run it without --keep")
 
 

@@ -34,8 +34,8 @@ import numpy as np
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.errors import RfdanError
 from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
-from rfdan.experiments.cells import Cell, cell_log
-from rfdan.experiments.grid import Grid
+from rfdan.grid.cells import Cell, cell_log
+from rfdan.grid import Grid
 from rfdan.experiments.report import InvocationClock, fmt, markdown_table, summarise
 from rfdan.experiments import table4
 from rfdan.experiments.table4 import KEEP_REFUSED, LOOKS, look_names

@@ -2,7 +2,7 @@
 
 Not a paper concept but the machinery behind every figure and table command (``rfdan
 feedback experiment ...``, ``rfdan table 2``, ``rfdan table 3``, ``rfdan reproduce``).
-The grid runner (``rfdan/experiments/grid.py``) runs an experiment's independent cells; each cell is a
+The grid runner (``rfdan/grid/runner.py``) runs an experiment's independent cells; each cell is a
 plain function that asks a :class:`Workspace` for what it needs -- a trained model, an
 evaluation, a deployment's estimated spec -- by name. Each answer is a file under the workspace root:
 
@@ -29,7 +29,7 @@ from rfdan.control.controllers import Controller
 from rfdan.control.evaluate import evaluate
 from rfdan.dan.curves import read_curve  # noqa: F401  (the runners read their cells' curves)
 from rfdan.errors import file_name
-from rfdan.experiments.cells import record_output
+from rfdan.grid.cells import record_output
 from rfdan.feedback.estimate import field_estimate
 from rfdan.world.sources import Source
 from rfdan.log import logger

@@ -330,8 +330,8 @@ def test_sigterm_to_a_grid_stops_its_workers_and_the_grid_resumes(tmp_path):
 
 
 def test_grid_cell_and_workspace_step_names_stay_inside_their_folder(tmp_path):
-    from rfdan.experiments.cells import Cell
-    from rfdan.experiments.grid import Grid
+    from rfdan.grid.cells import Cell
+    from rfdan.grid import Grid
     from rfdan.experiments.workspace import Workspace
     import grid_cells
     with pytest.raises(RfdanError, match=r"grid: a cell's name: '\.\./x' holds '/'"):

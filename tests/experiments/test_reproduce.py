@@ -76,11 +76,11 @@ def test_reproduce_refusals_are_one_line(run_cli, tmp_path):
 
 
 def test_the_cli_waits_30_s_for_a_scheduler_and_10_minutes_for_a_worker(tmp_path):
-    # The refusals themselves are tested with short timeouts in test_grid.py.
+    # The refusals themselves are tested with short timeouts in tests/grid/test_runner.py.
     from rfdan.cli.options import make_grid
     grid = make_grid("dask", "tcp://127.0.0.1:1", None, 1)
-    assert grid.connect_timeout == 30 and grid.wait_for_workers == 600
-    assert make_grid("dask", None, None, 1, 3600).wait_for_workers == 3600
+    assert grid.settings.connect_timeout == 30 and grid.settings.wait_for_workers == 600
+    assert make_grid("dask", None, None, 1, 3600).settings.wait_for_workers == 3600
 
 
 @pytest.mark.slow

@@ -130,8 +130,8 @@ def test_cells_on_several_dask_workers_write_their_own_stores_and_the_client_mer
     processes each write a store of their own; the client copies them into one, which
     holds what a serial run's does."""
     pytest.importorskip("distributed")
-    from rfdan.experiments.cells import Cell
-    from rfdan.experiments.grid import Grid
+    from rfdan.grid.cells import Cell
+    from rfdan.grid import Grid
     from rfdan.experiments.table4 import merge_stores
     cells = [Cell(f"cell-{i}", grid_cells.stores_episodes, {"name": f"cell-{i}", "seed": i})
              for i in range(4)]

@@ -2,14 +2,18 @@
 
 Not a paper concept. A :class:`Cell` is a plain module-level function ``function(root,
 **kwargs)`` that writes what it makes under ``root`` and returns a JSON-able dict;
-:func:`run_cell` is what every backend's worker calls (``grid_local.py``, ``grid_dask.py``):
-it checks that the worker runs the client's rfdan, sets the worker's threads, runs the
-cell and writes its result atomically to ``ROOT/cells/NAME.json``, the mark that the cell
-is done. :class:`Progress` is the grid's progress lines.
+:func:`run_cell` is what every backend's worker calls (``local.py``, ``dask.py``): it
+checks that the worker runs the client's rfdan, sets the worker's threads, runs the cell
+and writes its result atomically to ``ROOT/cells/NAME.json``, the mark that the cell is
+done. A cell logs through :func:`cell_log`, which writes to the log :func:`run_cell` was
+given for that run (a context variable, set for the call and reset after it: no
+module-global log is swapped, and two cells in two threads of one Dask worker each keep
+their own). :class:`Progress` is the grid's progress lines.
 """
 from __future__ import annotations
 
 import contextlib
+import contextvars
 import hashlib
 import os
 import threading
@@ -26,7 +30,7 @@ except ImportError:  # Windows: no POSIX locks; the grid runs each cell once the
     fcntl = None
 
 from rfdan.atomic import atomic_write_json, read_json
-from rfdan.experiments.kept import keep_cell, outputs_path
+from rfdan.grid.kept import keep_cell, outputs_path
 from rfdan.errors import RfdanError
 from rfdan.log import ensure_handler, logger
 
@@ -45,24 +49,14 @@ _CODE_VERSION: str | None = None
 
 
 grid_log: Log = logger("grid")  # the grid's lines and, in a worker, its cells' (rfdan/log.py)
-_cell_log: Log = grid_log
+_cell_log: contextvars.ContextVar[Log] = contextvars.ContextVar("rfdan_cell_log",
+                                                               default=grid_log)
 
 
 def cell_log(line: str) -> None:
-    """Where a cell's own progress lines go: stderr in a worker, the grid's log when the
-    cell runs in this process (``jobs == 1``)."""
-    _cell_log(line)
-
-
-@contextlib.contextmanager
-def logging_to(log: Log) -> Iterator[None]:
-    """Cells run in this process log to ``log`` (the grid's) while the block runs."""
-    global _cell_log
-    _cell_log = log
-    try:
-        yield
-    finally:
-        _cell_log = grid_log
+    """Where a cell's own progress lines go: the log its :func:`run_cell` was given (the
+    grid's when the cell runs in this process, ``jobs == 1``; stderr in a worker)."""
+    _cell_log.get()(line)
 
 
 def code_version() -> str:
@@ -132,9 +126,10 @@ def record_output(root: str | Path, path: str | Path) -> None:
 
 
 def run_cell(root: str, cell: Cell, threads: int, version: str | None = None,
-             keep: str | None = None) -> dict[str, Any]:
+             keep: str | None = None, log: Log = grid_log) -> dict[str, Any]:
     """Run one cell here and write its result: what every backend's worker calls. With
-    ``keep``, the finished cell is also copied there (``rfdan/experiments/kept.py``)."""
+    ``keep``, the finished cell is also copied there (``kept.py``); the cell's lines go
+    to ``log``."""
     if version is not None and code_version() != version:
         raise RfdanError(f"--address: this worker runs rfdan {code_version()}, the client "
                          f"{version} (install the same rfdan on every worker)")
@@ -142,6 +137,7 @@ def run_cell(root: str, cell: Cell, threads: int, version: str | None = None,
     ensure_handler()  # a worker's lines go to its stderr, at its parent's level
     with _running_lock:
         _running[0] += 1
+    token = _cell_log.set(log)
     try:
         with one_run_at_a_time(root, cell.name):
             done = result_path(root, cell.name)
@@ -158,14 +154,15 @@ def run_cell(root: str, cell: Cell, threads: int, version: str | None = None,
                 keep_cell(root, keep, cell.name)
             return result
     finally:
+        _cell_log.reset(token)
         with _running_lock:
             _running[0] -= 1
 
 
 def timed_cell(root: str, cell: Cell, threads: int, version: str | None = None,
-               keep: str | None = None) -> tuple[dict[str, Any], float]:
+               keep: str | None = None, log: Log = grid_log) -> tuple[dict[str, Any], float]:
     start = time.perf_counter()
-    return run_cell(root, cell, threads, version, keep), time.perf_counter() - start
+    return run_cell(root, cell, threads, version, keep, log), time.perf_counter() - start
 
 
 def worker_init(threads: int) -> None:

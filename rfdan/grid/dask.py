@@ -6,7 +6,8 @@ one-thread worker processes. Refused in one line: an unreachable address (within
 ``connect_timeout``), a missing ``[cluster]`` extra, a cluster without workers, or workers
 whose rfdan (its version and a hash of its source files) differs from this process's. A
 worker that dies mid-cell is Dask's to reschedule (``allowed-failures`` is the grid's
-``retries``); a cell stopped by a signal saved a checkpoint and is submitted again.
+``retries``); a cell stopped by a signal saved a checkpoint and is reported ``STOPPED``,
+and submitted again when the runner's retry rule allows it (``runner.py``).
 
 **A worker asked to stop** (retired by ``adapt``, at its ``--lifetime``, closed) runs
 :class:`StopCellsOnClose`'s teardown, which asks the process's cells to stop
@@ -18,11 +19,13 @@ from __future__ import annotations
 
 import asyncio
 import time
-from typing import TYPE_CHECKING, Any
+from collections.abc import Iterator
+from typing import Any
 
 from rfdan.errors import Interrupted, RfdanError
-from rfdan.experiments.cells import (Cell, Progress, cells_running, code_version, describe,
-                                     timed_cell)
+from rfdan.grid.backend import Event, Outcome
+from rfdan.grid.cells import Cell, Log, cells_running, code_version, describe, timed_cell
+from rfdan.grid.settings import GridSettings
 from rfdan.stop import clear_stop, request_stop
 
 try:  # the [cluster] extra; without it the backend refuses in open()
@@ -30,17 +33,18 @@ try:  # the [cluster] extra; without it the backend refuses in open()
 except ImportError:
     WorkerPlugin = object
 
-if TYPE_CHECKING:
-    from rfdan.experiments.grid import Grid
-
 
 class DaskBackend:
     """A Dask client (and the LocalCluster it started, if any), kept while the grid is open."""
 
-    def __init__(self, grid: Grid):
-        self.grid = grid
+    def __init__(self, settings: GridSettings, log: Log):
+        self.grid, self.log = settings, log
         self.client: Any = None
         self._cluster: Any = None
+        self._completed: Any = None  # the run's as_completed, which a requeue joins
+        self._futures: dict[Any, Cell] = {}
+        self._waiting: list[str] = []  # submitted, not yet reported started
+        self._root = ""
 
     def open(self) -> None:
         """Connect now (or start the LocalCluster), so that a bad address or a wrong worker
@@ -71,9 +75,9 @@ class DaskBackend:
                 client = Client(self._cluster)
         self.client = client
         if self.grid.address or _has_bokeh():
-            self.grid.log(f"grid: Dask dashboard at {client.dashboard_link}")
+            self.log(f"grid: Dask dashboard at {client.dashboard_link}")
         else:
-            self.grid.log("grid: no Dask dashboard for this LocalCluster (it needs bokeh: "
+            self.log("grid: no Dask dashboard for this LocalCluster (it needs bokeh: "
                           "pip install -c constraints.txt 'rfdan[dashboard]')")
         try:
             self._check_workers()
@@ -104,45 +108,55 @@ class DaskBackend:
             raise RfdanError(f"--address: {len(wrong)} worker(s) run another rfdan ({worker}: "
                              f"{version}; this client: {ours}); install the same on every worker")
 
-    def run(self, root: str, todo: list[Cell], results: dict, failures: dict,
-            progress: Progress) -> None:
+    def run(self, root: str, todo: list[Cell]) -> Iterator[Outcome]:
         opened_here = self.client is None
         self.open()  # first: it refuses a missing extra in one line
         from distributed import as_completed  # the [cluster] extra, there since open()
         try:
-            client = self.client
-            futures = {}
+            self._root, self._futures = root, {}
             for cell in todo:
                 # A cell that joins late is checked by the worker itself (run_cell).
-                futures[self._submit(root, cell)] = cell
-            # Dask starts the cells as its worker threads free up; we see them end, so
-            # "running" is the smaller of the slots and the cells left.
-            slots = sum(client.nthreads().values())
-            progress.running = min(slots, len(todo))
-            progress.line(f"{len(todo)} cells submitted to {len(client.nthreads())} worker(s)")
-            runs = {cell.name: 1 for cell in todo}
-            completed = as_completed(futures)
-            for future in completed:
-                cell = futures.pop(future)
-                left = len(todo) - progress.done - progress.failed - 1
-                progress.running = min(slots, left) + 1
+                self._futures[self._submit(root, cell)] = cell
+            # Dask starts the cells as its worker threads free up and tells us only when
+            # they end: they are reported started in submission order as slots free up (a
+            # cell that ends before its turn was reported is reported started then).
+            self.log(f"grid: {len(todo)} cells submitted to {len(self.client.nthreads())} "
+                     "worker(s)")
+            self._waiting = [cell.name for cell in todo]
+            slots = sum(self.client.nthreads().values())
+            for cell in todo[:slots]:
+                self._waiting.remove(cell.name)
+                yield Outcome(Event.STARTED, cell)
+            self._completed = as_completed(self._futures)
+            for future in self._completed:
+                cell = self._futures.pop(future)
+                early = cell.name in self._waiting
+                if early:
+                    self._waiting.remove(cell.name)
+                    yield Outcome(Event.STARTED, cell)
                 exc = future.exception() if future.status != "finished" else None
                 if exc is None:
-                    results[cell.name], seconds = future.result()
-                    progress.finish(cell.name, seconds)
-                elif isinstance(exc, Interrupted) and runs[cell.name] <= self.grid.retries:
-                    # Its worker alone was stopped and saved a checkpoint: it resumes.
-                    progress.requeue(cell.name, f"{exc}; it resumes")
-                    runs[cell.name] += 1
-                    again = self._submit(root, cell)
-                    futures[again] = cell
-                    completed.add(again)
+                    result, seconds = future.result()
+                    yield Outcome(Event.FINISHED, cell, result, seconds)
+                elif isinstance(exc, Interrupted):
+                    # Its worker alone was stopped and saved a checkpoint: it may resume.
+                    yield Outcome(Event.STOPPED, cell, why=f"{exc}; it resumes")
                 else:
-                    failures[cell.name] = describe(exc)
-                    progress.fail(cell.name, failures[cell.name])  # a traceback whole
+                    yield Outcome(Event.FAILED, cell, why=describe(exc))
+                if self._waiting and not early:  # its slot went to the next one
+                    name = self._waiting.pop(0)
+                    yield Outcome(Event.STARTED, next(c for c in self._futures.values()
+                                                      if c.name == name))
         finally:
+            self._completed = None
             if opened_here:
                 self.close()
+
+    def requeue(self, outcome: Outcome) -> None:
+        again = self._submit(self._root, outcome.cell)
+        self._futures[again] = outcome.cell
+        self._waiting.append(outcome.cell.name)
+        self._completed.add(again)
 
     def _submit(self, root: str, cell: Cell) -> Any:
         """One run of a cell, under a key of its own (Dask would reuse a finished key)."""

@@ -1,4 +1,4 @@
-"""Kept cells (rfdan/experiments/kept.py): a grid finished on a second clone from the
+"""Kept cells (rfdan/grid/kept.py): a grid finished on a second clone from the
 committed cells of a first, interrupted one."""
 from __future__ import annotations
 
@@ -58,7 +58,7 @@ def test_keep_refuses_table_4_in_one_line(run_cli, tmp_path):
 
 
 def test_a_finished_targets_tables_are_copied_beside_the_keep_folder(tmp_path):
-    from rfdan.experiments.kept import keep_tables
+    from rfdan.grid.kept import keep_tables
     out, keep = tmp_path / "results", tmp_path / "docs" / "cells"
     folder = out / "feedback" / "estimate"
     folder.mkdir(parents=True)
@@ -74,7 +74,7 @@ def test_a_finished_targets_tables_are_copied_beside_the_keep_folder(tmp_path):
 
 
 def test_a_kept_table_is_left_when_the_invocation_ran_none_of_its_cells(tmp_path):
-    from rfdan.experiments.kept import keep_tables
+    from rfdan.grid.kept import keep_tables
     out, keep = tmp_path / "results", tmp_path / "docs" / "cells"
     folder = out / "table2"
     folder.mkdir(parents=True)

@@ -8,7 +8,8 @@ What is copied:
 
 - its result, ``cells/NAME.json``, and the list of what it made (``cells/NAME.outputs.json``:
   the runs, evaluations and estimates its workspace steps made or read, recorded by
-  ``rfdan/experiments/workspace.py``);
+  the experiments' workspace steps through
+  ``cells.record_output``);
 - of each run, the final and best weights, its config and spec, its curves, ``done.json``
   and ``curve.png``. Not ``checkpoint.pt``, which holds the replay buffer: 160 MB a cell.
 

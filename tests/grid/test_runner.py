@@ -1,4 +1,4 @@
-"""The grid runner (rfdan/experiments/grid.py): read-back, completion order, faults, both backends."""
+"""The grid runner (rfdan/grid/): read-back, completion order, faults, both backends."""
 from __future__ import annotations
 
 import json
@@ -11,8 +11,8 @@ import grid_cells
 import pytest
 
 from rfdan.errors import Interrupted, RfdanError
-from rfdan.experiments.cells import Cell, code_version, result_path
-from rfdan.experiments.grid import Grid
+from rfdan.grid.cells import Cell, code_version, result_path
+from rfdan.grid import Grid
 
 
 def squares(n: int, pause: float = 0.0) -> list[Cell]:
@@ -100,8 +100,8 @@ def test_local_workers_compile_numba_when_the_main_module_imported_it(tmp_path):
     script = tmp_path / "main.py"
     script.write_text(
         "import numba, sys\n"
-        "from rfdan.experiments.cells import Cell\n"
-        "from rfdan.experiments.grid import Grid\n"
+        "from rfdan.grid.cells import Cell\n"
+        "from rfdan.grid import Grid\n"
         "import grid_cells\n"
         "if __name__ == '__main__':\n"
         "    result = Grid(jobs=2).run(sys.argv[1], [Cell('c', grid_cells.compiles, {})])\n"
@@ -231,7 +231,7 @@ def test_dask_refuses_workers_of_another_rfdan(tmp_path):
     from distributed import Client, LocalCluster
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
                       dashboard_address=None) as cluster, Client(cluster) as client:
-        client.run(lambda: setattr(__import__("rfdan.experiments.cells", fromlist=["cells"]),
+        client.run(lambda: setattr(__import__("rfdan.grid.cells", fromlist=["cells"]),
                                    "_CODE_VERSION", "0.0.1+other"))
         with pytest.raises(RfdanError, match=r"1 worker\(s\) run another rfdan .*0.0.1\+other; "
                                              rf"this client: {code_version().replace('+', '.')}"):
