@@ -31,6 +31,7 @@ from rfdan.world import metrics
 from rfdan.world.sim import EpisodeBatch, sample_episodes
 from rfdan.world.spec import Spec
 from rfdan.world.streams import generators
+from rfdan.world.window import window_mask
 
 
 def _looks_row(truth: np.ndarray, sampled: np.ndarray, detected: np.ndarray) -> str:
@@ -60,7 +61,7 @@ def episode_text(batch: EpisodeBatch, result: Rollout, e: int = 0) -> str:
     lines = [header]
     for t in range(steps):
         a = result.actions[e, t]
-        sampled = (np.arange(bands) >= a) & (np.arange(bands) < a + k)
+        sampled = window_mask(a, bands, k)
         lines.append(f"{t:>4}  {_looks_row(truth[t], sampled, detections[t]):<{pad}}  "
                      f"{_prediction_row(result.predictions[e, t]):<{pad}}  "
                      f"{_error_row(truth[t], result.predictions[e, t]):<{pad}}  {iou[t]:.2f}")

@@ -42,6 +42,7 @@ from rfdan.dan import rewards
 from rfdan.dan.inputs import window_mask
 from rfdan.dan.networks import unroll
 from rfdan.world.observation import AGE_CAP, CHANNELS
+from rfdan.world import window
 
 
 def _repeat_state(state, times: int):
@@ -175,7 +176,7 @@ def counterfactual_targets_stepwise(target, inputs: torch.Tensor, truth: torch.T
     Returns the targets (B, S, A') and each step's subset (None: every action)."""
     batch, n_steps, bands = truth.shape
     gamma = 0.0 if config.agent == "infomax" else config.gamma
-    n_actions = bands - k + 1
+    n_actions = window.n_actions(bands, k)
     sampling = 0 < config.counterfactual_actions < n_actions
     chosen = set(steps)
     rows = torch.arange(batch, device=truth.device)
@@ -274,7 +275,7 @@ def counterfactual_targets(target, inputs: torch.Tensor, truth: torch.Tensor,
     Returns the targets (B, S, A') and each step's subset (None: every action)."""
     batch, n_steps, bands = truth.shape
     gamma = 0.0 if config.agent == "infomax" else config.gamma
-    n_actions = bands - k + 1
+    n_actions = window.n_actions(bands, k)
     subsets: list[torch.Tensor | None] = [None] * len(steps)
     if 0 < config.counterfactual_actions < n_actions:
         subsets = [torch.from_numpy(rng.choice(n_actions, config.counterfactual_actions,

@@ -220,7 +220,7 @@ class DANLearner:
         keeps looking (a greedy Q that stares at one band starves M, and M's rewards then
         teach Q nothing). Both draws are made every time, so the stream does not depend on
         how many episodes were picked."""
-        n_actions = self.spec.bands - self.spec.receiver_bands + 1
+        n_actions = self.spec.n_actions
         pick = self.replay_rng.random(len(actions)) < self.config.relabel_looks   # (B,)
         random = self.replay_rng.integers(0, n_actions, size=actions.shape)        # (B, T)
         return np.where(pick[:, None], random, actions).astype(actions.dtype)

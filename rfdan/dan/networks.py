@@ -42,6 +42,7 @@ from torch import nn
 
 from rfdan.dan.convlstm import ConvLSTM, lstm_update, steps_per_chunk
 from rfdan.world.observation import channels
+from rfdan.world.window import n_actions
 
 KINDS = ("convlstm", "dense-shared", "dense-separate")
 
@@ -223,7 +224,7 @@ class SharedDenseDAN(nn.Module):
         self.trunk = DenseLSTM(bands, d, config.layers, config.on_off_ages)
         self.m_head = HiddenHead(d, nn.Linear(d, bands))
         self.p_head = HiddenHead(d, nn.Linear(d, bands)) if config.predictive else None
-        self.q_head = HiddenHead(d, DuelingDenseHead(d, bands - config.receiver_bands + 1))
+        self.q_head = HiddenHead(d, DuelingDenseHead(d, n_actions(bands, config.receiver_bands)))
 
     def initial_state(self, batch: int) -> Any:
         return self.trunk.initial_state(batch)
@@ -256,7 +257,7 @@ class SeparateDenseDAN(nn.Module):
         self.q_trunk = DenseLSTM(bands, d, config.layers, config.on_off_ages)
         self.m_head = nn.Linear(d, bands)
         self.p_head = nn.Linear(d, bands) if config.predictive else None
-        self.q_head = DuelingDenseHead(d, bands - config.receiver_bands + 1)
+        self.q_head = DuelingDenseHead(d, n_actions(bands, config.receiver_bands))
 
     def initial_state(self, batch: int) -> Any:
         return self.m_trunk.initial_state(batch), self.q_trunk.initial_state(batch)

@@ -78,6 +78,7 @@ from rfdan.world.pool import SpecPool
 from rfdan.world.sources import Source, cover_of, load_source, sample_source
 from rfdan.world.spec import Spec
 from rfdan.world.spec_file import spec_from_dict
+from rfdan.world.window import window_table
 
 ENV_ID = "rfdan/SpectrumMonitor-v0"
 REWARDS = ("in_iou", "db_iou")
@@ -117,13 +118,6 @@ def _spec_property() -> property:
     def set_(env: Any, value: EnvSpec | None) -> None:
         env._spec = with_episode_steps(value, env.engine.calls)
     return property(get, set_, doc=_spec_property.__doc__)
-
-
-def window_table(bands: int, receiver_bands: int) -> np.ndarray:
-    """``(actions, bands)`` bool: the bands each look covers."""
-    looks = np.arange(bands - receiver_bands + 1)[:, None]
-    band = np.arange(bands)[None, :]
-    return (band >= looks) & (band < looks + receiver_bands)
 
 
 class SpectrumMonitor:

@@ -23,6 +23,7 @@ from rfdan.control.rollout import rollout
 from rfdan.errors import RfdanError
 from rfdan.world.sources import Source, cover_of, sample_source
 from rfdan.world.streams import generators
+from rfdan.world.window import window_bands
 
 RECORD_KEYS = ("actions", "observed", "predictions")
 
@@ -54,8 +55,7 @@ class DeploymentRecords:
         episodes ``rows``)."""
         actions, observed = self.actions[rows, t], self.observed[rows, t]
         full = np.zeros((len(actions), self.bands), np.uint8)
-        window = actions[:, None] + np.arange(self.receiver_bands)
-        full[np.arange(len(actions))[:, None], window] = observed
+        full[np.arange(len(actions))[:, None], window_bands(actions, self.receiver_bands)] = observed
         return full
 
     def save(self, path: str | Path) -> Path:
@@ -89,7 +89,7 @@ def deploy(controller: Controller, field: Source, episodes: int, seed: int) -> D
     for lo in range(0, episodes, CHUNK):
         batch = sample_source(field, min(CHUNK, episodes - lo), env_rng)
         result = rollout(controller, batch, ctrl_rng)
-        window = result.actions[:, :, None] + np.arange(shape.receiver_bands)  # (n, T, k)
+        window = window_bands(result.actions, shape.receiver_bands)                # (n, T, k)
         observed = np.take_along_axis(batch.detections, window, axis=2)  # (n, T, k)
         parts.append((result.actions, observed.astype(np.uint8), result.predictions))
     actions, observed, predictions = (np.concatenate(a) for a in zip(*parts))

@@ -42,6 +42,7 @@ from rfdan.world.sources import Source, cover_of, sample_source
 from rfdan.world.spec import Spec
 from rfdan.world.spec_file import load_spec
 from rfdan.world.streams import generators
+from rfdan.world.window import window_bands
 from rfdan.log import logger
 
 LOG = logger("fieldstate")  # rfdan/log.py: a line at a time, through logging
@@ -68,7 +69,7 @@ def looked_episodes(controller: Controller, source: Source, n: int, env_rng: np.
     truth ``state (n, T, F)`` (for training and scoring, never for the reconstruction)."""
     batch = sample_source(source, n, env_rng)
     result = rollout(controller, batch, look_rng)
-    window = result.actions[:, :, None] + np.arange(batch.spec.receiver_bands)
+    window = window_bands(result.actions, batch.spec.receiver_bands)
     observed = np.take_along_axis(batch.detections, window, axis=2).astype(np.uint8)
     return result.actions, observed, batch.state.copy()
 

@@ -45,6 +45,7 @@ from rfdan.world.backend import check_backend
 from rfdan.world.multiclass import EmitterParams, render_classes, sample_emitters
 from rfdan.world.nonstationary import render_changing, sample_changes
 from rfdan.world.spec import Spec
+from rfdan.world.window import window_bands
 
 
 @dataclass(frozen=True)
@@ -98,7 +99,7 @@ class EpisodeBatch:
         if actions.min(initial=0) < 0 or actions.max(initial=0) >= self.spec.n_actions:
             raise ValueError(f"actions must lie in 0..{self.spec.n_actions - 1}")
         rows = np.arange(n)[:, None]
-        window = actions[:, None] + np.arange(self.spec.receiver_bands)  # (n, k)
+        window = window_bands(actions, self.spec.receiver_bands)  # (n, k)
         sampled = np.zeros((n, bands), dtype=bool)
         sampled[rows, window] = True
         observed = np.zeros((n, bands), dtype=np.uint8)

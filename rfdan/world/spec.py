@@ -49,6 +49,8 @@ from typing import Any
 
 import yaml
 
+from rfdan.world import window
+
 PAIR_KEYS = ("number", "width", "period", "duty_cycle", "freq", "start")
 OPTIONAL_KEYS = {
     "name": None, "description": "", "bands": 20, "steps": 100, "phase": "rand",
@@ -152,7 +154,7 @@ class Spec:
     @property
     def n_actions(self) -> int:
         """Actions are the lowest band of the receiver's window: 0..bands-receiver_bands."""
-        return self.bands - self.receiver_bands + 1
+        return window.n_actions(self.bands, self.receiver_bands)
 
     @property
     def geometry(self) -> "Geometry":
@@ -225,4 +227,4 @@ class Geometry:
     @property
     def n_actions(self) -> int:
         """Actions are the lowest band of the receiver's window: 0..bands-receiver_bands."""
-        return self.bands - self.receiver_bands + 1
+        return window.n_actions(self.bands, self.receiver_bands)
