@@ -12,8 +12,13 @@ from rfdan.cli.options import (BUDGET_HELP, CONFIG_HELP, COUNT, EXPERIMENT_BUDGE
                                make_grid)
 
 
+def _table_numbers() -> list[str]:
+    from rfdan.experiments import paper
+    return [a.table for a in paper.ARTEFACTS if a.table is not None]
+
+
 @click.command("table")
-@click.argument("number", type=click.Choice(["2", "3", "4", "4-settings"]), metavar="NUMBER")
+@click.argument("number", metavar="NUMBER")
 @budget_option(TABLE_BUDGETS, help="quick (a smoke test), default (the documented figures), "
                "long; table 4 also long-warmup (long with rfdan's M warm-up in rows 1 and 5); "
                "4-settings quick, default and long-warmup")
@@ -29,20 +34,20 @@ def table_command(number: str, budget: str, rows: str | None, backend: str,
     """Reproduce a table of the paper (2: dense vs ConvLSTM DANs; 3: four DAN
     configurations x three environments; 4: field state estimation; 4-settings: how
     table 4's settings are chosen on a simulated world that is not the field). Resumable."""
-    if number == "2":
-        from rfdan.experiments.table2 import run_table2 as run
-    elif number == "3":
-        from rfdan.experiments.table3 import run_table3 as run
-    elif number == "4":
-        from rfdan.experiments.table4 import run_table4 as run
-    else:
-        from rfdan.experiments.table4_settings import run_table4_settings as run
-    if rows is not None and number != "4":
-        raise click.UsageError("--rows: only table 4 has rows to choose")
-    kwargs = {} if rows is None else {"rows": tuple(r.strip() for r in rows.split(",") if r.strip())}
+    from rfdan.experiments import paper
+    from rfdan.experiments.artefact import RunRequest
+    from rfdan.log import logger
+    artefact = next((a for a in paper.ARTEFACTS if a.table == number), None)
+    if artefact is None:
+        raise click.BadParameter(f"{number!r} is not one of {', '.join(map(repr, _table_numbers()))}.",
+                                 param_hint="'NUMBER'")
+    if rows is not None and "rows" not in artefact.options:
+        owners = [a.table for a in paper.ARTEFACTS if "rows" in a.options and a.table]
+        raise click.UsageError(f"--rows: only table {' and '.join(owners)} has rows to choose")
+    picked = None if rows is None else tuple(r.strip() for r in rows.split(",") if r.strip())
     with make_grid(backend, address, jobs, threads, wait_for_workers, keep) as grid:
-        path = run(budget, out, grid, **kwargs)
-    click.echo(path.read_text())
+        paths = artefact.run(RunRequest(budget, out, grid, logger("experiments"), rows=picked))
+    click.echo(paths[0].read_text())
 
 
 @click.command("demo")
@@ -65,7 +70,7 @@ def demo_command(episodes: int | None, config_ref: str, threads: int | None, out
 
 
 @click.command("reproduce")
-@click.argument("targets", nargs=-1, metavar="[all|table2|table3|table4|fig6|fig7|fig8]...")
+@click.argument("targets", nargs=-1, metavar="[all|TARGET]...")
 @budget_option(EXPERIMENT_BUDGETS, help=BUDGET_HELP)
 @feedback_agent_options
 @grid_options
@@ -77,7 +82,8 @@ def reproduce_command(targets: tuple[str, ...], budget: str, agent: str, q_targe
                       out: Path | None) -> None:
     """The paper's tables and figures in one report (report.md, results.json, PNGs).
 
-    Every cell runs through one grid runner, on this machine or a Dask cluster; resumable.
+    TARGET: table2, table3, table4, fig6, fig7, fig8 (rfdan/experiments/paper.py lists
+    them). Every cell runs through one grid runner, on this machine or a Dask cluster; resumable.
     --agent and --q-targets choose the DAN of Figures 7-8 (the other targets name theirs).
     """
     from rfdan.experiments.reproduce import check_request, reproduce

@@ -14,12 +14,14 @@ block IoU, and the relative drop from A to B1 that the paper's claim is about.
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.dan.config import TrainConfig, load_config
+from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment, overrides_text
 from rfdan.grid.cells import Cell, cell_log
 from rfdan.grid import Grid
@@ -139,3 +141,28 @@ def write_figure(root: Path, b: FigureBudget, budget: str, done: dict[str, Any],
         "learning_curves": {s: read_curve(root / "runs" / f"{DAN}-{TRAIN}-seed{s}")
                             for s in b.seeds}})
     return root / "table.md"
+
+
+# -- the artefact -------------------------------------------------------------------------
+CLAIM = ("Expert and Scan-and-Dwell (given A) correctly predict from t ~ 35 on A; on B1 the "
+         "hand-coded controllers degrade significantly more than the DAN.")
+
+
+def results_table(r: Mapping[str, Any]) -> str:
+    """The table of a Figure 6 results.json: each controller on A and on B1."""
+    rows = []
+    for name, row in r["rows"].items():
+        rows.append([name, f"{fmt(row['A']['cumulative_iou'])} / {row['A']['block_iou_late']['mean']:.3f}",
+                     f"{fmt(row['B1']['cumulative_iou'])} / {row['B1']['block_iou_late']['mean']:.3f}",
+                     f"{row['kept_on_B1']:.0%}"])
+    return markdown_table(["controller", "A: cumulative / late block IoU",
+                           "B1: cumulative / late block IoU", "late block IoU kept on B1"], rows)
+
+
+def run_artefact(request: RunRequest) -> list[Path]:
+    return [run_figure6(request.budget, request.out, request.grid, request.log)]
+
+
+ARTEFACT = Artefact(
+    name="fig6", title="Figure 6", section="4.1", budgets=tuple(BUDGETS), run=run_artefact,
+    folders=("figure6",), claims={"figure6": CLAIM}, render=results_table)

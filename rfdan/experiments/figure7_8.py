@@ -28,17 +28,20 @@ paper is silent are in ``docs/feedback.md``.
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.errors import RfdanError
+from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import (SHORT_BUDGET, budget_settings, claim_workspace,
                                        overrides_text, pick_budget)
 from rfdan.grid.cells import Cell, cell_log
 from rfdan.grid import Grid
+from rfdan.experiments.kept_target import KeptTarget
 from rfdan.experiments.report import fmt, markdown_table, mean_curve, plot_curves, summarise
 from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.feedback.estimate import SearchSpace
@@ -405,3 +408,94 @@ def run_feedback_experiments(names: list[str], budget: str = "default", out: str
         log(f"wrote {path}")
         written.append(path)
     return written
+
+
+# -- the artefacts: Figures 7a and 7b, and Figure 8, one grid and one workspace ------------
+# What the paper says of them (by results folder); the verdicts are in docs/results.md.
+CLAIMS = {
+    "estimate": "Lab on Field cannot cope with the field; Field Est on Field performs like "
+                "Field on Field; the hand-coded controller takes long to reduce uncertainty.",
+    "retrain": "Controllers trained on one spec (Lab, Field) cannot cope with the mix; "
+               "Re Lab Field Est copes best of the DANs.",
+    "bootstrap": "the detection rate of Retrain Estimated (~60%) is close to that of Retrain "
+                 "Ground Truth (~65%) after the third iteration, on all four specs; using "
+                 "only the current estimated spec results in poor performance. (The paper's "
+                 "percentages are detection rates, block IoU of 5 steps in its figure; "
+                 "rfdan's table gives IoU, not a detection rate.)",
+}
+FEEDBACK_ROOT = "feedback"  # rfdan reproduce's folder of Figures 7-8
+FEEDBACK_TITLES = {"estimate": "Figure 7a", "retrain": "Figure 7b", "bootstrap": "Figure 8"}
+EXPERIMENTS_OF = {"fig7": ("estimate", "retrain"), "fig8": ("bootstrap",)}
+
+
+def results_table(r: Mapping[str, Any]) -> str:
+    """The table of one experiment's results.json (``feedback/estimate`` and the others):
+    its agent and budget, and cumulative IoU per controller and test spec."""
+    columns = [c for c in next(iter(r["rows"].values())) if c != "mean of the four"]
+    rows = []
+    for name, row in r["rows"].items():
+        cells = [fmt(row[c]["cumulative_iou"]) for c in columns]
+        if "mean of the four" in row:
+            cells.append(f"{row['mean of the four']:.3f}")
+        rows.append([name, *cells])
+    extra = ["mean of the four"] if any("mean of the four" in v for v in r["rows"].values()) else []
+    # Results made before --agent / --q-targets existed name no rule: ConvLSTM-DAN with
+    # all-action targets, which the command then ran.
+    rule = r.get("q_targets", "all")
+    named = "the paper's taken-action DQN" if rule == "taken" else "rfdan's all-action Q targets"
+    if (r["agent"], rule) != (PAPER_AGENT, PAPER_Q_TARGETS):
+        named += "; the paper's agent is Predictive-DAN with the DQN, section 4.3"
+    return (f"Agent: {r['agent']} ({named}); {r['budget']['train_episodes']:,} training and "
+            f"{r['budget']['retrain_episodes']:,} retraining episodes, seeds "
+            f"{', '.join(map(str, r['budget']['seeds']))}; cumulative IoU, mean ± sd over "
+            f"seeds.\n\n" + markdown_table(["controller", *columns, *extra], rows))
+
+
+def kept_section(keep: Path, budget_name: str) -> tuple[str, str, KeptTarget]:
+    """Figures 7-8 from the cells kept under ``keep`` (``rfdan kept-report``): the cells
+    finished, and each experiment's table where its finished target's ``table.md`` was
+    copied beside the cells (``KEEP/../feedback/NAME/``)."""
+    budget = BUDGETS[budget_name]
+    labs = [f"lab-A-seed{s}" for s in budget.seeds]
+    target = KeptTarget(keep, FEEDBACK_ROOT, labs + [f"{e}-seed{s}" for e in EXPERIMENTS
+                                                     for s in budget.seeds])
+    text = ("## Figures 7a, 7b and 8: experience feedback (Predictive-DAN, the paper's Q "
+            "rule)\n\n")
+    for experiment, title in FEEDBACK_TITLES.items():
+        table = keep.parent / FEEDBACK_ROOT / experiment / "table.md"
+        cells = [f"{experiment}-seed{s}" for s in budget.seeds]
+        done = sum(n in target.results for n in cells)
+        if table.is_file():
+            text += f"### {title}\n\n" + table.read_text().split("\n", 1)[-1].lstrip() + "\n"
+            if (table.parent / "curves.png").is_file():  # linked from KEEP/../report.md
+                text += f"\n![{title}]({FEEDBACK_ROOT}/{experiment}/curves.png)\n\n"
+            text += (f"The paper's claim: {CLAIMS[experiment]} Verdicts, with their "
+                     "figures: docs/results.md, section \"Figures 7a, 7b and 8\".\n\n")
+        else:
+            text += f"- {title} ({experiment}): {done} of {len(cells)} seeds finished.\n"
+    labs_done = sum(n in target.results for n in labs)
+    return ("Figures 7-8", text + f"- Lab models (shared): {labs_done} of {len(labs)} "
+            "finished.\n", target)
+
+
+def run_artefacts(request: RunRequest) -> list[Path]:
+    """Figures 7 and 8 (those of ``request.together``) in one grid: they share their lab
+    models. The longest cells (Figure 8's bootstrap chains) go first, so the cores stay
+    busy to the end; the tables come back in the paper's order."""
+    names = [n for t in ("fig8", "fig7") if t in request.together for n in EXPERIMENTS_OF[t]]
+    paths = run_feedback_experiments(names, request.budget, request.out or "results/feedback",
+                                     request.agent, request.grid, request.log,
+                                     q_targets=request.q_targets)
+    return sorted(paths, key=lambda path: EXPERIMENTS.index(path.parent.name))
+
+
+FIGURE7 = Artefact(
+    name="fig7", title="Figures 7a and 7b", section="4.3", budgets=tuple(BUDGETS),
+    run=run_artefacts, folders=("feedback/estimate", "feedback/retrain"),
+    claims={k: CLAIMS[k] for k in EXPERIMENTS_OF["fig7"]}, options=frozenset({"agent", "q_targets"}),
+    group="feedback", kept=kept_section, render=results_table)
+FIGURE8 = Artefact(
+    name="fig8", title="Figure 8", section="4.3", budgets=tuple(BUDGETS), run=run_artefacts,
+    folders=("feedback/bootstrap",), claims={"bootstrap": CLAIMS["bootstrap"]},
+    claim_has_numbers=frozenset({"bootstrap"}), options=frozenset({"agent", "q_targets"}),
+    group="feedback", render=results_table)  # its kept cells are in FIGURE7's section

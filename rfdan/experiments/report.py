@@ -7,6 +7,7 @@ the caller says so).
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -50,14 +51,32 @@ def mean_curve(results: list[dict[str, Any]], key: str = "block_iou") -> list[fl
     return [float(x) for x in np.mean([r[key] for r in results], axis=0)]
 
 
+def progress_marks(curves: list[list[dict[str, float]]]) -> str:
+    """Validation cumulative IoU (mean over the runs' curves) a quarter, half, three
+    quarters and all of the way into training: ``0.41 → 0.52 → 0.55 → 0.56``."""
+    marks = []
+    for q in (0.25, 0.5, 0.75, 1.0):
+        points = [c[max(0, round(q * len(c)) - 1)]["eval_cumulative_iou"] for c in curves if c]
+        marks.append(f"{sum(points) / len(points):.2f}" if points else "-")
+    return " → ".join(marks)
+
+
 def markdown_table(header: list[str], rows: list[list[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(row) + " |" for row in rows]
     return "\n".join(lines) + "\n"
 
 
-def fmt(summary: dict[str, float]) -> str:
+def fmt(summary: Mapping[str, Any] | float) -> str:
+    """``mean ± sd`` over seeds (a bare number for a deterministic row)."""
+    if isinstance(summary, (int, float)):
+        return f"{summary:.3f}"
     return f"{summary['mean']:.3f} ± {summary['std']:.3f}"
+
+
+def seed_values(summary: Mapping[str, Any]) -> str:
+    """Each seed's value: ``0.512 / 0.498 / 0.530``."""
+    return " / ".join(f"{v:.3f}" for v in summary["values"])
 
 
 def plot_curves(path: Path, title: str, curves: dict[str, list[float]], ylabel: str) -> bool:

@@ -1,14 +1,13 @@
 """Every table and figure of the paper in one command: ``rfdan reproduce``.
 
-Not a paper concept but the paper's results section as one run: Table 2
-(``rfdan/experiments/table2.py``), Table 3 (``rfdan/experiments/table3.py``), Table 4 (``rfdan/experiments/table4.py``),
-Figure 6 (``rfdan/experiments/figure6.py``),
-Figures 7a and 7b and Figure 8 (``rfdan/experiments/figure7_8.py``), each through the same
-grid runner (``rfdan/grid/runner.py``: a local process pool or a Dask cluster), each in its own
-folder under ``--out``. Then one markdown report (``report.md``: for every number the
-paper's beside ours, mean ± sd over seeds, and the PNG curves) and one JSON of everything
-(``results.json``). Resumable like its parts: run it again and finished cells are read
-back. Table 4 (field state estimation, paper 4.4) is ``rfdan/experiments/table4.py``.
+Not a paper concept but the paper's results section as one run: the artefacts of
+``rfdan/experiments/paper.py`` (Tables 2, 3 and 4, Figures 6, 7a and 7b, and 8), each
+through the same grid runner (``rfdan/grid/``: a local process pool or a Dask cluster),
+each in its own folder under ``--out``; artefacts of one group (Figures 7 and 8 share
+their lab models) run as one. Then one markdown report (``report.md``: for every number
+the paper's beside ours, mean ± sd over seeds, and the PNG curves) and one JSON of
+everything (``results.json``). Resumable like its parts: run it again and finished cells
+are read back.
 """
 from __future__ import annotations
 
@@ -19,59 +18,30 @@ from typing import Callable
 
 from rfdan.atomic import atomic_write_json, atomic_write_text, claim_folder, read_json
 from rfdan.errors import RfdanError
+from rfdan.experiments import paper
+from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import BUDGET_NAMES
-from rfdan.experiments.table4 import KEEP_REFUSED
 from rfdan.grid import Grid
 from rfdan.grid.kept import keep_tables
 from rfdan.log import logger
 
 LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
-TARGETS = ("table2", "table3", "table4", "fig6", "fig7", "fig8")
-# What the paper says of its figures (by folder): Figures 6, 7a, 7b print curves and no
-# numbers; Figure 8's text gives two detection rates. The verdicts on them are in
-# docs/results.md, written from the measured figures.
-PAPER_CLAIMS = {
-    "figure6": "Expert and Scan-and-Dwell (given A) correctly predict from t ~ 35 on A; on B1 "
-               "the hand-coded controllers degrade significantly more than the DAN.",
-    "estimate": "Lab on Field cannot cope with the field; Field Est on Field performs like "
-                "Field on Field; the hand-coded controller takes long to reduce uncertainty.",
-    "retrain": "Controllers trained on one spec (Lab, Field) cannot cope with the mix; "
-               "Re Lab Field Est copes best of the DANs.",
-    "bootstrap": "the detection rate of Retrain Estimated (~60%) is close to that of Retrain "
-                 "Ground Truth (~65%) after the third iteration, on all four specs; using "
-                 "only the current estimated spec results in poor performance. (The paper's "
-                 "percentages are detection rates, block IoU of 5 steps in its figure; "
-                 "rfdan's table gives IoU, not a detection rate.)",
-}
-NUMBERS = {"bootstrap"}  # the figures whose paper text gives numbers
+
+def targets() -> tuple[str, ...]:
+    """The artefacts ``rfdan reproduce`` runs, in the list's order."""
+    return tuple(a.name for a in paper.ARTEFACTS if a.in_reproduce)
 
 
-FEEDBACK = {"fig7": ["estimate", "retrain"], "fig8": ["bootstrap"]}
+def paper_claims() -> dict[str, str]:
+    """What the paper says of its figures, by results folder (``figure6``, ``estimate``,
+    ...): Figures 6, 7a, 7b print curves and no numbers; Figure 8's text gives two
+    detection rates. The verdicts on them are in docs/results.md."""
+    return {folder: claim for a in paper.ARTEFACTS for folder, claim in a.claims.items()}
 
 
-def _run_target(target: str, targets: list[str], budget: str, out: Path, grid: Grid,
-                log: Callable[[str], None], agent: str, q_targets: str) -> list[Path]:
-    """The target's tables (``table.md`` paths), made under ``out``."""
-    if target == "table2":
-        from rfdan.experiments.table2 import run_table2
-        return [run_table2(budget, out / "table2", grid, log)]
-    if target == "table3":
-        from rfdan.experiments.table3 import run_table3
-        return [run_table3(budget, out / "table3", grid, log)]
-    if target == "table4":
-        from rfdan.experiments.table4 import run_table4
-        return [run_table4(budget, out / "table4", grid, log)]
-    if target == "fig6":
-        from rfdan.experiments.figure6 import run_figure6
-        return [run_figure6(budget, out / "figure6", grid, log)]
-    # Figures 7 and 8 share their lab models and one grid: the longest cells (Figure 8's
-    # bootstrap chains) go first, so the cores stay busy to the end.
-    from rfdan.experiments.figure7_8 import EXPERIMENTS, run_feedback_experiments
-    names = [n for t in ("fig8", "fig7") if t in targets for n in FEEDBACK[t]]
-    paths = run_feedback_experiments(names, budget, out / "feedback", agent, grid, log,
-                                     q_targets=q_targets)
-    return sorted(paths, key=lambda path: EXPERIMENTS.index(path.parent.name))
+def _artefacts(names: list[str]) -> list[Artefact]:
+    return [a for a in paper.ARTEFACTS if a.name in names]
 
 
 def _section(table: Path, out: Path) -> str:
@@ -85,64 +55,77 @@ def _section(table: Path, out: Path) -> str:
     return text
 
 
-def check_request(targets: list[str], budget: str) -> list[str]:
+def check_request(names: list[str], budget: str) -> list[str]:
     """The targets named (``all`` or none: every one), or a one-line error for an unknown
     target or budget (before any grid is started)."""
     if budget not in BUDGET_NAMES:
         raise RfdanError(f"--budget: unknown budget {budget!r} (choose from "
                          f"{', '.join(BUDGET_NAMES)})")
-    targets = list(TARGETS) if "all" in targets or not targets else targets
-    for target in targets:
-        if target not in TARGETS:
-            raise RfdanError(f"unknown target {target!r} (choose from all, "
-                             f"{', '.join(TARGETS)})")
-    return list(dict.fromkeys(targets))
+    known = targets()
+    names = list(known) if "all" in names or not names else names
+    for name in names:
+        if name not in known:
+            raise RfdanError(f"unknown target {name!r} (choose from all, {', '.join(known)})")
+    return list(dict.fromkeys(names))
 
 
-def reproduce(targets: list[str], budget: str = "default", out: str | Path | None = None,
+def reproduce(names: list[str], budget: str = "default", out: str | Path | None = None,
               grid: Grid | None = None, log: Callable[[str], None] = LOG,
               agent: str = "predictive", q_targets: str = "taken") -> Path:
-    """Run ``targets`` (or ``["all"]``) and write the report; returns ``report.md``'s path.
-    ``agent`` and ``q_targets`` are Figures 7-8's (default: the paper's, section 4.3)."""
-    targets = check_request(targets, budget)
+    """Run the targets ``names`` (or ``["all"]``) and write the report; returns
+    ``report.md``'s path. ``agent`` and ``q_targets`` are Figures 7-8's (default: the
+    paper's, section 4.3)."""
+    names = check_request(names, budget)
     grid = grid or Grid(log=log)
-    if grid.keep is not None and "table4" in targets:
-        raise RfdanError(KEEP_REFUSED)
+    chosen = _artefacts(names)  # the list's order
+    if grid.keep is not None:
+        for artefact in chosen:
+            if not artefact.keepable:
+                raise RfdanError(artefact.keep_refused)
+    folders = {folder.split("/")[0] for a in paper.ARTEFACTS if a.in_reproduce for folder in a.folders}
     out = claim_folder(out or f"results/reproduce-{budget}", "--out",
-                       only=("report.md", "results.json", "table2", "table3", "table4",
-                             "figure6", "feedback"))  # a run of before the mark
+                       only=("report.md", "results.json", *sorted(folders)))  # a run of before the mark
+    claims = paper_claims()
     sections, everything, times = [], {}, {}
     start = time.perf_counter()
-    order = [t for t in TARGETS if t in targets]  # the paper's order
-    for target in [t for t in order if t != "fig8" or "fig7" not in order]:
+    done_groups: set[str] = set()
+    for artefact in chosen:
+        if artefact.group is not None and artefact.group in done_groups:
+            continue  # it ran with the first of its group
+        together = tuple(a.name for a in chosen if a.group is not None and a.group == artefact.group)
+        label = "+".join(together) if len(together) > 1 else artefact.name
+        if artefact.group is not None:
+            done_groups.add(artefact.group)
         began = time.perf_counter()
-        label = "fig7+fig8" if target == "fig7" and "fig8" in order else target
         log(f"reproduce: {label} ({budget} budget)")
         ran_before = len(grid.ran)
-        tables = _run_target(target, order, budget, out, grid, log, agent, q_targets)
+        request = RunRequest(budget, out / artefact.folders[0].split("/")[0], grid, log,
+                             agent=agent, q_targets=q_targets, together=together or (artefact.name,))
+        tables = artefact.run(request)
         times[label] = time.perf_counter() - began
         if grid.keep is not None:  # the finished tables travel with the kept cells
             ran = len(grid.ran) > ran_before
             if not keep_tables(tables, out, grid.keep, replace=ran) and not ran:
                 log(f"reproduce: {label}: the kept tables are left as they were (this "
                     "invocation ran none of its cells)")
+        numbered = {f for a in paper.ARTEFACTS for f in a.claim_has_numbers}
         for table in tables:
             sections.append(_section(table, out))
             name = table.parent.name
-            if name in PAPER_CLAIMS:
-                lead = ("The paper's text" if name in NUMBERS else
+            if name in claims:
+                lead = ("The paper's text" if name in numbered else
                         "The paper's figure has no numbers; its claim")
-                sections.append(f"{lead}: {PAPER_CLAIMS[name]}\n")
+                sections.append(f"{lead}: {claims[name]}\n")
             everything[table.parent.relative_to(out).as_posix()] = read_json(
                 table.parent / "results.json", "a target's results file")
     where = f"dask at {grid.address}" if grid.address else f"{grid.backend}, {grid.jobs} jobs"
-    head = (f"# rfdan reproduce: {', '.join(targets)} ({budget} budget)\n\n"
+    head = (f"# rfdan reproduce: {', '.join(names)} ({budget} budget)\n\n"
             f"Grid backend {where}, {grid.threads} thread(s) per cell. Wall time of this "
             f"invocation: {time.perf_counter() - start:.0f} s ("
             + ", ".join(f"{t} {s:.0f} s" for t, s in times.items())
             + "; cells finished by an earlier invocation are read back, not rerun).\n")
     atomic_write_text(out / "report.md", "\n".join([head, *sections]))
-    atomic_write_json(out / "results.json", {"budget": budget, "targets": targets,
+    atomic_write_json(out / "results.json", {"budget": budget, "targets": names,
                                              "seconds": times, "results": everything})
     log(f"wrote {out / 'report.md'}")
     return out / "report.md"

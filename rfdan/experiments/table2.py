@@ -16,15 +16,19 @@ cells through the grid runner (``rfdan/grid/runner.py``), so it is resumable.
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.dan.config import TrainConfig, load_config
+from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import open_experiment, overrides_text
+from rfdan.experiments.kept_target import KeptTarget, score
 from rfdan.grid.cells import Cell, cell_log
 from rfdan.grid import Grid
-from rfdan.experiments.report import InvocationClock, fmt, markdown_table, summarise
+from rfdan.experiments.report import (InvocationClock, fmt, markdown_table, progress_marks,
+                                     seed_values, summarise)
 from rfdan.experiments.table3 import BUDGETS as TABLE3_BUDGETS, TableBudget
 from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.world.spec_file import load_spec
@@ -98,13 +102,8 @@ def write_table(root: Path, b: TableBudget, budget: str, results: dict, timing: 
                      "block_iou_late": summarise([r["block_iou_late"] for r in values]),
                      "paper": {"iou": PAPER[row][0], "parameters": PAPER[row][1]},
                      "learning_curves": curves}
-        marks = []
-        for q in (0.25, 0.5, 0.75, 1.0):  # validation IoU a quarter, half ... into training
-            points = [c[max(0, round(q * len(c)) - 1)]["eval_cumulative_iou"]
-                      for c in curves.values() if c]
-            marks.append(f"{sum(points) / len(points):.2f}" if points else "-")
         rows.append([row, fmt(cum), f"{PAPER[row][0]:.2f}", f"{count:,}", f"{PAPER[row][1]:,}",
-                     " → ".join(marks)])
+                     progress_marks(list(curves.values()))])
     header = ["model", "cumulative IoU", "paper IoU", "parameters", "paper parameters",
               "validation IoU at 1/4, 1/2, 3/4, end"]
     seeds = ", ".join(map(str, b.seeds))
@@ -121,3 +120,43 @@ def write_table(root: Path, b: TableBudget, budget: str, results: dict, timing: 
                                               "episodes": b.episodes, "spec": SPEC,
                                               "rows": data})
     return root / "table.md"
+
+
+# -- its views: the results page's table, the kept report's section ----------------------
+def results_table(r: Mapping[str, Any]) -> str:
+    """The table of a Table 2 results.json (``rfdan table 2``'s or a reproduce target's)."""
+    rows = [[name, fmt(row["cumulative_iou"]), seed_values(row["cumulative_iou"]),
+             f"{row['paper']['iou']:.2f}", f"{row['parameters']:,}",
+             f"{row['paper']['parameters']:,}"] for name, row in r["rows"].items()]
+    return markdown_table(["model", "rfdan: cumulative IoU", "seeds 0 / 1 / 2", "paper",
+                           "rfdan: parameters", "paper: parameters"], rows)
+
+
+def kept_section(keep: Path, budget_name: str) -> tuple[str, str, KeptTarget]:
+    """Table 2 from the cells kept under ``keep`` (``rfdan kept-report``): the seeds
+    finished so far, and the runs that had not flattened."""
+    budget = BUDGETS[budget_name]
+    target = KeptTarget(keep, "table2", [cell_name(r, s) for r in MODELS for s in budget.seeds])
+    rows = []
+    for row in MODELS:
+        names = [cell_name(row, s) for s in budget.seeds]
+        paper_iou, paper_count = PAPER[row]
+        rows.append([row, score(target, names), f"{paper_iou:.2f}",
+                     f"{parameters(row, budget):,}", f"{paper_count:,}",
+                     " / ".join(f"{v:.3f}" for v in target.values(names))])
+    return "Table 2", ("## Table 2: the dense DANs against the shared ConvLSTM-DAN\n\n"
+                       f"Spec A, {budget.episodes:,} training episodes a cell, "
+                       f"{budget.test_episodes} test episodes a seed; cumulative IoU, mean ± "
+                       f"sd over seeds. Every row used rfdan's all-action Q rule, not the "
+                       f"paper's.\n\n"
+                       + markdown_table(["model", "ours", "paper", "parameters",
+                                         "paper's parameters", "seeds"], rows)), target
+
+
+def run_artefact(request: RunRequest) -> list[Path]:
+    return [run_table2(request.budget, request.out, request.grid, request.log)]
+
+
+ARTEFACT = Artefact(
+    name="table2", title="Table 2", section="4.2", budgets=tuple(BUDGETS), run=run_artefact,
+    folders=("table2",), paper=PAPER, table="2", kept=kept_section, render=results_table)

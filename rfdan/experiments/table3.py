@@ -22,16 +22,20 @@ budget stopped it.
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.dan.config import TrainConfig, load_config
+from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
+from rfdan.experiments.kept_target import KeptTarget, score
 from rfdan.grid.cells import Cell, cell_log
 from rfdan.grid import Grid
-from rfdan.experiments.report import InvocationClock, fmt, markdown_table, summarise
+from rfdan.experiments.report import (InvocationClock, fmt, markdown_table, progress_marks,
+                                     summarise)
 from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.world.spec_file import load_spec
 from rfdan.log import logger
@@ -190,12 +194,7 @@ def write_table(root: Path, b: TableBudget, budget: str, results: dict, timing: 
     for row in AGENTS:
         cells = [row, rule(row)]
         for env in envs:
-            curves = list(data[row][env]["learning_curves"].values())
-            marks = []
-            for q in (0.25, 0.5, 0.75, 1.0):  # validation IoU a quarter, half ... into training
-                points = [c[max(0, round(q * len(c)) - 1)]["eval_cumulative_iou"] for c in curves if c]
-                marks.append(f"{sum(points) / len(points):.2f}" if points else "-")
-            cells.append(" → ".join(marks))
+            cells.append(progress_marks(list(data[row][env]["learning_curves"].values())))
         progress_rows.append(cells)
     overrides = "; ".join(f"{what}: " + ", ".join(f"{k} {v}" for k, v in changes)
                           for what, changes in (("agent presets", b.config),
@@ -220,3 +219,56 @@ def write_table(root: Path, b: TableBudget, budget: str, results: dict, timing: 
                                               "multiclass_episodes": b.multiclass_episodes,
                                               "rows": data, "paper": PAPER})
     return root / "table.md"
+
+
+# -- its views: the results page's table, the kept report's section ----------------------
+WORLDS = tuple(ENVIRONMENTS.values())
+
+
+def results_table(r: Mapping[str, Any]) -> str:
+    """The table of a Table 3 results.json: every row in the three worlds, its Q rule and
+    the paper's three figures."""
+    rows = []
+    for name, row in r["rows"].items():
+        base = name.replace(TAKEN, "")
+        rule_text = ("taken-action DQN (paper's rule)" if TAKEN in name else
+                     "supervised (no RL)" if base == "InfoMax-DAN" else
+                     "-" if base in BASELINES else "all-action (rfdan's)")
+        paper = r["paper"].get(base)
+        rows.append([base, rule_text, *(fmt(row[w]["cumulative_iou"]) for w in WORLDS),
+                     " / ".join(f"{p:.2f}" for p in paper) if paper else ""])
+    return markdown_table(["agent", "Q rule", "Stationary", "Non-stationary", "Multi-class",
+                           "paper (S / N / M)"], rows)
+
+
+def kept_section(keep: Path, budget_name: str) -> tuple[str, str, KeptTarget]:
+    """Table 3 from the cells kept under ``keep`` (``rfdan kept-report``)."""
+    budget = BUDGETS[budget_name]
+    names_of = {row: {env: [cell_name(row, env, s) for s in budget.seeds] for env in WORLDS}
+                for row in AGENTS}
+    names_of.update({name: {env: [f"{name}-{env}-seed{s}" for s in budget.seeds]
+                            for env in WORLDS} for name in BASELINES})
+    target = KeptTarget(keep, "table3", [n for row in names_of.values()
+                                         for env_names in row.values() for n in env_names])
+    rows = []
+    for row, by_env in names_of.items():
+        figure = paper_figure(row) if row in AGENTS else None
+        rows.append([row, rule(row) if row in AGENTS else "-",
+                     *(score(target, by_env[env], figure[i] if figure else None)
+                       for i, env in enumerate(WORLDS))])
+    return "Table 3", ("## Table 3: cumulative IoU per environment\n\n"
+                       f"{budget.episodes:,} training episodes a 20-band cell, "
+                       f"{budget.multiclass_episodes:,} a multi-class cell; "
+                       f"{budget.test_episodes} test episodes a seed; mean ± sd over seeds. "
+                       f"Multi: a detection counts only with the right class. The paper's "
+                       f"figure stands beside both Q rules' rows.\n\n"
+                       + markdown_table(["agent", "Q rule", *ENVIRONMENTS], rows)), target
+
+
+def run_artefact(request: RunRequest) -> list[Path]:
+    return [run_table3(request.budget, request.out, request.grid, request.log)]
+
+
+ARTEFACT = Artefact(
+    name="table3", title="Table 3", section="4.2", budgets=tuple(BUDGETS), run=run_artefact,
+    folders=("table3",), paper=PAPER, table="3", kept=kept_section, render=results_table)

@@ -45,11 +45,13 @@ import numpy as np
 
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.errors import RfdanError
+from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
 from rfdan.grid.cells import Cell, cell_log
 from rfdan.grid import Grid
 from rfdan.experiments.report import InvocationClock
-from rfdan.experiments.table4_report import EXTRA, LAST, PAPER, ROWS, SLUG, write_table
+from rfdan.experiments.table4_report import (EXTRA, LAST, PAPER, ROWS, SLUG, results_table,
+                                            write_table)
 from rfdan.experiments.workspace import Workspace
 from rfdan.registry import make_controller, make_controllers
 from rfdan.world.episode_set import store_spec_episodes
@@ -350,3 +352,13 @@ def pick_rows(keys: tuple[str, ...] | None) -> list[str]:
         raise RfdanError(f"--rows: unknown row {unknown[0]!r} (choose from {', '.join(ROW_KEYS)})"
                          if unknown else "--rows: name at least one row")
     return [row for key, row in zip(ROW_KEYS, [*ROWS, EXTRA]) if key in keys]
+
+
+def run_artefact(request: RunRequest) -> list[Path]:
+    return [run_table4(request.budget, request.out, request.grid, request.log, rows=request.rows)]
+
+
+ARTEFACT = Artefact(
+    name="table4", title="Table 4", section="4.4", budgets=tuple(BUDGETS), run=run_artefact,
+    folders=("table4",), paper=PAPER, keepable=False, keep_refused=KEEP_REFUSED, table="4",
+    options=frozenset({"rows"}), render=results_table)

@@ -9,6 +9,7 @@ used for scoring only.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +17,7 @@ import numpy as np
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.experiments.budgets import overrides_text
-from rfdan.experiments.report import fmt, markdown_table, save_png, summarise
+from rfdan.experiments.report import fmt, markdown_table, save_png, seed_values, summarise
 
 LAST = 33                     # block IoU over the last 33 steps
 PAPER = {"1 Lab spec only": 0.58, "2 Lab + 25 estimated field": 0.53,
@@ -115,3 +116,35 @@ def plot_example(example: Path, png: Path) -> bool:
     axes[0].set_ylabel("time step")
     save_png(fig, png)
     return True
+
+
+def results_table(r: Mapping[str, Any]) -> str:
+    """The table of a Table 4 results.json (``rfdan table 4``'s or a reproduce target's):
+    block IoU over the last 33 steps per row, both readings where recorded, the paper's
+    figure, and each row's gradient steps where recorded."""
+    rows = []
+    # The pooled reading (docs/metrics.md) is in results made since it was added.
+    pooled = any("pooled_iou_last33" in row for row in r["rows"].values())
+    for name, row in r["rows"].items():
+        if name == "reconstruction":
+            continue
+        extra = []
+        if pooled and isinstance(row.get("pooled_iou_last33"), dict):
+            extra = [fmt(row["pooled_iou_last33"])]
+        elif pooled:
+            extra = [f"{row['pooled_iou_last33']:.3f}"]
+        if isinstance(row.get("block_iou_last33"), dict):
+            rows.append([name, fmt(row["block_iou_last33"]), seed_values(row["block_iou_last33"]),
+                         *extra, f"{r['paper'][name]:.2f}" if name in r["paper"] else "-"])
+        else:
+            rows.append([f"{name} (reference)", fmt(row["block_iou_last33"]), "", *extra, ""])
+    headers = ["row", "rfdan: block IoU, last 33 steps (mean of the 5-step curve)",
+               "seeds 0 / 1 / 2", *(["rfdan: IoU pooled over the last 33 steps"] if pooled
+                                    else []), "paper"]
+    steps = {n: row["gradient_steps"] for n, row in r["rows"].items()
+             if isinstance(row, dict) and "gradient_steps" in row}
+    if steps:  # recorded since row 6 took row 4's (issue 30)
+        headers.append("gradient steps, seeds 0 / 1 / 2")
+        rows = [[*line, " / ".join(map(str, steps[name])) if name in steps else ""]
+                for line, name in zip(rows, [n for n in r["rows"] if n != "reconstruction"])]
+    return markdown_table(headers, rows)

@@ -26,17 +26,19 @@ table's headline reading). The report says whether each choice is Table 4's sett
 from __future__ import annotations
 
 from dataclasses import dataclass
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.errors import RfdanError
+from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
 from rfdan.grid.cells import Cell, cell_log
 from rfdan.grid import Grid
-from rfdan.experiments.report import InvocationClock, fmt, markdown_table, summarise
+from rfdan.experiments.report import InvocationClock, fmt, markdown_table, seed_values, summarise
 from rfdan.experiments import table4
 from rfdan.experiments.table4 import KEEP_REFUSED, LOOKS, look_names
 from rfdan.experiments.workspace import Workspace
@@ -254,3 +256,40 @@ def write_settings(root: Path, b: SettingsBudget, budget: str, spec: Spec, done:
         "current": {"reconstructor": list(current["reconstructor"]), "lr": current["lr"]},
         "reconstructor": data.get("reconstructor", {}), "lr": data.get("lr", {})})
     return root / "settings.md"
+
+
+def results_table(r: Mapping[str, Any]) -> str:
+    """The tables of a settings results.json: each reconstructor candidate on S beside the
+    two baselines, the choice, and the learning rates tried."""
+    recon = [[name, f"{v['reconstructor']['iou_all']:.3f}",
+              f"{v['reconstructor']['iou_unobserved']:.3f}",
+              f"{v['reconstructor']['brier_unobserved']:.4f}"]
+             for name, v in r["reconstructor"].items()]
+    first = next(iter(r["reconstructor"].values()))
+    recon += [[f"{m} (baseline)", f"{first[m]['iou_all']:.3f}",
+               f"{first[m]['iou_unobserved']:.3f}", f"{first[m]['brier_unobserved']:.4f}"]
+              for m in ("persistent state", "elimination (search space)")]
+    a, i, k = r["chosen"]["reconstructor"]
+    text = (f"S: {r['spec']} (drawn with seed {r['selection_seed']}).\n\n"
+            + markdown_table(["reconstructor (architecture-iterations-looks), seed 0",
+                              "IoU, all", "IoU, unobserved", "Brier, unobserved"], recon)
+            + f"\nChosen: {a}, {i} iterations, looks {k}.\n")
+    if r["lr"]:
+        lrs = [[lr, fmt(v["block_iou_last33"]), seed_values(v["block_iou_last33"]),
+                fmt(v["pooled_iou_last33"])] for lr, v in r["lr"].items()]
+        text += ("\n" + markdown_table(["lr (short budget, 2,000 episodes of S)",
+                                        "block IoU, last 33 (mean ± sd)", "seeds 0 / 1 / 2",
+                                        "pooled IoU, last 33"], lrs)
+                 + f"\nChosen: lr {r['chosen']['lr']:g}.\n")
+    return text
+
+
+def run_artefact(request: RunRequest) -> list[Path]:
+    return [run_table4_settings(request.budget, request.out, request.grid, request.log)]
+
+
+# rfdan's own: how Table 4's settings are chosen on a world that is not the field.
+ARTEFACT = Artefact(
+    name="table4-settings", title="Table 4's settings", section="rfdan (for 4.4)",
+    budgets=tuple(BUDGETS), run=run_artefact, folders=("table4-settings",), keepable=False,
+    keep_refused=KEEP_REFUSED, table="4-settings", in_reproduce=False, render=results_table)
