@@ -14,10 +14,11 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
+from rfdan.dan.agents import AGENTS, agent_of
+from rfdan.dan.curriculum import Curriculum
 from rfdan.errors import ConfigError, brief
 from rfdan.shipped import CONFIG_DIR, parse_yaml, shipped_names
 
-AGENTS = ("convlstm", "predictive", "infomax", "dense-separate", "dense-shared")
 REWARDS = ("db_iou", "in_iou")
 DEVICES = ("auto", "cpu", "cuda")
 SUPERVISION = ("full", "looked")
@@ -88,22 +89,9 @@ class TrainConfig:
 
     def gradient_steps(self) -> int:
         """Gradient steps a run of this config takes from scratch: one iteration per
-        batch it collects, ``updates_per_iteration`` steps each. Batches are as the
-        learner draws them (``rfdan/dan/learner.py``, ``next_batch``): an M warm-up
-        iteration collects one warm-up step's episodes, the Q warm-up's last batch ends
-        on its last episode, every other batch is ``batch_episodes``, the last cut at
-        ``episodes``."""
-        batches, done = 0, 0
-        warm_up_batch = self.m_warmup_batch or self.learn_batch
-        ends = ((self.m_warmup_episodes, warm_up_batch),
-                (self.m_warmup_episodes + self.q_warmup_episodes, self.batch_episodes),
-                (self.episodes, self.batch_episodes))
-        for end, size in ends:
-            end = min(end, self.episodes)
-            if end > done:
-                batches += -(-(end - done) // size)  # ceiling division
-                done = end
-        return batches * self.updates_per_iteration
+        batch it collects (``rfdan/dan/curriculum.py`` draws them), ``updates_per_iteration``
+        steps each."""
+        return Curriculum.of(self).iterations(self.episodes) * self.updates_per_iteration
 
 
 def config_from_dict(data: Any, source: str) -> TrainConfig:
@@ -132,7 +120,8 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
         ("engine", config.engine in ENGINES, f"must be one of {', '.join(ENGINES)}"),
         ("supervision", config.supervision in SUPERVISION, f"must be one of {', '.join(SUPERVISION)}"),
         ("supervision", config.supervision == "full" or (
-            config.q_targets == "taken" and config.agent not in ("infomax",)),
+            config.q_targets == "taken" and not (config.agent in AGENTS
+                                                 and agent_of(config.agent).supervised)),
          "looked needs q_targets: taken and an RL agent (the all-action targets and "
          "InfoMax need the state in bands not looked at)"),
         ("relabel_looks", 0 <= config.relabel_looks <= 1, "must be in [0, 1]"),

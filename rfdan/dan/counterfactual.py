@@ -13,10 +13,11 @@ of a replayed episode the target network is stepped once more for all actions at
 - ``Q'_a``, the values of the next action after ``a``: the bootstrap.
 
 Q is regressed on ``r(a) + gamma * max Q'_a`` for every action (InfoMax-DAN: ``gamma = 0``,
-no RL). rfdan uses these all-action targets for the RL agents too (``q_targets: all``, the
-default), since one replayed episode then teaches Q about every action at every step
-instead of one; ``q_targets: taken`` is the paper's one-step DQN on the taken action
-(``rfdan/dan/train.py``).
+no RL). rfdan offers these all-action targets for the RL agents too (``q_targets: all``,
+opt-in since 2026-12-18 and named by the presets whose figures were measured with it),
+since one replayed episode then teaches Q about every action at every step instead of
+one; ``q_targets: taken``, the default, is the paper's one-step DQN on the taken action
+(``rfdan/dan/dqn.py``).
 
 With ``counterfactual_actions: N`` (the 100-band world, where all actions cost too much
 CPU), each counterfactual step regresses only ``N`` actions drawn at random (from the
@@ -39,6 +40,7 @@ import torch
 import torch.nn.functional as F_
 
 from rfdan.dan import rewards
+from rfdan.dan.agents import agent_of
 from rfdan.dan.inputs import window_mask
 from rfdan.dan.networks import unroll
 from rfdan.world.observation import AGE_CAP, CHANNELS
@@ -136,7 +138,7 @@ def action_rewards(config, truth_t: torch.Tensor, m_after: torch.Tensor, p_befor
     (:func:`past_block`). Predictive-DAN adds ``infogain_weight * mean|P_t - M'_a|``;
     InfoMax-DAN's reward is the gain alone.
     """
-    if config.agent == "infomax":
+    if agent_of(config.agent).supervised:  # InfoMax-DAN
         return rewards.information_gain(p_before[:, None], m_after)
     inter, union = rewards.intersection_union(truth_t[:, None], m_after, config.soft_reward,
                                               correct)                       # (B, A')
@@ -175,7 +177,7 @@ def counterfactual_targets_stepwise(target, inputs: torch.Tensor, truth: torch.T
 
     Returns the targets (B, S, A') and each step's subset (None: every action)."""
     batch, n_steps, bands = truth.shape
-    gamma = 0.0 if config.agent == "infomax" else config.gamma
+    gamma = 0.0 if agent_of(config.agent).supervised else config.gamma  # InfoMax: no RL
     n_actions = window.n_actions(bands, k)
     sampling = 0 < config.counterfactual_actions < n_actions
     chosen = set(steps)
@@ -274,7 +276,7 @@ def counterfactual_targets(target, inputs: torch.Tensor, truth: torch.Tensor,
 
     Returns the targets (B, S, A') and each step's subset (None: every action)."""
     batch, n_steps, bands = truth.shape
-    gamma = 0.0 if config.agent == "infomax" else config.gamma
+    gamma = 0.0 if agent_of(config.agent).supervised else config.gamma  # InfoMax: no RL
     n_actions = window.n_actions(bands, k)
     subsets: list[torch.Tensor | None] = [None] * len(steps)
     if 0 < config.counterfactual_actions < n_actions:
@@ -286,7 +288,7 @@ def counterfactual_targets(target, inputs: torch.Tensor, truth: torch.Tensor,
     m_taken = torch.sigmoid(out.m[:, 1:])                       # (B, T, F): after step t
     p_before = torch.sigmoid(out.p[:, :-1]) if out.p is not None else None  # P of step t
     past = None
-    if config.reward == "db_iou" and config.agent != "infomax":
+    if config.reward == "db_iou" and not agent_of(config.agent).supervised:
         taken_correct = (None if out.c is None else
                          rewards.class_correct(out.c[:, 1:], classes, config.soft_reward))
         inter, union = rewards.intersection_union(truth, m_taken, config.soft_reward,
@@ -346,6 +348,6 @@ def counterfactual_losses(online, target, inputs: torch.Tensor, truth: torch.Ten
         losses["loss_c"] = rewards.class_loss(out.c[:, 1:], classes)
     if out.p is not None:
         losses["loss_p"] = rewards.wbce(out.p[:, :-1], truth, config.empty_weight)
-    infomax = config.agent == "infomax"
+    infomax = agent_of(config.agent).supervised
     losses["loss_q"] = F_.mse_loss(q, targets) if infomax else F_.smooth_l1_loss(q, targets)
     return losses

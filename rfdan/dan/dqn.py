@@ -11,7 +11,8 @@ replayed whole episode, for each step ``t``:
 - the TD target of the action taken at ``t`` is ``r_t + gamma * max_a Q_target(h_{t+1}, a)``
   (``r_t`` alone at the last step), and Q is regressed on it with the Huber loss.
 
-rfdan's default rule regresses every action instead (``rfdan/dan/counterfactual.py``).
+This is the default rule (``q_targets: taken``); rfdan's other rule regresses every action
+instead (``q_targets: all``, ``rfdan/dan/counterfactual.py``).
 ``large_margin_loss`` is not the paper's: rfdan's opt-in imitation of the expert in the M
 warm-up (``demo_margin``, ``rfdan/dan/learner.py``).
 Shapes: ``B`` episodes, ``T`` steps, ``F`` bands, ``A`` actions.

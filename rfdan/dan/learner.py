@@ -6,28 +6,15 @@ Paper section 3.2 (DAN: M supervised on the full state, Q rewarded when M predic
 1. draw ``batch_episodes`` episodes; the environment does not depend on the actions, so
    they are rendered up front (``rfdan/world/sim.py``);
 2. run the online network over them side by side, epsilon-greedy on Q, through the
-   act-observe-predict loop every controller uses (``rfdan/control/rollout.py``); with
-   ``expert_looks`` (opt-in, not the paper's) that share of them is looked at by the
-   expert controller instead (``rfdan/control/expert.py``, assuming the training spec): a
-   behaviour policy whose informative looks M learns to read. Q's targets do not depend
-   on who chose the actions, so they stay valid. With ``m_warmup_episodes`` (opt-in, not
-   the paper's) the run opens with a curriculum: its first episodes are all looked at by
-   the expert, ``m_warmup_batch`` of them an iteration (default ``learn_batch``), and
-   only M (and P) learn from them, so that M has learned to read informative looks, and
-   so gives Q rewards worth chasing, before Q learns at all (the M-only steps skip Q's
-   targets, the costliest part of a step); with ``demo_margin`` (opt-in) Q learns there
-   too, to rank the expert's look first (DQfD's large-margin loss, ``rfdan/dan/dqn.py``), so
-   that its first greedy looks are ones M has learned to read. With
-   ``q_warmup_episodes`` (opt-in, not the paper's) the expert goes on looking for that many episodes more, ``batch_episodes`` an
-   iteration, while the whole DAN learns from them: Q learns off-policy from informative
-   looks before its own, epsilon-greedy looks fill the replay. Epsilon's schedule starts
-   when the warm-ups end;
+   act-observe-predict loop every controller uses (``rfdan/control/rollout.py``). rfdan's
+   opt-in warm-ups (``rfdan/dan/curriculum.py``, not the paper's) let the expert look
+   instead while they last, or at a share of every batch;
 3. store the episodes (full state, detections, actions) in a replay of whole episodes;
 4. for each of ``updates_per_iteration`` gradient steps, replay ``learn_batch`` episodes,
    unroll the network over each whole episode (back-propagation through time) and add
    M's weighted BCE, Predictive-DAN's P loss and Q's loss: the paper's one-step TD on the
-   taken action (``q_targets: taken``, ``rfdan/dan/dqn.py``) or rfdan's regression on every
-   action's counterfactual target (``q_targets: all``, the default, and InfoMax-DAN
+   taken action (``q_targets: taken``, the default; ``rfdan/dan/dqn.py``) or rfdan's
+   regression on every action's counterfactual target (``q_targets: all``, and InfoMax-DAN
    always; ``rfdan/dan/counterfactual.py``). The target network is copied every
    ``target_update`` gradient steps. Dueling yes, double DQN no, as the paper says.
    ``engine`` picks how the unrolls run: ``sequence`` (default) batches everything that
@@ -52,9 +39,11 @@ from rfdan.control.expert import ExpertController
 from rfdan.control.rollout import rollout
 from rfdan.dan import rewards
 from rfdan.dan.agent import DANController
+from rfdan.dan.agents import agent_of
 from rfdan.dan.checkpoint import load_network
 from rfdan.dan.config import TrainConfig
 from rfdan.dan.counterfactual import counterfactual_losses
+from rfdan.dan.curriculum import Curriculum, Phase
 from rfdan.dan.dqn import dqn_losses, large_margin_loss
 from rfdan.dan.inputs import episode_inputs, window_mask
 from rfdan.dan.networks import NetConfig, build_network, unroll
@@ -79,11 +68,12 @@ def resolve_device(name: str) -> torch.device:
 
 
 def net_config_for(config: TrainConfig, spec: Spec) -> NetConfig:
-    kind = config.agent if config.agent.startswith("dense") else "convlstm"
-    return NetConfig(kind=kind, bands=spec.bands, receiver_bands=spec.receiver_bands,
+    """The network of a run: the agent's body and heads (``rfdan/dan/agents.py``), the
+    config's size, the spec's shape."""
+    agent = agent_of(config.agent)
+    return NetConfig(kind=agent.network, bands=spec.bands, receiver_bands=spec.receiver_bands,
                      channels=config.channels, layers=config.layers,
-                     kernel_size=config.kernel_size,
-                     predictive=config.agent in ("predictive", "infomax"),
+                     kernel_size=config.kernel_size, predictive=agent.p_head,
                      classes=spec.n_classes, on_off_ages=config.on_off_ages)
 
 
@@ -127,90 +117,102 @@ class DANLearner:
         self.score_table = None
         if spec.n_classes:
             self.score_table = torch.from_numpy(score_table(spec)).to(self.device)  # (C + 1, C)
+        self.curriculum = Curriculum.of(config)
         self.expert = None
-        uses = [k for k in ("expert_looks", "m_warmup_episodes", "q_warmup_episodes")
-                if getattr(config, k) > 0]  # the settings that need the expert
-        if uses:
+        if self.curriculum.uses_expert:
             if spec.n_classes:
+                uses = [k for k in ("expert_looks", "m_warmup_episodes", "q_warmup_episodes")
+                        if getattr(config, k) > 0]
                 raise RfdanError(f"{uses[0]}: the expert is for the binary world; "
                                  f"{spec.name} has signal classes")
             self.expert = ExpertController(spec)  # assumes the training spec (its cover)
         self.iteration = self.episodes = self.updates = 0
 
+    # -- the paper's loop (section 3.2): collect, store, learn --------------------------
+    def iterate(self, episodes: int | None = None) -> dict[str, Any]:
+        """One iteration: collect ``episodes`` (default ``batch_episodes``) with the
+        epsilon-greedy Q, store them whole, take ``updates_per_iteration`` gradient steps
+        on replayed ones. While a warm-up lasts, the expert looks instead."""
+        c = self.config
+        n = c.batch_episodes if episodes is None else episodes
+        phase = self.curriculum.phase(self.episodes)
+        if phase is not Phase.AGENT:
+            return self.warm_up(self.next_batch(n), phase)
+        epsilon = self.epsilon()
+        shown = min(round(c.expert_looks * n), n - 1)  # the agent keeps one at least
+        if shown:  # behaviour episodes: M learns to read informative looks, not only its Q's
+            self.collect_expert(shown)
+        batch = sample_source(self.source, n - shown, self.env_rng)             # 1. collect
+        self.net.eval()
+        result = rollout(EpsilonGreedy(DANController(self.net), epsilon), batch, self.act_rng)
+        self.replay.add(batch, result.actions)                                  # 2. store
+        train_iou = float(metrics.instantaneous_iou(batch.state, result.predictions).mean())
+        return self._learn_and_count(n, epsilon, {"train_iou": round(train_iou, 6)})  # 3.
+
+    def learn(self, m_only: bool = False) -> dict[str, float]:
+        """One gradient step on ``learn_batch`` replayed episodes (``m_only``: M's and P's
+        losses alone on an M warm-up step's episodes)."""
+        c = self.config
+        size = self.curriculum.warm_up_batch if m_only else c.learn_batch
+        index = self.replay_rng.integers(0, self.replay.size, size=size)
+        self.net.train()
+        losses = self.m_losses(index) if m_only else self.losses(index)
+        self.optimizer.zero_grad()
+        sum(losses.values()).backward()
+        torch.nn.utils.clip_grad_norm_(self.net.parameters(), c.grad_clip)
+        self.optimizer.step()
+        self.updates += 1
+        if self.updates % c.target_update == 0:
+            self.target.load_state_dict(self.net.state_dict())
+        return {k: float(v.detach()) for k, v in losses.items()}
+
+    def losses(self, index: np.ndarray) -> dict[str, torch.Tensor]:
+        """M's WBCE, P's, and Q's loss by the config's Q rule, on the replayed episodes
+        ``index``."""
+        c, k = self.config, self.spec.receiver_bands
+        if c.supervision == "looked":  # the field: what was seen where it looked, nothing else
+            b = self.replay.batch(index, self.device)
+            looked = window_mask(b.actions, self.spec.bands, k).to(torch.uint8)
+            inputs = episode_inputs(b.detections, b.actions, k, on_off=c.on_off_ages)
+            return dqn_losses(self.net, self.target, inputs, b.detections * looked, b.actions,
+                              c, looked=looked.float())
+        relabelled = (self.relabelled(self.replay.actions[index]) if c.relabel_looks > 0
+                      else None)
+        b = self.replay.batch(index, self.device, relabelled)
+        scores = None if self.score_table is None else self.score_table[b.reports.long()]
+        inputs = episode_inputs(b.detections, b.actions, k, scores, c.on_off_ages)
+        if agent_of(c.agent).supervised or c.q_targets == "all":
+            offset = int(self.replay_rng.integers(0, c.counterfactual_stride))
+            return counterfactual_losses(self.net, self.target, inputs, b.state, b.detections,
+                                         b.actions, c, k, offset, b.classes, scores,
+                                         self.replay_rng)
+        return dqn_losses(self.net, self.target, inputs, b.state, b.actions, c, b.classes)
+
+    # -- rfdan's additions: the schedule, the warm-ups, relabelled looks ------------------
     def epsilon(self) -> float:
         c = self.config
-        after = max(0, self.episodes - self.warm_up_end())  # the schedule starts after warm-up
+        after = max(0, self.episodes - self.curriculum.warm_up_end)  # starts after warm-up
         frac = min(1.0, after / c.epsilon_decay_episodes)
         return c.epsilon_start + frac * (c.epsilon_end - c.epsilon_start)
 
-    def warming_up(self) -> bool:
-        """Inside the M warm-up: the expert looks, M (and P) alone learn."""
-        return self.episodes < self.config.m_warmup_episodes
-
-    def warm_up_end(self) -> int:
-        """Episodes before the agent's own looks: the M and then the Q warm-up."""
-        return self.config.m_warmup_episodes + self.config.q_warmup_episodes
-
-    def expert_leads(self) -> bool:
-        """Inside either warm-up: the expert chooses every look."""
-        return self.episodes < self.warm_up_end()
-
-    def warm_up_batch(self) -> int:
-        """Episodes per warm-up step: ``m_warmup_batch``, or ``learn_batch`` if 0."""
-        return self.config.m_warmup_batch or self.config.learn_batch
-
     def next_batch(self, limit: int) -> int:
-        """How many episodes the next iteration collects, at most ``limit``: a warm-up
-        iteration collects one M step's worth (:meth:`warm_up_batch`) and ends on the
-        warm-up's last episode; the others ``batch_episodes``."""
-        c = self.config
-        if self.warming_up():
-            return min(limit, self.warm_up_batch(), c.m_warmup_episodes - self.episodes)
-        if self.expert_leads():
-            return min(limit, c.batch_episodes, self.warm_up_end() - self.episodes)
-        return min(limit, c.batch_episodes)
+        """How many episodes the next iteration collects, at most ``limit``
+        (``rfdan/dan/curriculum.py``)."""
+        return self.curriculum.next_batch(self.episodes, limit)
 
     def m_losses(self, index: np.ndarray) -> dict[str, torch.Tensor]:
-        """M's (and P's) WBCE on the replayed episodes ``index``: a warm-up step; with
+        """M's (and P's) WBCE on the replayed episodes ``index``: an M warm-up step; with
         ``demo_margin``, Q's large-margin loss on the expert's looks too (as ``loss_q``)."""
         c, k = self.config, self.spec.receiver_bands
-        detections, actions, truth = (torch.from_numpy(a[index]).to(self.device) for a in
-                                      (self.replay.detections, self.replay.actions,
-                                       self.replay.state))
-        inputs = episode_inputs(detections, actions, k, on_off=c.on_off_ages)
+        b = self.replay.batch(index, self.device)
+        inputs = episode_inputs(b.detections, b.actions, k, on_off=c.on_off_ages)
         out, _ = unroll(self.net, inputs, engine=c.engine)
-        losses = {"loss_m": rewards.wbce(out.m[:, 1:], truth, c.empty_weight)}  # (B, T, F)
+        losses = {"loss_m": rewards.wbce(out.m[:, 1:], b.state, c.empty_weight)}  # (B, T, F)
         if out.p is not None:
-            losses["loss_p"] = rewards.wbce(out.p[:, :-1], truth, c.empty_weight)
+            losses["loss_p"] = rewards.wbce(out.p[:, :-1], b.state, c.empty_weight)
         if c.demo_margin > 0:  # every look in the warm-up is the expert's
-            losses["loss_q"] = large_margin_loss(out.q[:, :-1], actions, c.demo_margin)
+            losses["loss_q"] = large_margin_loss(out.q[:, :-1], b.actions, c.demo_margin)
         return losses
-
-    def losses(self, index: np.ndarray) -> dict[str, torch.Tensor]:
-        """The losses on the replayed episodes ``index``, by the config's Q rule."""
-        c, k = self.config, self.spec.receiver_bands
-        def tensor(array: np.ndarray) -> torch.Tensor:
-            return torch.from_numpy(array).to(self.device)
-        detections = tensor(self.replay.detections[index])
-        actions = tensor(self.replay.actions[index])
-        if c.supervision == "looked":  # the field: what was seen where it looked, nothing else
-            looked = window_mask(actions, self.spec.bands, k).to(torch.uint8)
-            inputs = episode_inputs(detections, actions, k, on_off=c.on_off_ages)
-            return dqn_losses(self.net, self.target, inputs, detections * looked, actions, c,
-                              looked=looked.float())
-        if c.relabel_looks > 0:
-            actions = tensor(self.relabelled(self.replay.actions[index]))
-        truth = tensor(self.replay.state[index])
-        classes = scores = None
-        if self.score_table is not None:
-            classes = tensor(self.replay.classes[index])
-            scores = self.score_table[tensor(self.replay.reports[index]).long()]
-        inputs = episode_inputs(detections, actions, k, scores, c.on_off_ages)
-        if c.agent == "infomax" or c.q_targets == "all":
-            offset = int(self.replay_rng.integers(0, c.counterfactual_stride))
-            return counterfactual_losses(self.net, self.target, inputs, truth, detections,
-                                         actions, c, k, offset, classes, scores, self.replay_rng)
-        return dqn_losses(self.net, self.target, inputs, truth, actions, c, classes)
 
     def relabelled(self, actions: np.ndarray) -> np.ndarray:
         """``actions`` (B, T) with a ``relabel_looks`` fraction of the episodes given
@@ -225,61 +227,24 @@ class DANLearner:
         random = self.replay_rng.integers(0, n_actions, size=actions.shape)        # (B, T)
         return np.where(pick[:, None], random, actions).astype(actions.dtype)
 
-    def learn(self, m_only: bool = False) -> dict[str, float]:
-        """One gradient step on ``learn_batch`` replayed episodes (``m_only``: M's and P's
-        losses alone on :meth:`warm_up_batch` episodes, a warm-up step)."""
-        c = self.config
-        size = self.warm_up_batch() if m_only else c.learn_batch
-        index = self.replay_rng.integers(0, self.replay.size, size=size)
-        self.net.train()
-        losses = self.m_losses(index) if m_only else self.losses(index)
-        self.optimizer.zero_grad()
-        sum(losses.values()).backward()
-        torch.nn.utils.clip_grad_norm_(self.net.parameters(), c.grad_clip)
-        self.optimizer.step()
-        self.updates += 1
-        if self.updates % c.target_update == 0:
-            self.target.load_state_dict(self.net.state_dict())
-        return {k: float(v.detach()) for k, v in losses.items()}
-
-    def iterate(self, episodes: int | None = None) -> dict[str, Any]:
-        """Collect ``episodes`` (default ``batch_episodes``) and learn from the replay."""
-        c = self.config
-        n = c.batch_episodes if episodes is None else episodes
-        if self.warming_up():
-            return self.warm_up(self.next_batch(n))
-        if self.expert_leads():
-            return self.q_warm_up(self.next_batch(n))
-        epsilon = self.epsilon()
-        shown = min(round(c.expert_looks * n), n - 1)  # the agent keeps one at least
-        if shown:  # behaviour episodes: M learns to read informative looks, not only its Q's
-            self.collect_expert(shown)
-        batch = sample_source(self.source, n - shown, self.env_rng)
-        self.net.eval()
-        result = rollout(EpsilonGreedy(DANController(self.net), epsilon), batch, self.act_rng)
-        self.replay.add(batch, result.actions)
-        train_iou = float(metrics.instantaneous_iou(batch.state, result.predictions).mean())
-        return self._learn_and_count(n, epsilon, {"train_iou": round(train_iou, 6)})
-
     def collect_expert(self, n: int) -> None:
         """Draw ``n`` episodes, let the expert look at them, store them in the replay."""
         batch = sample_source(self.source, n, self.env_rng)
         looks = rollout(self.expert, batch, self.act_rng)
         self.replay.add(batch, looks.actions)
 
-    def warm_up(self, n: int) -> dict[str, Any]:
-        """A warm-up iteration: ``n`` episodes looked at by the expert, M-only steps."""
+    def warm_up(self, n: int, phase: Phase) -> dict[str, Any]:
+        """A warm-up iteration: ``n`` episodes looked at by the expert; M-only steps in the
+        M warm-up, full steps in the Q warm-up (both Q rules' targets are off-policy, so
+        they hold on the expert's looks too)."""
         self.collect_expert(n)
+        if phase is Phase.Q_WARMUP:
+            return self._learn_and_count(n, self.epsilon(), {})
         row = self._learn_and_count(n, self.epsilon(), {}, m_only=True)
-        if not self.warming_up():  # Q's first targets and rewards come from the warmed M
+        if self.curriculum.phase(self.episodes) is not Phase.M_WARMUP:
+            # Q's first targets and rewards come from the warmed M.
             self.target.load_state_dict(self.net.state_dict())
         return row
-
-    def q_warm_up(self, n: int) -> dict[str, Any]:
-        """A Q warm-up iteration: ``n`` episodes looked at by the expert, full steps
-        (both Q rules' targets are off-policy, so they hold on the expert's looks too)."""
-        self.collect_expert(n)
-        return self._learn_and_count(n, self.epsilon(), {})
 
     def _learn_and_count(self, n: int, epsilon: float, extra: dict[str, float],
                          m_only: bool = False) -> dict[str, Any]:

@@ -3,7 +3,8 @@
 A DAN learns from whole episodes replayed through its recurrent layers, so the buffer
 holds episodes, not transitions: each one's full state, detections and looks (and, in the
 multi-class world, its class codes and the classifier's reports). It goes into a run's
-``checkpoint.pt`` so that an interrupted run resumes where it stopped.
+``checkpoint.pt`` so that an interrupted run resumes where it stopped. A gradient step
+takes a :class:`ReplayBatch`: the replayed episodes as tensors on the learner's device.
 """
 from __future__ import annotations
 
@@ -14,6 +15,16 @@ import numpy as np
 import torch
 
 from rfdan.limits import check_fits
+
+
+@dataclass(frozen=True)
+class ReplayBatch:
+    """Replayed episodes for one gradient step, on the learner's device."""
+    state: torch.Tensor              # (B, T, F) uint8: the full state, M's target
+    detections: torch.Tensor         # (B, T, F) uint8: every band's detections
+    actions: torch.Tensor            # (B, T) int64: the looks taken
+    classes: torch.Tensor | None     # (B, T, F) uint8 class codes (multi-class; else None)
+    reports: torch.Tensor | None     # (B, T, F) uint8 classifier reports (likewise)
 
 
 @dataclass
@@ -49,6 +60,18 @@ class Replay:
             self.classes[index], self.reports[index] = batch.classes, batch.reports
         self.cursor = int((self.cursor + len(actions)) % capacity)
         self.size = min(capacity, self.size + len(actions))
+
+    def batch(self, index: np.ndarray, device: torch.device,
+              actions: np.ndarray | None = None) -> ReplayBatch:
+        """The episodes ``index`` as tensors on ``device`` (with ``actions`` in place of
+        the taken looks, where given: relabelled looks)."""
+        def tensor(array: np.ndarray) -> torch.Tensor:
+            return torch.from_numpy(array).to(device)
+        multiclass = len(self.classes) > 0
+        return ReplayBatch(tensor(self.state[index]), tensor(self.detections[index]),
+                           tensor(self.actions[index] if actions is None else actions),
+                           tensor(self.classes[index]) if multiclass else None,
+                           tensor(self.reports[index]) if multiclass else None)
 
     def to_dict(self) -> dict[str, Any]:
         return {**{k: torch.from_numpy(getattr(self, k)) for k in self.KEYS},

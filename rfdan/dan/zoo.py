@@ -25,6 +25,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from rfdan.dan.agents import agent_of
 from rfdan.errors import RfdanError
 from rfdan.shipped import ZOO_DIR
 
@@ -76,8 +77,6 @@ class ZooEntry:
 
 TABLE3_WORLDS = {"stationary": "stationary", "nonstationary": "non-stationary",
                  "multiclass": "multi-class"}
-TABLE3_AGENTS = {"convlstm": "ConvLSTM-DAN", "predictive": "Predictive-DAN",
-                 "infomax": "InfoMax-DAN"}
 
 
 def _table3_entry(world: str, agent: str, seed: int, q_targets: str, digest: str,
@@ -88,10 +87,10 @@ def _table3_entry(world: str, agent: str, seed: int, q_targets: str, digest: str
     10,000 episodes, as the grid's cells (rfdan/experiments/table3.py)."""
     multiclass = world == "multiclass"
     episodes = 10_000 if multiclass else 40_000
-    rule = "" if agent == "infomax" else (
+    rule = "" if agent_of(agent).supervised else (
         ", the paper's Q rule," if q_targets == "taken" else ", rfdan's all-action Q rule,")
     with_reward = f" w/ {reward}" if agent == "convlstm" else ""
-    about = (f"{TABLE3_AGENTS[agent]}{with_reward}{rule} in Table 3's {TABLE3_WORLDS[world]} "
+    about = (f"{agent_of(agent).display}{with_reward}{rule} in Table 3's {TABLE3_WORLDS[world]} "
              f"world ({episodes:,} episodes)")
     return ZooEntry(f"{world}-{agent}", world, "multiclass" if multiclass else agent, episodes,
                     seed, 1, digest, about, q_targets=q_targets, engine="sequence",

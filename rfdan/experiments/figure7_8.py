@@ -34,6 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
+from rfdan.dan.agents import agent_of
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.errors import RfdanError
 from rfdan.experiments.artefact import Artefact, RunRequest
@@ -58,9 +59,6 @@ LAB_WEIGHT = 0.3
 # Section 4.3: "For these experiments, our Predictive-DAN is the ML-based controller used",
 # with the paper's one-step DQN. ``--agent`` / ``--q-targets`` choose others, labelled.
 PAPER_AGENT, PAPER_Q_TARGETS = "predictive", "taken"
-AGENT_NAMES = {"convlstm": "ConvLSTM-DAN", "predictive": "Predictive-DAN",
-               "infomax": "InfoMax-DAN", "dense-separate": "Separate Dense DAN",
-               "dense-shared": "Shared Dense DAN"}
 
 
 @dataclass(frozen=True)
@@ -105,12 +103,12 @@ class Context:
 
     def describe(self) -> str:
         """The agent, Q rule and budget, as every report section names them."""
-        rule = ("supervised, no Q rule" if self.agent == "infomax" else
+        rule = ("supervised, no Q rule" if agent_of(self.agent).supervised else
                 "the paper's taken-action DQN" if self.q_targets == "taken" else
                 "rfdan's all-action targets")
         paper = " (the paper's agent and rule)" if (self.agent, self.q_targets) == (
             PAPER_AGENT, PAPER_Q_TARGETS) else " (not the paper's agent and rule)"
-        return (f"Agent: {AGENT_NAMES.get(self.agent, self.agent)} (`{self.agent}`), Q rule: "
+        return (f"Agent: {agent_of(self.agent).display} (`{self.agent}`), Q rule: "
                 f"{rule}{paper}; {self.budget.train_episodes:,} training and "
                 f"{self.budget.retrain_episodes:,} retraining episodes.")
 

@@ -7,8 +7,9 @@ stationary, non-stationary and multi-class environments (``specs/stationary.yaml
 and scored by cumulative IoU on fresh test episodes (in the multi-class world a detection
 counts only with the right class, ``rfdan/world/multiclass.py``); the table gives the mean and
 standard deviation over seeds. Each RL row is run twice, once per Q rule: rfdan's
-all-action targets (``q_targets: all``, ``rfdan/dan/counterfactual.py``, the presets' default)
-and the paper's one-step DQN on the taken action (``q_targets: taken``, ``rfdan/dan/dqn.py``);
+all-action targets (``q_targets: all``, ``rfdan/dan/counterfactual.py``) and the paper's
+one-step DQN on the taken action (``q_targets: taken``, ``rfdan/dan/dqn.py``, the trainer's
+and the ConvLSTM and Predictive presets' default);
 InfoMax-DAN has no RL, its Q is supervised. The ``Q rule`` column says which each row used.
 The 20-band cells use the agent's preset (``configs/``) and the multi-class cells
 ``configs/multiclass.yaml`` with the row's agent and reward; a budget may override named
@@ -28,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
+from rfdan.dan.agents import agent_of
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
@@ -66,7 +68,7 @@ def paper_figure(row: str) -> tuple[float, ...] | None:
 
 def rule(row: str) -> str:
     agent, _, q_targets = AGENTS[row]
-    return "supervised (no RL)" if agent == "infomax" else RULE[q_targets]
+    return "supervised (no RL)" if agent_of(agent).supervised else RULE[q_targets]
 BASELINES = ("scan", "expert")
 
 
