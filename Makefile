@@ -5,7 +5,7 @@ VENV ?= .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: install demo train test test-all bench clean
+.PHONY: install demo train test test-all check bench clean
 
 $(STAMP): setup.cfg pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -25,8 +25,13 @@ TEST_WORKERS ?= auto
 test: $(STAMP)
 	$(BIN)/python -m pytest -n $(TEST_WORKERS) --dist worksteal
 
-test-all: $(STAMP)
+test-all: check $(STAMP)
 	$(BIN)/python -m pytest -m '' -n $(TEST_WORKERS) --dist worksteal
+
+# The type checker and the linter, on the package (settings in pyproject.toml).
+check: $(STAMP)
+	$(BIN)/python -m ruff check rfdan docs/make_results.py
+	$(BIN)/python -m mypy
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/sim_throughput.py

@@ -95,6 +95,7 @@ def save_png(fig: Any, path: str | Path) -> Path:
     """A matplotlib figure to a PNG, written atomically, and closed (matplotlib is the
     optional ``[plot]`` extra, imported only here, where a picture is drawn)."""
     import io
+
     import matplotlib.pyplot as plt
     fig.tight_layout()
     buffer = io.BytesIO()

@@ -16,7 +16,7 @@ from __future__ import annotations
 import logging
 import os
 import sys
-from typing import Callable
+from collections.abc import Callable
 
 ROOT = "rfdan"
 LEVEL_VARIABLE = "RFDAN_LOG_LEVEL"

@@ -11,10 +11,16 @@ import sys
 
 import click
 
-from rfdan.cli.agents import (eval_command, plot_command, record_command, show_command, spec_group,
-                              train_command, zoo_command)
-from rfdan.cli.experiments import (demo_command, kept_report_command, reproduce_command,
-                                   table_command)
+from rfdan.cli.agents import (
+    eval_command,
+    plot_command,
+    record_command,
+    show_command,
+    spec_group,
+    train_command,
+    zoo_command,
+)
+from rfdan.cli.experiments import demo_command, kept_report_command, reproduce_command, table_command
 from rfdan.cli.feedback import feedback_group
 from rfdan.cli.field import reconstruct_group, store_group
 from rfdan.errors import Interrupted, RfdanError
@@ -45,7 +51,7 @@ _FILE_ERRNOS = {errno.EACCES, errno.EPERM, errno.EROFS, errno.ENOSPC, errno.EDQU
                 errno.ENOTDIR, errno.EISDIR, errno.ENAMETOOLONG, errno.ENOENT}
 
 
-def _interrupted(exc: BaseException) -> bool:
+def _interrupted(exc: BaseException | None) -> bool:
     """Whether ``exc`` is, or wraps, a Ctrl-C (numba wraps one that lands mid-compile)."""
     seen = set()
     while exc is not None and id(exc) not in seen:
@@ -75,7 +81,8 @@ def main(argv: list[str] | None = None) -> None:
         click.echo(f"{_command_name(argv)}: {exc}", err=True)
         sys.exit(130)
     except click.ClickException as exc:
-        where = exc.ctx.command_path if getattr(exc, "ctx", None) else "rfdan"
+        ctx = getattr(exc, "ctx", None)  # a UsageError's; other ClickExceptions have none
+        where = ctx.command_path if ctx else "rfdan"
         hint = f" (see '{where} --help')" if isinstance(exc, click.UsageError) else ""
         click.echo(f"{where}: error: {exc.format_message()}{hint}", err=True)
         sys.exit(2)

@@ -9,8 +9,17 @@ from pathlib import Path
 import click
 
 from rfdan.atomic import atomic_write_json, check_writable
-from rfdan.cli.options import (CONFIG_HELP, COUNT, SEED, THREADS, TRAIN_BUDGETS, budget_option,
-                               progress_bar, renamed, spec_option)
+from rfdan.cli.options import (
+    CONFIG_HELP,
+    COUNT,
+    SEED,
+    THREADS,
+    TRAIN_BUDGETS,
+    budget_option,
+    progress_bar,
+    renamed,
+    spec_option,
+)
 from rfdan.control.evaluate import evaluate
 from rfdan.control.show import show_episode
 from rfdan.dan.config import AGENTS, DEVICES, ENGINES, Q_TARGETS, REWARDS, resolve_train_config

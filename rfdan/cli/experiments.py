@@ -7,9 +7,18 @@ from pathlib import Path
 
 import click
 
-from rfdan.cli.options import (BUDGET_HELP, CONFIG_HELP, COUNT, EXPERIMENT_BUDGETS, TABLE_BUDGETS,
-                               THREADS, budget_option, feedback_agent_options, grid_options,
-                               make_grid)
+from rfdan.cli.options import (
+    BUDGET_HELP,
+    CONFIG_HELP,
+    COUNT,
+    EXPERIMENT_BUDGETS,
+    TABLE_BUDGETS,
+    THREADS,
+    budget_option,
+    feedback_agent_options,
+    grid_options,
+    make_grid,
+)
 
 
 def _table_numbers() -> list[str]:

@@ -7,9 +7,18 @@ from pathlib import Path
 
 import click
 
-from rfdan.cli.options import (COUNT, EXPERIMENT_BUDGETS, SEED, THREADS, budget_option,
-                               feedback_agent_options, grid_options, make_grid, renamed,
-                               spec_option)
+from rfdan.cli.options import (
+    COUNT,
+    EXPERIMENT_BUDGETS,
+    SEED,
+    THREADS,
+    budget_option,
+    feedback_agent_options,
+    grid_options,
+    make_grid,
+    renamed,
+    spec_option,
+)
 from rfdan.feedback.estimate import deploy_and_estimate
 from rfdan.registry import make_controller
 from rfdan.world.pool import parse_pool_args

@@ -126,8 +126,8 @@ def reconstruct_train_command(architecture: str, iterations: int, channels: int,
                               looks: tuple[str, ...], train_specs: tuple[str, ...], seed: int,
                               out: Path) -> None:
     """Train a reconstructor offline on simulated episodes (resumable: run it again)."""
-    from rfdan.fieldstate.train_reconstructor import train_reconstructor
     from rfdan.fieldstate.reconstructor import ReconConfig
+    from rfdan.fieldstate.train_reconstructor import train_reconstructor
     pairs = []
     for item in train_specs:
         ref, sep, weight = item.rpartition(":")

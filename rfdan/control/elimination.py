@@ -81,7 +81,8 @@ def enumerate_hypotheses(spec: Spec) -> Hypotheses:
     spans = [np.nonzero((freq <= b) & (b < freq + width))[0] for b in range(spec.bands)]
     cover_ptr = np.concatenate([[0], np.cumsum([len(s) for s in spans])]).astype(np.int64)
     cover_idx = np.concatenate(spans).astype(np.int64) if spans else np.zeros(0, np.int64)
-    return Hypotheses(*(ints[:, i].copy() for i in range(6)), table[:, 6].copy(),
+    freq, width, period, duty_cycle, phase, start = (ints[:, i].copy() for i in range(6))
+    return Hypotheses(freq, width, period, duty_cycle, phase, start, table[:, 6].copy(),
                       cover_ptr, cover_idx)
 
 
@@ -298,14 +299,14 @@ class EliminationEstimator:
         """Eliminate with step ``t``'s observation of windows starting at ``actions``."""
         kernel = _eliminate_numba if self.backend == "numba" else _eliminate_numpy
         kernel(self.alive, self.used, t, np.asarray(actions, dtype=np.int64),
-               self.assumed.receiver_bands, observed, *self.hyp.arrays,
-               self.hyp.cover_ptr, self.hyp.cover_idx)
+               self.assumed.receiver_bands, observed, *self.hyp.arrays,  # type: ignore[call-arg]
+               self.hyp.cover_ptr, self.hyp.cover_idx)  # (the six pair arrays, unpacked)
 
     def probabilities(self, t: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(p_track, covered, p_find)``, each ``(n, bands)``, for step ``t``."""
         kernel = _probabilities_numba if self.backend == "numba" else _probabilities_numpy
-        return kernel(self.alive, self.used, t, self.assumed.number.hi, self.assumed.bands,
-                      *self.hyp.arrays, self.hyp.weight)
+        return kernel(self.alive, self.used, t, self.assumed.number.hi, self.assumed.bands,  # type: ignore[call-arg]
+                      *self.hyp.arrays, self.hyp.weight)  # (the six pair arrays, unpacked)
 
     def tracks(self, e: int) -> list[np.ndarray]:
         """Indices of the surviving hypotheses of each open track of episode ``e``."""

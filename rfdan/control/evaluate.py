@@ -10,8 +10,9 @@ episodes.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -105,6 +106,7 @@ def score(batch: EpisodeBatch, result: Rollout, block: int,
     IoU over the last N steps"), which is not the mean of the ``block``-step curve there."""
     truth, pred = batch.state, result.predictions
     if batch.classes is not None:  # a hit needs the right class (rfdan/world/multiclass.py)
+        assert result.class_predictions is not None  # a multi-class rollout predicts classes
         inter, union = metrics.class_intersection_union(batch.classes, pred,
                                                         result.class_predictions)
         curves = metrics.iou_curves(inter, union, block)
@@ -148,16 +150,16 @@ def evaluate(controller: Controller, source: Source, episodes: int = 100, seed: 
     late_from = int(0.4 * spec.steps) if late_from is None else late_from
     if not 0 <= late_from < spec.steps:
         raise RfdanError(f"--late-from: must lie in 0..{spec.steps - 1}, got {late_from}")
-    fixed = isinstance(source, EpisodeSet)  # each of its episodes once, in order
-    if fixed and episodes > source.n:
-        raise RfdanError(f"--episodes: {source.name} holds {source.n} episodes; "
+    fixed = source if isinstance(source, EpisodeSet) else None  # each episode once, in order
+    if fixed is not None and episodes > fixed.n:
+        raise RfdanError(f"--episodes: {fixed.name} holds {fixed.n} episodes; "
                          f"cannot evaluate on {episodes}")
     env_rng, ctrl_rng = generators(seed, 2)
     sums = {k: np.zeros(spec.steps) for k in ("instant", "block", "cumulative")}
     finals, objectness, per_class, coverage, last = [], [], [], [], []
     for lo in range(0, episodes, CHUNK):
         hi = min(lo + CHUNK, episodes)
-        batch = (source.take(lo, hi, env_rng) if fixed else
+        batch = (fixed.take(lo, hi, env_rng) if fixed is not None else
                  sample_source(source, hi - lo, env_rng, backend=backend))
         curves = score(batch, rollout(controller, batch, ctrl_rng), block, last_block)
         if last_block:

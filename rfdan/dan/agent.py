@@ -15,6 +15,7 @@ import torch
 
 from rfdan.control.controllers import Controller
 from rfdan.dan.checkpoint import load_network
+from rfdan.dan.networks import DANNetwork
 from rfdan.errors import RfdanError
 from rfdan.world.observation import StepEncoder
 from rfdan.world.spec import Geometry
@@ -24,7 +25,7 @@ class DANController(Controller):
     """Greedy on Q; predicts with M. One network step per environment step, on the
     network's own device (inputs go there, outputs come back as numpy arrays)."""
 
-    def __init__(self, net: torch.nn.Module, name: str = "dan"):
+    def __init__(self, net: DANNetwork, name: str = "dan"):
         self.net = net
         self.name = name
         self.device = next(net.parameters()).device
@@ -41,8 +42,8 @@ class DANController(Controller):
                              f"{config.classes}")
         self.net.eval()
         self.encoder = StepEncoder(n, g.bands, config.classes, config.on_off_ages)
-        self.scores = None
-        self.class_logits = None
+        self.scores: np.ndarray | None = None
+        self.class_logits: torch.Tensor | None = None
         with torch.inference_mode():  # acting records no graph and no version counters
             self.state = self.net.initial_state(n)
             out, self.state = self.net.step(torch.from_numpy(self.encoder.blank_features()).to(self.device), self.state)

@@ -14,16 +14,15 @@ from typing import Any
 import torch
 
 from rfdan.atomic import atomic_write_bytes
-from rfdan.dan.networks import NetConfig, build_network
+from rfdan.dan.networks import DANNetwork, NetConfig, build_network
 from rfdan.errors import RfdanError
-from rfdan.world.spec import Spec
-
+from rfdan.world.sources import Source
 
 FORMAT = "rfdan-dan-1"
 
 
-def save_model(path: str | Path, net: torch.nn.Module, train_config: dict[str, Any],
-               spec: Spec) -> Path:
+def save_model(path: str | Path, net: DANNetwork, train_config: dict[str, Any],
+               spec: Source) -> Path:
     """Write ``model.pt`` atomically: weights + network config + training config + spec."""
     buffer = io.BytesIO()
     torch.save({"format": FORMAT, "net_config": net.config.to_dict(),
@@ -49,7 +48,7 @@ def read_checkpoint(path: str | Path, what: str = "checkpoint",
     return data
 
 
-def load_network(path: str | Path) -> tuple[torch.nn.Module, dict[str, Any]]:
+def load_network(path: str | Path) -> tuple[DANNetwork, dict[str, Any]]:
     """The network of a ``model.pt`` (or ``checkpoint.pt``) and the file's contents."""
     data = read_checkpoint(path, "model")
     try:

@@ -84,7 +84,7 @@ class TrainConfig:
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
-    def replace(self, **changes: Any) -> "TrainConfig":
+    def replace(self, **changes: Any) -> TrainConfig:
         return config_from_dict({**self.to_dict(), **changes}, "<overrides>")
 
     def gradient_steps(self) -> int:

@@ -61,7 +61,7 @@ class ConvLSTMCell(nn.Module):
         self.gates = nn.Conv1d(in_channels + hidden_channels, 4 * hidden_channels,
                                kernel_size, padding=kernel_size // 2)
         with torch.no_grad():  # forget-gate bias +1: remember by default early in training
-            self.gates.bias[hidden_channels:2 * hidden_channels].fill_(1.0)
+            self.gates.bias[hidden_channels:2 * hidden_channels].fill_(1.0)  # type: ignore[index]
 
     def initial_state(self, batch: int, bands: int) -> State:
         # On the layer's own device, so the state follows the network (--device).
@@ -90,17 +90,18 @@ class ConvLSTM(nn.Module):
     def __init__(self, in_channels: int, hidden_channels: int, layers: int = 1,
                  kernel_size: int = 3):
         super().__init__()
-        self.cells = nn.ModuleList(
-            ConvLSTMCell(in_channels if i == 0 else hidden_channels, hidden_channels, kernel_size)
-            for i in range(layers))
+        cells = [ConvLSTMCell(in_channels if i == 0 else hidden_channels, hidden_channels,
+                              kernel_size) for i in range(layers)]
+        self.cells = nn.ModuleList(cells)
+        self.layer_cells = cells  # the same cells, typed
 
     def initial_state(self, batch: int, bands: int) -> list[State]:
-        return [cell.initial_state(batch, bands) for cell in self.cells]
+        return [cell.initial_state(batch, bands) for cell in self.layer_cells]
 
     def step(self, x: torch.Tensor, state: list[State]) -> tuple[torch.Tensor, list[State]]:
         """``x`` (B, C, F) -> top layer's ``h`` (B, H, F) and the new state."""
         new_state = []
-        for cell, s in zip(self.cells, state):
+        for cell, s in zip(self.layer_cells, state):
             s = cell(x, s)
             new_state.append(s)
             x = s[0]
@@ -114,7 +115,7 @@ class ConvLSTM(nn.Module):
         steps, batch, _, bands = x.shape
         state = self.initial_state(batch, bands) if state is None else state
         final, kept = [], []
-        for cell, (h, c) in zip(self.cells, state):
+        for cell, (h, c) in zip(self.layer_cells, state):
             parts = x.split(steps_per_chunk(batch, bands))              # a few steps each
             gates_in = torch.cat([cell.input_gates(part.flatten(0, 1)) for part in parts])
             gates_in = gates_in.view(steps, batch, -1, bands)          # (T, B, 4H, F)
@@ -136,7 +137,7 @@ class ConvLSTM(nn.Module):
         """One step from each of N states for A inputs each: ``x`` (N, A, C, F), ``state``
         per layer (h, c) of (N, H, F) -> the top layer's ``h`` (N, A, H, F)."""
         n, branches, _, bands = x.shape
-        for cell, (h, c) in zip(self.cells, state):
+        for cell, (h, c) in zip(self.layer_cells, state):
             gates = cell.input_gates(x.flatten(0, 1)).view(n, branches, -1, bands)
             x, _ = lstm_update(gates + cell.hidden_gates(h)[:, None], c[:, None])
         return x

@@ -36,6 +36,8 @@ Shapes: ``B`` episodes, ``T`` steps, ``F`` bands, ``A`` actions, ``C`` classes.
 """
 from __future__ import annotations
 
+from typing import overload
+
 import torch
 import torch.nn.functional as F_
 
@@ -43,8 +45,8 @@ from rfdan.dan import rewards
 from rfdan.dan.agents import agent_of
 from rfdan.dan.inputs import window_mask
 from rfdan.dan.networks import unroll
-from rfdan.world.observation import AGE_CAP, CHANNELS
 from rfdan.world import window
+from rfdan.world.observation import AGE_CAP, CHANNELS
 
 
 def _repeat_state(state, times: int):
@@ -143,6 +145,7 @@ def action_rewards(config, truth_t: torch.Tensor, m_after: torch.Tensor, p_befor
     inter, union = rewards.intersection_union(truth_t[:, None], m_after, config.soft_reward,
                                               correct)                       # (B, A')
     if config.reward == "db_iou":
+        assert past is not None  # db_iou's block so far
         pi, pu, before = (x[:, None] for x in past)
         reward = rewards.iou_ratio(pi + inter, pu + union) - before
     else:
@@ -241,6 +244,12 @@ def _states_at(kept, steps: torch.Tensor):
     return type(kept)(_states_at(s, steps) for s in kept)
 
 
+@overload
+def _rows(x: torch.Tensor, steps: torch.Tensor) -> torch.Tensor: ...
+@overload
+def _rows(x: None, steps: torch.Tensor) -> None: ...
+@overload
+def _rows(x: torch.Tensor | None, steps: torch.Tensor) -> torch.Tensor | None: ...
 def _rows(x: torch.Tensor | None, steps: torch.Tensor) -> torch.Tensor | None:
     """``x`` (B, T, ...) at ``steps`` (S,) -> rows (S*B, ...), row ``s * B + b``."""
     return None if x is None else x[:, steps].transpose(0, 1).flatten(0, 1)
@@ -289,8 +298,10 @@ def counterfactual_targets(target, inputs: torch.Tensor, truth: torch.Tensor,
     p_before = torch.sigmoid(out.p[:, :-1]) if out.p is not None else None  # P of step t
     past = None
     if config.reward == "db_iou" and not agent_of(config.agent).supervised:
-        taken_correct = (None if out.c is None else
-                         rewards.class_correct(out.c[:, 1:], classes, config.soft_reward))
+        taken_correct = None
+        if out.c is not None:
+            assert classes is not None  # the multi-class world's codes come with its logits
+            taken_correct = rewards.class_correct(out.c[:, 1:], classes, config.soft_reward)
         inter, union = rewards.intersection_union(truth, m_taken, config.soft_reward,
                                                   taken_correct)  # (B, T) each
         past = _past_blocks(inter, union, config.block, at)      # (B, S) each
@@ -301,7 +312,8 @@ def counterfactual_targets(target, inputs: torch.Tensor, truth: torch.Tensor,
         chunk = at[first:first + per_call]                        # (S',) steps
         rows = len(chunk) * batch                                 # row s * B + b
         subset = None if subsets[0] is None else torch.stack(
-            subsets[first:first + per_call]).repeat_interleave(batch, 0)   # (S'*B, A')
+            [s for s in subsets[first:first + per_call] if s is not None]
+        ).repeat_interleave(batch, 0)                                     # (S'*B, A')
         x = action_inputs(_rows(detections, chunk), _rows(inputs, chunk), k,
                           _rows(scores, chunk), subset, config.on_off_ages)
         branches = n_actions if subset is None else subset.shape[1]
@@ -345,6 +357,7 @@ def counterfactual_losses(online, target, inputs: torch.Tensor, truth: torch.Ten
                      for t, subset in zip(steps, subsets)], 1)   # (B, S, A')
     losses = {"loss_m": rewards.wbce(out.m[:, 1:], truth, config.empty_weight)}
     if out.c is not None:
+        assert classes is not None
         losses["loss_c"] = rewards.class_loss(out.c[:, 1:], classes)
     if out.p is not None:
         losses["loss_p"] = rewards.wbce(out.p[:, :-1], truth, config.empty_weight)

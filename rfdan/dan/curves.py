@@ -76,6 +76,7 @@ def resolve_reference(ref: str, run: Path) -> Reference | None:
         return None
     if ref == "scan":
         import yaml
+
         from rfdan.control.controllers import ScanController
         from rfdan.control.evaluate import evaluate
         from rfdan.world.sources import source_from_dict

@@ -51,6 +51,7 @@ def dqn_losses(online, target, inputs: torch.Tensor, truth: torch.Tensor,
     losses = {"loss_m": rewards.wbce(m_logits, truth, config.empty_weight, looked)}
     correct = None
     if out.c is not None:
+        assert classes is not None  # the multi-class world's codes come with its logits
         losses["loss_c"] = rewards.class_loss(out.c[:, 1:], classes)
         correct = rewards.class_correct(out.c[:, 1:].detach(), classes, config.soft_reward)
     prob = torch.sigmoid(m_logits).detach()

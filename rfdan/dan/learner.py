@@ -29,6 +29,8 @@ here: see ``rfdan/dan/rundir.py`` and ``rfdan/dan/train.py``.
 from __future__ import annotations
 
 import json
+import operator
+from functools import reduce
 from typing import Any
 
 import numpy as np
@@ -47,9 +49,9 @@ from rfdan.dan.curriculum import Curriculum, Phase
 from rfdan.dan.dqn import dqn_losses, large_margin_loss
 from rfdan.dan.inputs import episode_inputs, window_mask
 from rfdan.dan.networks import NetConfig, build_network, unroll
-from rfdan.limits import check_network_fits
 from rfdan.dan.replay import Replay
 from rfdan.errors import RfdanError
+from rfdan.limits import check_network_fits
 from rfdan.world import metrics
 from rfdan.world.multiclass import score_table
 from rfdan.world.sources import Source, cover_of, sample_source
@@ -158,7 +160,7 @@ class DANLearner:
         self.net.train()
         losses = self.m_losses(index) if m_only else self.losses(index)
         self.optimizer.zero_grad()
-        sum(losses.values()).backward()
+        reduce(operator.add, losses.values()).backward()
         torch.nn.utils.clip_grad_norm_(self.net.parameters(), c.grad_clip)
         self.optimizer.step()
         self.updates += 1
@@ -179,7 +181,10 @@ class DANLearner:
         relabelled = (self.relabelled(self.replay.actions[index]) if c.relabel_looks > 0
                       else None)
         b = self.replay.batch(index, self.device, relabelled)
-        scores = None if self.score_table is None else self.score_table[b.reports.long()]
+        scores = None
+        if self.score_table is not None:  # the multi-class world: its reports' scores
+            assert b.reports is not None
+            scores = self.score_table[b.reports.long()]
         inputs = episode_inputs(b.detections, b.actions, k, scores, c.on_off_ages)
         if agent_of(c.agent).supervised or c.q_targets == "all":
             offset = int(self.replay_rng.integers(0, c.counterfactual_stride))
@@ -229,6 +234,7 @@ class DANLearner:
 
     def collect_expert(self, n: int) -> None:
         """Draw ``n`` episodes, let the expert look at them, store them in the replay."""
+        assert self.expert is not None  # built when the curriculum uses it
         batch = sample_source(self.source, n, self.env_rng)
         looks = rollout(self.expert, batch, self.act_rng)
         self.replay.add(batch, looks.actions)

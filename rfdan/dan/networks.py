@@ -97,7 +97,27 @@ class DuelingConvHead(nn.Module):
         return dueling(self.value(pooled), advantage)
 
 
-class ConvLSTMDAN(nn.Module):
+class DANNetwork(nn.Module):
+    """What every DAN network offers (one level of inheritance: the three below): its
+    :class:`NetConfig`, a blank recurrent state, one step, a whole sequence, and every
+    action's branch of one step (``rfdan/dan/counterfactual.py``)."""
+    config: NetConfig
+
+    def initial_state(self, batch: int) -> Any:
+        raise NotImplementedError
+
+    def step(self, x: torch.Tensor, state: Any) -> tuple[StepOut, Any]:
+        raise NotImplementedError
+
+    def sequence(self, inputs: torch.Tensor, state: Any = None,
+                 keep_states: bool = False) -> tuple[StepOut, Any, Any]:
+        raise NotImplementedError
+
+    def step_branches(self, x: torch.Tensor, state: Any) -> StepOut:
+        raise NotImplementedError
+
+
+class ConvLSTMDAN(DANNetwork):
     """Shared ConvLSTM trunk with M, dueling Q and (optionally) P heads.
 
     The heads read the trunk's output and, through a skip connection, the step's input, so
@@ -213,7 +233,7 @@ class HiddenHead(nn.Module):
         return self.head(torch.relu(self.hidden(h)))
 
 
-class SharedDenseDAN(nn.Module):
+class SharedDenseDAN(DANNetwork):
     """The original DAN, shared: a dense+LSTM trunk, then M, dueling Q (and P) heads, each
     with a hidden layer of its own."""
 
@@ -246,7 +266,7 @@ class SharedDenseDAN(nn.Module):
         return self.heads(self.trunk.step_branches(x, state).flatten(0, 1))
 
 
-class SeparateDenseDAN(nn.Module):
+class SeparateDenseDAN(DANNetwork):
     """The original DAN, separate: an M-net (with P) and a Q-net, each dense + LSTM."""
 
     def __init__(self, config: NetConfig):
@@ -286,10 +306,11 @@ class SeparateDenseDAN(nn.Module):
         return self.heads(hm, hq)
 
 
-def build_network(config: NetConfig) -> nn.Module:
+def build_network(config: NetConfig) -> DANNetwork:
     """The network a config describes."""
-    classes = {"convlstm": ConvLSTMDAN, "dense-shared": SharedDenseDAN,
-               "dense-separate": SeparateDenseDAN}
+    classes: dict[str, type[DANNetwork]] = {"convlstm": ConvLSTMDAN,
+                                            "dense-shared": SharedDenseDAN,
+                                            "dense-separate": SeparateDenseDAN}
     if config.kind not in classes:
         raise ValueError(f"network kind must be one of {', '.join(KINDS)}, got {config.kind!r}")
     if config.classes and config.kind != "convlstm":
@@ -321,7 +342,7 @@ def batch_major(out: StepOut, steps: int, batch: int) -> StepOut:
 ENGINES = ("sequence", "step")
 
 
-def unroll(net: nn.Module, inputs: torch.Tensor, state: Any = None,
+def unroll(net: DANNetwork, inputs: torch.Tensor, state: Any = None,
            engine: str = "sequence") -> tuple[StepOut, Any]:
     """Run ``net`` over a sequence: ``inputs`` (B, T, X, F) -> StepOut of (B, T, ...) and
     the final state. ``engine``: ``sequence`` (the network's batched :meth:`sequence`) or
@@ -334,14 +355,15 @@ def unroll(net: nn.Module, inputs: torch.Tensor, state: Any = None,
     return out, state
 
 
-def unroll_steps(net: nn.Module, inputs: torch.Tensor, state: Any = None) -> tuple[StepOut, Any]:
+def unroll_steps(net: DANNetwork, inputs: torch.Tensor, state: Any = None) -> tuple[StepOut, Any]:
     """The step-by-step twin of :func:`unroll`: one ``net.step`` per position."""
     state = net.initial_state(inputs.shape[0]) if state is None else state
     outs = []
     for t in range(inputs.shape[1]):
         out, state = net.step(inputs[:, t], state)
         outs.append(out)
-    p = torch.stack([o.p for o in outs], 1) if outs and outs[0].p is not None else None
-    c = torch.stack([o.c for o in outs], 1) if outs and outs[0].c is not None else None
+    # Every step has a P (and class logits) or none does.
+    p = torch.stack([o.p for o in outs if o.p is not None], 1) if outs and outs[0].p is not None else None
+    c = torch.stack([o.c for o in outs if o.c is not None], 1) if outs and outs[0].c is not None else None
     return StepOut(torch.stack([o.m for o in outs], 1), torch.stack([o.q for o in outs], 1),
                    p, c), state

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from rfdan.dan.checkpoint import load_network
+from rfdan.dan.networks import DANNetwork
 from rfdan.errors import RfdanError
 from rfdan.world.observation import CHANNELS, StepEncoder
 
@@ -40,7 +41,7 @@ class DANPolicy:
     """Q's greedy look from the environment's observations ``(n, 4 [+ C], F)`` (or one
     ``(4 [+ C], F)``), one network step per call, the recurrent state carried in ``state``."""
 
-    def __init__(self, net: torch.nn.Module, name: str = "dan"):
+    def __init__(self, net: DANNetwork, name: str = "dan"):
         self.net, self.name = net.eval(), name
         self.config = net.config
         self.device = next(net.parameters()).device

@@ -42,7 +42,7 @@ class Replay:
     KEYS = ("state", "detections", "actions", "classes", "reports")
 
     @classmethod
-    def empty(cls, capacity: int, steps: int, bands: int, multiclass: bool = False) -> "Replay":
+    def empty(cls, capacity: int, steps: int, bands: int, multiclass: bool = False) -> Replay:
         shape = (capacity if multiclass else 0, steps, bands)
         check_fits(capacity * steps * (8 + bands * (4 if multiclass else 2)),
                    f"a replay buffer of {capacity:,} episodes ({steps} steps x {bands} bands)")
@@ -78,7 +78,9 @@ class Replay:
                 "size": self.size, "cursor": self.cursor}
 
     @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> "Replay":
+    def from_dict(cls, d: dict[str, Any]) -> Replay:
         steps, bands = d["state"].shape[1:]
         empty = torch.zeros((0, steps, bands), dtype=torch.uint8)  # checkpoints before classes
-        return cls(*(d.get(k, empty).numpy().copy() for k in cls.KEYS), d["size"], d["cursor"])
+        state, detections, actions, classes, reports = (d.get(k, empty).numpy().copy()
+                                                        for k in cls.KEYS)
+        return cls(state, detections, actions, classes, reports, d["size"], d["cursor"])

@@ -26,8 +26,9 @@ import math
 import signal
 import threading
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any
 
 import torch
 
@@ -53,8 +54,9 @@ def validate(learner: DANLearner) -> tuple[float, float]:
     """Cumulative and late block IoU of the online network on the validation episodes."""
     c = learner.config
     # An episode set has no episodes apart from its own: validate on (up to) all of them.
-    fixed = isinstance(learner.source, EpisodeSet)
-    episodes = min(c.eval_episodes, learner.source.n) if fixed else c.eval_episodes
+    source = learner.source
+    episodes = (min(c.eval_episodes, source.n) if isinstance(source, EpisodeSet)
+                else c.eval_episodes)
     r = evaluate(DANController(learner.net), learner.source, episodes=episodes,
                  seed=VALIDATION_TAG + c.seed)
     return round(r.cumulative_iou, 6), round(r.block_iou_late, 6)

@@ -14,8 +14,13 @@ try:
 except ImportError:  # no [gym] extra: there is nothing to register with
     pass
 else:
-    from rfdan.envs.spectrum_monitor import (ENV_ID, SpectrumMonitor, SpectrumMonitorEnv,
-                                             SpectrumMonitorVectorEnv, register)
+    from rfdan.envs.spectrum_monitor import (
+        ENV_ID,
+        SpectrumMonitor,
+        SpectrumMonitorEnv,
+        SpectrumMonitorVectorEnv,
+        register,
+    )
     register()
     __all__ = ["ENV_ID", "SpectrumMonitor", "SpectrumMonitorEnv", "SpectrumMonitorVectorEnv",
                "register", "sb3_vec_env"]

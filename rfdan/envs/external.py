@@ -20,8 +20,9 @@ from __future__ import annotations
 import importlib
 import json
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -53,7 +54,7 @@ class PolicyController(Controller):
         self.encoder = StepEncoder(n, geometry.bands, geometry.n_classes)
         self.persistent = PersistentState(n, geometry.bands, geometry.n_classes)
         self.obs = self.encoder.blank_features()  # (n, 4 [+ C], F)
-        self.scores = None
+        self.scores: np.ndarray | None = None
 
     def act(self, t: int) -> np.ndarray:
         looks = np.asarray(self.policy(self.obs)).reshape(-1)

@@ -32,8 +32,9 @@ import os
 import shutil
 import tempfile
 import warnings
+from collections.abc import Iterator
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 from gymnasium.utils import seeding
@@ -183,7 +184,8 @@ def record_dataset(controller: Controller, source: Source, spec_ref: str, datase
         if episodes > source.n:
             raise RfdanError(f"--episodes: the set {source.name} has {source.n} episodes, "
                              f"asked for {episodes}")
-        batches = [(source.take(i, i + 1, rng), None) for i in range(episodes)]
+        batches: list[tuple[Any, int | None]] = [(source.take(i, i + 1, rng), None)
+                                                 for i in range(episodes)]
     else:
         batches = [(sample_source(source, 1, seeding.np_random(seed + i)[0]), seed + i)
                    for i in range(episodes)]
@@ -216,11 +218,14 @@ def export_dataset(store: EpisodeStore, collection: str, dataset_id: str,
         raise RfdanError(f"{store.path}: no collection {collection!r} to export")
     kinds = {e.kind for e in stored}
     if kinds == {"partial"}:
-        shapes = {(e.steps, e.bands, e.observed.shape[1]) for e in stored}
+        looks = [(e.actions, e.observed) for e in stored if e.actions is not None
+                 and e.observed is not None]  # every partial record has both
+        shapes = {(e.steps, e.bands, observed.shape[1]) for e, (_, observed) in zip(stored, looks)}
         if len(shapes) > 1:
             raise RfdanError(f"{store.path}: collection {collection!r} mixes episode shapes {shapes}")
         steps, bands, k = shapes.pop()
-        buffers = [partial_buffer(e.actions, e.observed, bands, i) for i, e in enumerate(stored)]
+        buffers = [partial_buffer(actions, observed, bands, i)
+                   for i, (actions, observed) in enumerate(looks)]
         from rfdan.world.spec_file import spec_from_dict
         # The field's world is what is unknown; the env remade from the dataset has the
         # field's geometry and a placeholder world of one pair (its metadata says so).
@@ -243,7 +248,7 @@ def export_dataset(store: EpisodeStore, collection: str, dataset_id: str,
                          "name the controller that plays them (--controller) and the geometry "
                          "(--spec)")
     spec = cover_of(geometry)
-    states = np.stack([e.state for e in stored])
+    states = np.stack([e.state for e in stored if e.state is not None])  # full records
     if states.shape[1:] != (spec.steps, spec.bands):
         raise RfdanError(f"--spec: collection {collection!r} has episodes of {states.shape[1]} "
                          f"steps x {states.shape[2]} bands, the spec {spec.steps} x {spec.bands}")

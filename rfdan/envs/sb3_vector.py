@@ -23,11 +23,11 @@ Needs the ``[sb3]`` extra.
 """
 from __future__ import annotations
 
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
-from stable_baselines3.common.vec_env.base_vec_env import (VecEnv, VecEnvIndices, VecEnvObs,
-                                                           VecEnvStepReturn)
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvObs, VecEnvStepReturn
 
 from rfdan.envs.spectrum_monitor import SpectrumMonitorVectorEnv
 from rfdan.errors import RfdanError, brief

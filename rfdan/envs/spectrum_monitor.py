@@ -165,7 +165,11 @@ class SpectrumMonitor:
         """Begin ``n`` episodes (arrays ``(n, steps, bands)``); returns the blank observations."""
         n = len(state)
         self.state, self.detections = state, detections
-        self.class_map, self.class_reports = classes, reports
+        if self.classes and (classes is None or reports is None):
+            raise ValueError("a multi-class world's episodes come with classes and reports")
+        # Empty where the world is binary: read only under ``if self.classes``.
+        self.class_map = classes if classes is not None else np.zeros((0, 0, 0), np.uint8)
+        self.class_reports = reports if reports is not None else np.zeros((0, 0, 0), np.uint8)
         self.k = 0  # calls made in these episodes
         self.encoder = StepEncoder(n, self.spec.bands, self.classes)
         self.inter = np.zeros((n, self.spec.steps))
@@ -213,6 +217,7 @@ class SpectrumMonitor:
         self.obs = self.encoder.features(sampled, observed, scores)
 
     def _agent_report(self, reports: np.ndarray | None) -> np.ndarray:
+        assert self.state is not None  # after start
         n, _, bands = self.state.shape
         codes = np.asarray(reports)
         top = self.classes if self.classes else 1
@@ -236,6 +241,7 @@ class SpectrumMonitor:
             truth = self.class_map[:, t]
             inter, union = metrics.code_intersection_union(truth, codes)
         else:
+            assert self.state is not None  # after start
             truth = self.state[:, t]
             inter, union = metrics.intersection_union(truth[:, None], codes[:, None])
             inter, union = inter[:, 0], union[:, 0]
@@ -360,13 +366,13 @@ class SpectrumMonitorVectorEnv(VectorEnv):
 
     def start_episodes(self) -> np.ndarray:
         """One episode per copy, drawn with its own generator, begun: the blank observations."""
-        parts = [sample_source(self.source, 1, rng, backend=self.backend)
-                 for rng in self._generators]
+        parts = [sample_source(self.source, 1, rng, backend=self.backend)  # type: ignore[arg-type]
+                 for rng in self._generators]  # reset() drew every one
         stack = {key: (None if getattr(parts[0], key) is None else
                        np.concatenate([getattr(p, key) for p in parts]))
                  for key in ("state", "detections", "classes", "reports")}
         self._ended = False
-        return self.engine.start(**stack).copy()
+        return self.engine.start(**stack).copy()  # type: ignore[arg-type]  # state, detections: never None
 
     def step(self, actions):
         n = self.num_envs

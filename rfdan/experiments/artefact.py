@@ -36,7 +36,7 @@ class RunRequest:
 
 Runner = Callable[[RunRequest], list[Path]]        # -> the table.md files it wrote
 Renderer = Callable[[Mapping[str, Any]], str]      # a results.json -> its markdown table
-KeptSection = Callable[[Path, str], tuple[str, Any]]  # (keep folder, budget) -> (text, target)
+KeptSection = Callable[[Path, str], tuple[str, str, Any]]  # (keep, budget) -> (label, text, target)
 
 
 @dataclass(frozen=True)

@@ -9,13 +9,13 @@ workspace, so that a workspace made under other numbers is refused, never silent
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from rfdan.atomic import atomic_write_json, claim_folder, read_json
 from rfdan.errors import RfdanError
 from rfdan.grid import Grid
-
 
 BUDGET_NAMES = ("quick", "default", "long")  # every experiment command has these three
 

@@ -22,8 +22,10 @@ episodes; the fifth row shows what those buy).
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
+from functools import partial
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.dan.config import TrainConfig, load_config
@@ -31,8 +33,8 @@ from rfdan.errors import RfdanError
 from rfdan.experiments.budgets import claim_workspace
 from rfdan.experiments.report import markdown_table, plot_curves
 from rfdan.experiments.workspace import Workspace, read_curve
-from rfdan.world.spec_file import load_spec
 from rfdan.log import logger
+from rfdan.world.spec_file import load_spec
 
 LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
@@ -69,7 +71,7 @@ def run_demo(out: str | Path = "results/demo", episodes: int = EPISODES, threads
     trained = time.perf_counter() - start
     results: dict[str, dict[str, Any]] = {}
     for name in BASELINES:
-        results[name] = ws.evaluate(name, lambda: make_controller(name, spec), spec,
+        results[name] = ws.evaluate(name, partial(make_controller, name, spec), spec,
                                     test_episodes, 0, name)
     results[DAN] = ws.evaluate(DAN, lambda: load_agent(model), spec, test_episodes, 0, DAN)
     shipped = shipped_label()

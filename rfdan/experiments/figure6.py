@@ -23,12 +23,12 @@ from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment, overrides_text
-from rfdan.grid.cells import Cell, cell_log
-from rfdan.grid import Grid
 from rfdan.experiments.report import InvocationClock, fmt, markdown_table, mean_curve, plot_curves, summarise
 from rfdan.experiments.workspace import Workspace, read_curve
-from rfdan.world.spec_file import load_spec
+from rfdan.grid import Grid
+from rfdan.grid.cells import Cell, cell_log
 from rfdan.log import logger
+from rfdan.world.spec_file import load_spec
 
 LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
@@ -102,7 +102,8 @@ def run_figure6(budget: str = "default", out: str | Path | None = None,
 
 def write_figure(root: Path, b: FigureBudget, budget: str, done: dict[str, Any],
                  timing: str) -> Path:
-    rows, data = [], {}
+    rows: list[list[str]] = []
+    data: dict[str, dict[str, Any]] = {}
     for name in (*BASELINES, DAN):
         per_spec = {spec: [done[f"{name}-seed{s}"][spec] for s in b.seeds] for spec in TESTS}
         data[name] = {spec: {"cumulative_iou": summarise([r["cumulative_iou"] for r in results]),

@@ -38,20 +38,25 @@ from rfdan.dan.agents import agent_of
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.errors import RfdanError
 from rfdan.experiments.artefact import Artefact, RunRequest
-from rfdan.experiments.budgets import (SHORT_BUDGET, budget_settings, claim_workspace,
-                                       overrides_text, pick_budget)
-from rfdan.grid.cells import Cell, cell_log
-from rfdan.grid import Grid
+from rfdan.experiments.budgets import (
+    SHORT_BUDGET,
+    budget_settings,
+    claim_workspace,
+    overrides_text,
+    pick_budget,
+)
 from rfdan.experiments.kept_target import KeptTarget
 from rfdan.experiments.report import fmt, markdown_table, mean_curve, plot_curves, summarise
 from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.feedback.estimate import SearchSpace
+from rfdan.grid import Grid
+from rfdan.grid.cells import Cell, cell_log
+from rfdan.log import logger
 from rfdan.world.pool import cover_spec, make_pool
 from rfdan.world.sources import Source, load_source
 from rfdan.world.spec import Spec
 from rfdan.world.spec_file import load_spec
 from rfdan.world.streams import DEPLOY_TAG
-from rfdan.log import logger
 
 LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
@@ -140,12 +145,15 @@ class Context:
 
     def deploy(self, name: str, make: Callable, field: Spec, seed: int) -> Spec:
         path = self.ws.estimate(name, make, field, self.budget.deploy_episodes, DEPLOY_TAG + seed)
-        return load_source(path)
+        estimate = load_source(path)
+        assert isinstance(estimate, Spec)  # an estimate is one spec
+        return estimate
 
 
 def _rows_table(rows: dict[str, dict[str, list[dict]]], columns: list[str]) -> tuple[str, dict]:
     """Markdown and JSON of ``rows[label][column] = [eval result per seed]``."""
-    data, lines = {}, []
+    data: dict[str, dict[str, Any]] = {}
+    lines: list[list[str]] = []
     for label, per_column in rows.items():
         data[label] = {}
         cells = [label]
@@ -250,8 +258,9 @@ def retrain_seed(ctx: Context, seed: int) -> dict[str, Any]:
               labels[3]: ("re-lab-est-F1", ctx.dan(re_mix)),
               labels[4]: ("dwell-space", ctx.dwell(ctx.space)),
               labels[5]: ("expert-cover-A-F1", ctx.expert(cover_spec([lab, field], "A+F1")))}
+    sources: tuple[Source, ...] = (mix, lab, field)
     rows = {label: {column: ctx.test(f"{model}-seed{seed}-on-{column}", make, source, seed, label)
-                    for column, source in zip(RETRAIN_COLUMNS, (mix, lab, field))}
+                    for column, source in zip(RETRAIN_COLUMNS, sources)}
             for label, (model, make) in makers.items()}
     return {"rows": rows, "runs": [f"field-F1-seed{seed}", f"re-est-F1-seed{seed}",
                                    f"re-lab-est-F1-seed{seed}"]}

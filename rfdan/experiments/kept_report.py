@@ -27,9 +27,15 @@ from typing import Any
 from rfdan.atomic import atomic_write_text
 from rfdan.errors import RfdanError
 from rfdan.experiments import paper
-from rfdan.experiments.flattening import (FIT_AFTER, FLAT_TOLERANCE, fit_saturation,
-                                          fitted_change, is_flat, pooled_curve,
-                                          proposed_budget)
+from rfdan.experiments.flattening import (
+    FIT_AFTER,
+    FLAT_TOLERANCE,
+    fit_saturation,
+    fitted_change,
+    is_flat,
+    pooled_curve,
+    proposed_budget,
+)
 from rfdan.experiments.kept_target import KeptTarget
 from rfdan.experiments.report import markdown_table
 
@@ -37,7 +43,7 @@ from rfdan.experiments.report import markdown_table
 def flattening_section(targets: dict[str, KeptTarget]) -> str:
     rows = []
     for label, target in targets.items():
-        for name, runs in target.runs.items():
+        for runs in target.runs.values():
             for run in runs:
                 change = run["change"]
                 rows.append([label, run["name"], f"{run['episodes']:,}",
@@ -59,7 +65,8 @@ def _scope(label: str, group: str) -> str:
 def budget_section(targets: dict[str, KeptTarget]) -> str:
     """Per configuration (a cell without its seed), the saturating fit to the seeds' mean
     curve and the budget at which it would flatten (``rfdan/experiments/flattening.py``)."""
-    rows, worst = [], {}
+    rows: list[list[str]] = []
+    worst: dict[str, list[int | None]] = {}
     for label, target in targets.items():
         groups: dict[str, list[dict[str, Any]]] = {}
         for runs in target.runs.values():
@@ -149,7 +156,8 @@ def kept_report(keep: str | Path, budget: str = "default") -> str:
         known = [b for b in kept[0].budgets if all(b in a.budgets for a in kept)]
         raise RfdanError(f"--budget: unknown budget {budget!r} (choose from "
                          f"{', '.join(known)})")
-    sections, targets = [], {}
+    sections: list[str] = []
+    targets: dict[str, KeptTarget] = {}
     for artefact in kept:
         assert artefact.kept is not None
         label, text, target = artefact.kept(keep, budget)

@@ -40,7 +40,7 @@ class InvocationClock:
                                len(self.grid.read_back) - self.read0)
 
 
-def summarise(values: list[float]) -> dict[str, float]:
+def summarise(values: list[float]) -> dict[str, Any]:
     """Mean and spread (sample standard deviation; 0 for one value) over seeds."""
     a = np.asarray(values, dtype=float)
     return {"mean": float(a.mean()), "std": float(a.std(ddof=1)) if len(a) > 1 else 0.0,

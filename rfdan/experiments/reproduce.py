@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import re
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from rfdan.atomic import atomic_write_json, atomic_write_text, claim_folder, read_json
 from rfdan.errors import RfdanError

@@ -25,14 +25,21 @@ from rfdan.dan.config import TrainConfig, load_config
 from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import open_experiment, overrides_text
 from rfdan.experiments.kept_target import KeptTarget, score
-from rfdan.grid.cells import Cell, cell_log
-from rfdan.grid import Grid
-from rfdan.experiments.report import (InvocationClock, fmt, markdown_table, progress_marks,
-                                     seed_values, summarise)
-from rfdan.experiments.table3 import BUDGETS as TABLE3_BUDGETS, TableBudget
+from rfdan.experiments.report import (
+    InvocationClock,
+    fmt,
+    markdown_table,
+    progress_marks,
+    seed_values,
+    summarise,
+)
+from rfdan.experiments.table3 import BUDGETS as TABLE3_BUDGETS
+from rfdan.experiments.table3 import TableBudget
 from rfdan.experiments.workspace import Workspace, read_curve
-from rfdan.world.spec_file import load_spec
+from rfdan.grid import Grid
+from rfdan.grid.cells import Cell, cell_log
 from rfdan.log import logger
+from rfdan.world.spec_file import load_spec
 
 LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
@@ -53,8 +60,8 @@ def cell_config(budget: TableBudget, row: str, seed: int,
 
 def parameters(row: str, budget: TableBudget) -> int:
     """The row's parameter count on spec A, as the budget builds it."""
-    from rfdan.dan.networks import build_network, parameter_count
     from rfdan.dan.learner import net_config_for
+    from rfdan.dan.networks import build_network, parameter_count
     config = cell_config(budget, row, 0, None)
     return parameter_count(build_network(net_config_for(config, load_spec(SPEC))))
 

@@ -34,13 +34,12 @@ from rfdan.dan.config import TrainConfig, load_config
 from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
 from rfdan.experiments.kept_target import KeptTarget, score
-from rfdan.grid.cells import Cell, cell_log
-from rfdan.grid import Grid
-from rfdan.experiments.report import (InvocationClock, fmt, markdown_table, progress_marks,
-                                     summarise)
+from rfdan.experiments.report import InvocationClock, fmt, markdown_table, progress_marks, summarise
 from rfdan.experiments.workspace import Workspace, read_curve
-from rfdan.world.spec_file import load_spec
+from rfdan.grid import Grid
+from rfdan.grid.cells import Cell, cell_log
 from rfdan.log import logger
+from rfdan.world.spec_file import load_spec
 
 LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
@@ -170,7 +169,8 @@ def run_table3(budget: str = "default", out: str | Path | None = None,
 
 
 def write_table(root: Path, b: TableBudget, budget: str, results: dict, timing: str) -> Path:
-    rows, data = [], {}
+    rows: list[list[str]] = []
+    data: dict[str, dict[str, Any]] = {}
     envs = list(ENVIRONMENTS.values())
     for row in [*AGENTS, *BASELINES]:
         cells, data[row] = [row, rule(row) if row in AGENTS else "-"], {}

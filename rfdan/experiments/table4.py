@@ -37,9 +37,10 @@ through the grid runner (``rfdan/grid/runner.py``) and are resumable.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 import numpy as np
 
@@ -47,19 +48,18 @@ from rfdan.dan.config import TrainConfig, load_config
 from rfdan.errors import RfdanError
 from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
-from rfdan.grid.cells import Cell, cell_log
-from rfdan.grid import Grid
 from rfdan.experiments.report import InvocationClock
-from rfdan.experiments.table4_report import (EXTRA, LAST, PAPER, ROWS, SLUG, results_table,
-                                            write_table)
+from rfdan.experiments.table4_report import EXTRA, LAST, PAPER, ROWS, SLUG, results_table, write_table
 from rfdan.experiments.workspace import Workspace
+from rfdan.grid import Grid
+from rfdan.grid.cells import Cell, cell_log
+from rfdan.log import logger
 from rfdan.registry import make_controller, make_controllers
 from rfdan.world.episode_set import store_spec_episodes
 from rfdan.world.sources import source_from_dict
 from rfdan.world.spec_file import load_spec
 from rfdan.world.store import EpisodeStore, merge_store
 from rfdan.world.streams import DEPLOY_TAG, TEST_SEED, generators
-from rfdan.log import logger
 
 LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
@@ -170,8 +170,8 @@ def train_seed_reconstructor(root: str, seed: int, lab_model: Path, budget: Tabl
     """The reconstructor of one seed, trained offline before its field records are read:
     simulated C1 and search-space episodes looked at, in turn, by the deployed lab model
     (as the field's looks are made), scan and random (for variety); never the field."""
-    from rfdan.fieldstate.train_reconstructor import train_reconstructor
     from rfdan.fieldstate.reconstructor import ReconConfig
+    from rfdan.fieldstate.train_reconstructor import train_reconstructor
     recon = ReconConfig(architecture=RECONSTRUCTOR, iterations=budget.recon_iterations,
                         seed=seed, train_specs=((LAB, 0.5), ("search-space", 0.5)),
                         threads=threads, looks=look_names(RECON_LOOKS, lab_model))
@@ -189,10 +189,16 @@ def lab_cell(root: str, seed: int, budget: Table4Budget, threads: int) -> dict[s
 def field_data_cell(root: str, seed: int, budget: Table4Budget, threads: int) -> dict[str, Any]:
     """Deploy the lab model in the field; store, reconstruct, generate; score the reconstruction."""
     from rfdan.dan.agent import load_agent
-    from rfdan.fieldstate.generator import GeneratorConfig, emit, train_generator, load_generator
-    from rfdan.fieldstate.train_reconstructor import (elimination_state, load_reconstructor, looked_episodes,
-                                      persistent_state, reconstruct, score_reconstruction)
+    from rfdan.fieldstate.generator import GeneratorConfig, emit, load_generator, train_generator
     from rfdan.fieldstate.reconstructor import look_grid
+    from rfdan.fieldstate.train_reconstructor import (
+        elimination_state,
+        load_reconstructor,
+        looked_episodes,
+        persistent_state,
+        reconstruct,
+        score_reconstruction,
+    )
     field, n = load_spec(FIELD), budget.deployed
     lab_model = Path(root) / "runs" / f"lab-C1-seed{seed}" / "best.pt"
     env_rng, look_rng, emit_rng = generators(DEPLOY_TAG + seed, 3)
@@ -316,9 +322,9 @@ def run_table4(budget: str = "default", out: str | Path | None = None, grid: Gri
     clock = InvocationClock(grid)
     log(f"Table 4 ({budget} budget) in {root}")
     t = grid.threads
-    rows = pick_rows(rows)
+    picked = pick_rows(rows)
     row_cells = {r: [Cell(f"{SLUG[r]}-seed{s}", row_cell, dict(row=r, seed=s, budget=b, threads=t))
-                     for s in b.seeds] for r in rows}
+                     for s in b.seeds] for r in picked}
     references = [Cell(f"reference-{n}", reference_cell, dict(name=n, budget=b))
                   for n in ("scan", "expert")]
     # Four stages, each waiting only for what it reads: the stored episodes; then what needs
@@ -326,16 +332,16 @@ def run_table4(budget: str = "default", out: str | Path | None = None, grid: Gri
     # reconstructor (trained on its looks) and field records; then the rows that retrain.
     # Between stages the client alone writes the shared store (rfdan/world/store.py).
     merge_stores(root, [grid.run(root, [Cell("data", data_cell, dict(budget=b))])["data"]])
-    needs_lab = any(r != ROWS[4] for r in rows)
+    needs_lab = any(r != ROWS[4] for r in picked)
     grid.run(root, [*[Cell(f"lab-seed{s}", lab_cell, dict(seed=s, budget=b, threads=t))
                       for s in b.seeds if needs_lab], *row_cells.get(ROWS[4], []), *references])
     fields = {}
-    if any(r in (*ROWS[1:4], EXTRA) for r in rows):
+    if any(r in (*ROWS[1:4], EXTRA) for r in picked):
         fields = grid.run(root, [Cell(f"field-data-seed{s}", field_data_cell,
                                       dict(seed=s, budget=b, threads=t)) for s in b.seeds])
         merge_stores(root, [fields[f"field-data-seed{s}"] for s in b.seeds])
-    done = grid.run(root, [cell for r in rows for cell in row_cells[r]] + references)
-    path = write_table(root, b, budget, rows, done, fields, clock.text())
+    done = grid.run(root, [cell for r in picked for cell in row_cells[r]] + references)
+    path = write_table(root, b, budget, picked, done, fields, clock.text())
     log(f"wrote {path}")
     return path
 

@@ -25,8 +25,8 @@ table's headline reading). The report says whether each choice is Table 4's sett
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -34,19 +34,19 @@ import numpy as np
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.errors import RfdanError
+from rfdan.experiments import table4
 from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
-from rfdan.grid.cells import Cell, cell_log
-from rfdan.grid import Grid
 from rfdan.experiments.report import InvocationClock, fmt, markdown_table, seed_values, summarise
-from rfdan.experiments import table4
-from rfdan.experiments.table4 import KEEP_REFUSED, LOOKS, look_names
+from rfdan.experiments.table4 import KEEP_REFUSED, look_names
 from rfdan.experiments.workspace import Workspace
 from rfdan.feedback.estimate import SearchSpace
+from rfdan.grid import Grid
+from rfdan.grid.cells import Cell, cell_log
+from rfdan.log import logger
 from rfdan.world.spec import Spec
 from rfdan.world.spec_file import load_spec, spec_from_dict
 from rfdan.world.streams import TEST_SEED
-from rfdan.log import logger
 
 LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
@@ -91,9 +91,10 @@ BUDGETS = {
 }
 
 
-def selection_spec(seed: int = SELECTION_SEED, space: SearchSpace = SearchSpace()) -> Spec:
+def selection_spec(seed: int = SELECTION_SEED, space: SearchSpace | None = None) -> Spec:
     """S: a spec drawn from ``space`` in C2's geometry (start 0, as every spec of the
     paper's Table 1), redrawn while it equals C1 or C2 in its pair parameters."""
+    space = space or SearchSpace()
     rng = np.random.default_rng(seed)
     field = load_spec("C2")
     taken = [_pairs(load_spec("C1")), _pairs(field)]
@@ -187,15 +188,16 @@ def choose(done: dict[str, Any], b: SettingsBudget) -> dict[str, Any]:
              for a in b.architectures for i in b.iterations for k in b.looks}
     lrs = {lr: float(np.mean([done[f"lr{lr:g}-seed{s}"]["block_iou_last33"] for s in b.seeds]))
            for lr in b.lrs}
-    return {"reconstructor": max(recon, key=recon.get),
-            "lr": max(lrs, key=lrs.get) if lrs else None}
+    return {"reconstructor": max(recon, key=lambda key: recon[key]),
+            "lr": max(lrs, key=lambda key: lrs[key]) if lrs else None}
 
 
 def write_settings(root: Path, b: SettingsBudget, budget: str, spec: Spec, done: dict,
                    timing: str) -> Path:
     chosen = choose(done, b)
-    recon_lines, data = [], {}
-    baselines_of = None
+    recon_lines: list[list[str]] = []
+    data: dict[str, dict[str, Any]] = {}
+    baselines_of: dict[str, Any] = {}
     for a in b.architectures:
         for i in b.iterations:
             for k in b.looks:

@@ -21,18 +21,19 @@ from __future__ import annotations
 
 import shutil
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from rfdan.atomic import atomic_write_json, atomic_write_text, read_json
 from rfdan.control.controllers import Controller
 from rfdan.control.evaluate import evaluate
 from rfdan.dan.curves import read_curve  # noqa: F401  (the runners read their cells' curves)
 from rfdan.errors import file_name
-from rfdan.grid.cells import record_output
 from rfdan.feedback.estimate import field_estimate
-from rfdan.world.sources import Source
+from rfdan.grid.cells import record_output
 from rfdan.log import logger
+from rfdan.world.sources import Source
 
 LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 

@@ -65,10 +65,10 @@ class DeploymentRecords:
         return atomic_write_bytes(path, buffer.getvalue())
 
     @classmethod
-    def load(cls, path: str | Path) -> "DeploymentRecords":
+    def load(cls, path: str | Path) -> DeploymentRecords:
         try:
             with np.load(path) as data:
-                return cls(*(data[k] for k in RECORD_KEYS), bands=int(data["bands"]),
+                return cls(*(data[k] for k in RECORD_KEYS), bands=int(data["bands"]),  # type: ignore[misc]
                            controller=str(data["controller"]))
         except (OSError, KeyError, ValueError) as exc:
             raise RfdanError(f"{path}: not readable deployment records ({exc})") from None

@@ -18,9 +18,9 @@ Shapes: ``B`` sequences, ``T`` steps, ``F`` bands, ``H`` hidden channels.
 from __future__ import annotations
 
 import io
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 import torch
@@ -31,8 +31,8 @@ from rfdan.atomic import atomic_write_bytes
 from rfdan.dan.checkpoint import read_checkpoint
 from rfdan.dan.convlstm import ConvLSTM
 from rfdan.errors import ConfigError, RfdanError
-from rfdan.world.streams import generators
 from rfdan.log import logger
+from rfdan.world.streams import generators
 
 LOG = logger("fieldstate")  # rfdan/log.py: a line at a time, through logging
 

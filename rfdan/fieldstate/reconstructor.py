@@ -123,7 +123,7 @@ class ReconConfig:
         return data
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], source: str = "<config>") -> "ReconConfig":
+    def from_dict(cls, data: dict[str, Any], source: str = "<config>") -> ReconConfig:
         known = set(cls.__dataclass_fields__)
         unknown = set(data) - known
         if unknown:

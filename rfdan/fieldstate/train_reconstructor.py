@@ -36,6 +36,7 @@ from rfdan.dan.checkpoint import read_checkpoint
 from rfdan.errors import RfdanError
 from rfdan.feedback.estimate import SearchSpace
 from rfdan.fieldstate.reconstructor import ReconConfig, build_reconstructor, look_grid
+from rfdan.log import logger
 from rfdan.world.metrics import THRESHOLD, iou_ratio
 from rfdan.world.pool import make_pool
 from rfdan.world.sources import Source, cover_of, sample_source
@@ -43,7 +44,6 @@ from rfdan.world.spec import Spec
 from rfdan.world.spec_file import load_spec
 from rfdan.world.streams import generators
 from rfdan.world.window import window_bands
-from rfdan.log import logger
 
 LOG = logger("fieldstate")  # rfdan/log.py: a line at a time, through logging
 
@@ -87,7 +87,7 @@ def train_reconstructor(config: ReconConfig, out: str | Path,
     out = claim_folder(out, "--out", made_by_rfdan=("checkpoint.pt", "metrics.csv"))
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    geometry = source.cover
+    geometry = cover_of(source)
     controllers = list(make_looks(geometry))
     if len(controllers) != len(config.looks):
         raise RfdanError(f"looks: {len(config.looks)} named, {len(controllers)} built")
@@ -109,10 +109,10 @@ def train_reconstructor(config: ReconConfig, out: str | Path,
     began = time.perf_counter()
     for it in range(start, config.iterations):
         controller = controllers[it % len(controllers)]
-        actions, observed, state = looked_episodes(controller, source, config.batch_episodes,
+        actions, observed, truth = looked_episodes(controller, source, config.batch_episodes,
                                                    env_rng, look_rng)
         grid = torch.from_numpy(look_grid(actions, observed, geometry.bands))  # (B, 2, T, F)
-        loss = tf.binary_cross_entropy_with_logits(net(grid), torch.from_numpy(state).float())
+        loss = tf.binary_cross_entropy_with_logits(net(grid), torch.from_numpy(truth).float())
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()

@@ -11,7 +11,7 @@ requeued cell is in its queue before it looks for the next one.
 """
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Generator
 from dataclasses import dataclass, field
 from enum import Enum
 from typing import Any, Protocol
@@ -44,7 +44,7 @@ class Backend(Protocol):
     def open(self) -> None:
         """Keep workers (a pool, a Dask client) until :meth:`close`."""
 
-    def run(self, root: str, todo: list[Cell]) -> Iterator[Outcome]:
+    def run(self, root: str, todo: list[Cell]) -> Generator[Outcome, None, None]:
         """Run ``todo`` (and whatever is requeued meanwhile), yielding each outcome."""
         ...
 

@@ -19,19 +19,19 @@ import os
 import threading
 import time
 import traceback
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 try:
     import fcntl
 except ImportError:  # Windows: no POSIX locks; the grid runs each cell once there anyway
-    fcntl = None
+    fcntl = None  # type: ignore[assignment]
 
 from rfdan.atomic import atomic_write_json, read_json
-from rfdan.grid.kept import keep_cell, outputs_path
 from rfdan.errors import RfdanError
+from rfdan.grid.kept import keep_cell, outputs_path
 from rfdan.log import ensure_handler, logger
 
 Log = Callable[[str], None]
@@ -78,7 +78,7 @@ def set_threads(threads: int) -> None:
     import numba
     import torch
     torch.set_num_threads(threads)
-    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
 
 
 def result_path(root: str | Path, name: str) -> Path:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import asyncio
 import time
-from collections.abc import Iterator
+from collections.abc import Generator
 from typing import Any
 
 from rfdan.errors import Interrupted, RfdanError
@@ -31,7 +31,7 @@ from rfdan.stop import clear_stop, request_stop
 try:  # the [cluster] extra; without it the backend refuses in open()
     from distributed.diagnostics.plugin import WorkerPlugin
 except ImportError:
-    WorkerPlugin = object
+    WorkerPlugin = object  # type: ignore[misc,assignment]
 
 
 class DaskBackend:
@@ -108,7 +108,7 @@ class DaskBackend:
             raise RfdanError(f"--address: {len(wrong)} worker(s) run another rfdan ({worker}: "
                              f"{version}; this client: {ours}); install the same on every worker")
 
-    def run(self, root: str, todo: list[Cell]) -> Iterator[Outcome]:
+    def run(self, root: str, todo: list[Cell]) -> Generator[Outcome, None, None]:
         opened_here = self.client is None
         self.open()  # first: it refuses a missing extra in one line
         from distributed import as_completed  # the [cluster] extra, there since open()

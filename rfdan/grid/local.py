@@ -14,7 +14,7 @@ import contextlib
 import os
 import signal
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Generator
 from typing import Any
 
 from rfdan.errors import Interrupted, Terminated
@@ -47,12 +47,12 @@ class LocalBackend:
         else:
             self._queue.appendleft(outcome.cell)
 
-    def run(self, root: str, todo: list[Cell]) -> Iterator[Outcome]:
+    def run(self, root: str, todo: list[Cell]) -> Generator[Outcome, None, None]:
         if self.settings.jobs == 1:
             return self._run_here(root, todo)
         return self._run_pool(root, todo)
 
-    def _run_here(self, root: str, todo: list[Cell]) -> Iterator[Outcome]:
+    def _run_here(self, root: str, todo: list[Cell]) -> Generator[Outcome, None, None]:
         # A cell that raises here stops the grid, traceback and all (a bug); one stopped by
         # Ctrl-C or SIGTERM raises Interrupted, which the runner turns into its message.
         for cell in todo:
@@ -71,7 +71,7 @@ class LocalBackend:
                                              initargs=(self.settings.threads,))
         return self._pool
 
-    def _run_pool(self, root: str, todo: list[Cell]) -> Iterator[Outcome]:
+    def _run_pool(self, root: str, todo: list[Cell]) -> Generator[Outcome, None, None]:
         from concurrent.futures import FIRST_COMPLETED, wait
         from concurrent.futures.process import BrokenProcessPool
         jobs, queue = self.settings.jobs, self._queue

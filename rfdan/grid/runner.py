@@ -47,7 +47,7 @@ from typing import Any
 
 from rfdan.atomic import read_json
 from rfdan.errors import Interrupted, RfdanError, Terminated, file_name
-from rfdan.grid.backend import Backend, Event, Outcome
+from rfdan.grid.backend import Backend, Event
 from rfdan.grid.cells import Cell, Log, Progress, grid_log, result_path
 from rfdan.grid.dask import DaskBackend
 from rfdan.grid.kept import restore_cell

@@ -81,7 +81,7 @@ class EpisodeSet:
         return EpisodeBatch(self.geometry, state, detections, params, origin=np.asarray(rows))
 
     def to_dict(self) -> dict[str, Any]:
-        body = {"store": self.store, "collections": list(self.collections),
+        body: dict[str, Any] = {"store": self.store, "collections": list(self.collections),
                 "spec": self.geometry.to_dict()}
         if self.first is not None:
             body["first"] = self.first

@@ -53,7 +53,7 @@ class EmitterParams:
 
 def score_table(spec: Spec) -> np.ndarray:
     """``(C + 1, C)`` float32: row ``r`` is the score vector of report ``r`` (row 0: none)."""
-    c = spec.classes
+    c = spec.required_classes()
     k = c.count
     table = np.full((k + 1, k), (1 - c.confidence) / (k - 1), np.float32)
     table[0] = 0.0
@@ -67,7 +67,7 @@ def _draw(rng, r, size):
 
 def sample_emitters(spec: Spec, n: int, rng: np.random.Generator):
     """Counts, spans and dwell of the bursts and hoppers (placement comes later)."""
-    c = spec.classes
+    c = spec.required_classes()
     burst_count = _draw(rng, c.burst_number, (n,))
     hopper_count = _draw(rng, c.hopper_number, (n,))
     hopper_span = _draw(rng, c.hopper_span, (n, c.hopper_number.hi))
@@ -80,7 +80,7 @@ def render_classes(pair_state: np.ndarray, spec: Spec, emitters: EmitterParams,
     """Class map ``(n, steps, bands)`` uint8 and the classifier's reports (same shape,
     0 where there is no signal); every random number comes from ``rng``."""
     n, steps, bands = pair_state.shape
-    c = spec.classes
+    c = spec.required_classes()
     burst_u = rng.random((n, c.burst_number.hi, steps + 1))
     hopper_u = rng.random((n, c.hopper_number.hi, steps + 1))
     kernel = _render_emitters_numba if check_backend(backend) == "numba" else _render_emitters_python

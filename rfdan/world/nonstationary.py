@@ -45,7 +45,7 @@ class ChangeDraws:
 
 def sample_changes(spec: Spec, pairs: int, n: int, rng: np.random.Generator) -> ChangeDraws:
     """Draw every value the changes of ``n`` episodes may need (all from ``rng``)."""
-    c = spec.changes
+    c = spec.required_changes()
     slots = spec.steps // c.every.lo + 1
     size = (n, pairs, slots)
     def draw(r):
@@ -56,7 +56,7 @@ def sample_changes(spec: Spec, pairs: int, n: int, rng: np.random.Generator) -> 
 
 def render_changing(spec: Spec, params, draws: ChangeDraws, backend: str = "numba") -> np.ndarray:
     """Full state ``(n, steps, bands)`` uint8 of non-stationary episodes."""
-    redraw = spec.changes.redraw
+    redraw = spec.required_changes().redraw
     args = (params.count, params.freq, params.width, params.period, params.duty_cycle,
             params.phase, params.start, draws.every, draws.period, draws.duty_cycle,
             draws.phase_u, draws.freq_u, "period" in redraw, "duty_cycle" in redraw,

@@ -94,6 +94,7 @@ class StepEncoder:
         x[:, 3] = self._ages(self.last_step)
         classes = self.last_scores.shape[2]
         if classes:
+            assert scores is not None  # the multi-class world reports every step's scores
             np.copyto(self.last_scores, scores, where=sampled[..., None])
             x[:, CHANNELS:CHANNELS + classes] = self.last_scores.transpose(0, 2, 1)
         if self.on_off:

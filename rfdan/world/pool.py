@@ -23,10 +23,9 @@ spec are unchanged by the existence of pools.
 """
 from __future__ import annotations
 
-import math
-
 import dataclasses
 import functools
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -77,7 +76,8 @@ class SpecPool:
                 continue
             part = sample_episodes(spec, len(rows), rng, backend=backend)
             state[rows], detections[rows] = part.state, part.detections
-            if multiclass:
+            if classes is not None and reports is not None:  # the multi-class world
+                assert part.classes is not None and part.reports is not None
                 classes[rows], reports[rows] = part.classes, part.reports
             count[rows] = part.params.count
             for k in keys:
@@ -104,9 +104,11 @@ class SpecPool:
 
 
 def _cover(ranges: list[IntRange | None]) -> IntRange | None:
-    if any(r is None for r in ranges):
+    """The smallest range holding them all; None (rand) if any is."""
+    known = [r for r in ranges if r is not None]
+    if len(known) < len(ranges):
         return None
-    return IntRange(min(r.lo for r in ranges), max(r.hi for r in ranges))
+    return IntRange(min(r.lo for r in known), max(r.hi for r in known))
 
 
 def cover_spec(specs: tuple[Spec, ...] | list[Spec], name: str) -> Spec:
@@ -119,7 +121,7 @@ def cover_spec(specs: tuple[Spec, ...] | list[Spec], name: str) -> Spec:
     first = specs[0]
     if len(specs) == 1:
         return dataclasses.replace(first, name=name)
-    covered = {k: _cover([getattr(s, k) for s in specs])
+    covered: dict[str, Any] = {k: _cover([getattr(s, k) for s in specs])
                for k in ("number", "width", "period", "duty_cycle", "freq", "start", "phase")}
     return dataclasses.replace(first, name=name, description="", **covered,
                                p_miss=max(s.p_miss for s in specs),

@@ -81,7 +81,7 @@ class EpisodeBatch:
     origin: np.ndarray | None = None  # (n,) which spec of a pool each episode came from
     classes: np.ndarray | None = None  # (n, steps, bands) uint8 class codes, multi-class world
     reports: np.ndarray | None = None  # (n, steps, bands) uint8 the classifier's reports
-    emitters: "object | None" = None   # bursts and hoppers (rfdan/world/multiclass.py)
+    emitters: object | None = None   # bursts and hoppers (rfdan/world/multiclass.py)
 
     @property
     def n(self) -> int:
@@ -108,6 +108,7 @@ class EpisodeBatch:
 
     def observe_reports(self, t: int, sampled: np.ndarray) -> np.ndarray:
         """Multi-class world: the classifier's reports (n, bands) uint8 where sampled, else 0."""
+        assert self.reports is not None, "a binary world has no classifier"
         return np.where(sampled, self.reports[:, t], 0).astype(np.uint8)
 
 
@@ -302,7 +303,8 @@ def detect(state: np.ndarray, spec: Spec, rng: np.random.Generator) -> np.ndarra
 
 def _sample_multiclass(spec: Spec, n: int, rng: np.random.Generator, backend: str) -> EpisodeBatch:
     bursts, hoppers, span, dwell = sample_emitters(spec, n, rng)
-    B, H = spec.classes.burst_number.hi, spec.classes.hopper_number.hi
+    block = spec.required_classes()
+    B, H = block.burst_number.hi, block.hopper_number.hi
     extra = np.concatenate([np.where(np.arange(B) < bursts[:, None], 1, -1),
                             np.where(np.arange(H) < hoppers[:, None], span, -1)], axis=1)
     params, lowest = sample_params(spec, n, rng, backend=backend, extra_spans=extra)

@@ -11,7 +11,7 @@ exactly as ``sample_episodes`` does.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Union
+from typing import Any
 
 import numpy as np
 
@@ -22,8 +22,7 @@ from rfdan.world.sim import EpisodeBatch, sample_episodes
 from rfdan.world.spec import Spec
 from rfdan.world.spec_file import load_spec, resolve_spec_path, spec_from_dict
 
-
-Source = Union[Spec, SpecPool, EpisodeSet]
+Source = Spec | SpecPool | EpisodeSet
 
 
 def cover_of(source: Source) -> Spec:

@@ -156,8 +156,20 @@ class Spec:
         """Actions are the lowest band of the receiver's window: 0..bands-receiver_bands."""
         return window.n_actions(self.bands, self.receiver_bands)
 
+    def required_classes(self) -> Classes:
+        """The ``classes`` block, where code that only a multi-class world reaches needs it."""
+        if self.classes is None:
+            raise ValueError(f"{self.name}: not a multi-class spec (no classes block)")
+        return self.classes
+
+    def required_changes(self) -> Changes:
+        """The ``changes`` block, where code that only a non-stationary world reaches needs it."""
+        if self.changes is None:
+            raise ValueError(f"{self.name}: not a non-stationary spec (no changes block)")
+        return self.changes
+
     @property
-    def geometry(self) -> "Geometry":
+    def geometry(self) -> Geometry:
         """What a receiver knows before it looks (see :class:`Geometry`)."""
         return Geometry(self.bands, self.steps, self.receiver_bands, self.n_classes)
 

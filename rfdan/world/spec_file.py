@@ -10,12 +10,20 @@ what is wrong, so the CLI prints one line and exits with code 2.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, overload
 
 from rfdan.errors import SpecError, brief, file_name
 from rfdan.shipped import SPEC_DIR, parse_yaml, shipped_names
-from rfdan.world.spec import (CLASS_NAMES, OPTIONAL_KEYS, PAIR_KEYS, REDRAWABLE, Changes, Classes,
-                              IntRange, Spec)
+from rfdan.world.spec import (
+    CLASS_NAMES,
+    OPTIONAL_KEYS,
+    PAIR_KEYS,
+    REDRAWABLE,
+    Changes,
+    Classes,
+    IntRange,
+    Spec,
+)
 
 
 def shipped_specs() -> list[str]:
@@ -62,6 +70,12 @@ class _Reader:
             raise self.fail(key, f"must be at least {minimum}, got {value}")
         return value
 
+    @overload
+    def int_range_of(self, key: str, value: Any, minimum: int,
+                     allow_rand: Literal[False] = False) -> IntRange: ...
+    @overload
+    def int_range_of(self, key: str, value: Any, minimum: int,
+                     allow_rand: bool) -> IntRange | None: ...
     def int_range_of(self, key: str, value: Any, minimum: int,
                      allow_rand: bool = False) -> IntRange | None:
         """A scalar (fixed), ``[lo, hi]`` or, with ``allow_rand``, ``rand`` (None)."""

@@ -43,9 +43,10 @@ import hashlib
 import json
 import sqlite3
 import time
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -176,7 +177,7 @@ class EpisodeStore:
     def close(self) -> None:
         self.db.close()
 
-    def __enter__(self) -> "EpisodeStore":
+    def __enter__(self) -> EpisodeStore:
         return self
 
     def __exit__(self, *exc_info: Any) -> None:
@@ -185,7 +186,7 @@ class EpisodeStore:
     class _Transaction:
         """One transaction; one inside another joins it (an import is one, whole)."""
 
-        def __init__(self, store: "EpisodeStore"):
+        def __init__(self, store: EpisodeStore):
             self.store = store
 
         def __enter__(self) -> None:
@@ -202,7 +203,7 @@ class EpisodeStore:
             if self.store._depth == 0:
                 self.store.db.execute("COMMIT" if kind is None else "ROLLBACK")
 
-    def transaction(self) -> "_Transaction":
+    def transaction(self) -> _Transaction:
         return self._Transaction(self)
 
     # -- writing: one transaction per batch -------------------------------------------
@@ -254,7 +255,8 @@ class EpisodeStore:
                     "actions, observed, state, probability, provenance, created) "
                     "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
                     (*row, json.dumps(prov, sort_keys=True), now))
-                ids.append(int(cursor.lastrowid))
+                assert cursor.lastrowid is not None  # an INSERT's row
+                ids.append(cursor.lastrowid)
         return ids
 
     # -- reading -------------------------------------------------------------------------
@@ -354,7 +356,8 @@ def merge_store(target: EpisodeStore, source: str | Path) -> int:
                  None if e.state is None else pack(e.state),
                  None if e.probability is None else e.probability.astype(np.float16).tobytes(),
                  json.dumps(provenance, sort_keys=True), now))
-            ids[e.id] = int(cursor.lastrowid)
+            assert cursor.lastrowid is not None  # an INSERT's row
+            ids[e.id] = cursor.lastrowid
         target.db.execute("INSERT OR REPLACE INTO meta VALUES (?, ?)", mark)
     return len(episodes)
 
@@ -379,11 +382,13 @@ def episode_text(e: Episode) -> str:
              f"{e.bands} bands", f"provenance: {json.dumps(e.provenance, sort_keys=True)}"]
     for t in range(e.steps):
         if e.kind == "partial":
+            assert e.actions is not None and e.observed is not None  # a partial record's
             row = np.full(e.bands, ".")
             k = e.observed.shape[1]
             row[e.actions[t]:e.actions[t] + k] = np.where(e.observed[t] == 1, "@", "o")
             picture = "".join(row)
         else:
+            assert e.state is not None  # a full record's
             picture = "".join(np.where(e.state[t] == 1, "#", "."))
             if e.probability is not None:
                 picture += "  " + "".join(np.array(list(".:+#"))[

@@ -38,7 +38,7 @@ def export_npz(store: EpisodeStore, path: str | Path, collection: str | None = N
                          + (f" in collection {collection!r}" if collection else ""))
     buffer = io.BytesIO()
     np.savez_compressed(buffer, index=np.array(json.dumps({"format": FORMAT, "episodes": index})),
-                        **arrays)
+                        **arrays)  # type: ignore[arg-type]  # numpy's stub: **kwds as allow_pickle
     atomic_write_bytes(path, buffer.getvalue())
     return len(index)
 
@@ -93,7 +93,7 @@ def _insert_runs(store: EpisodeStore, episodes: list[dict[str, Any]],
         for run in runs:
             first = episodes[run[0]]
             provenance = [episodes[i]["provenance"] for i in run]
-            stack = lambda name: np.stack([arrays[f"{i}.{name}"] for i in run])  # noqa: E731
+            stack = lambda name, run=run: np.stack([arrays[f"{i}.{name}"] for i in run])
             if first["kind"] == "partial":
                 store.add_partial(first["collection"], stack("actions"), stack("observed"),
                                   first["bands"], provenance)

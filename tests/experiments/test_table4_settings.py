@@ -5,7 +5,8 @@ import json
 
 import pytest
 
-from rfdan.experiments.table4_settings import BUDGETS, LOOKS, choose, selection_spec
+from rfdan.experiments.table4 import LOOKS
+from rfdan.experiments.table4_settings import BUDGETS, choose, selection_spec
 from rfdan.feedback.estimate import SearchSpace
 from rfdan.world.spec_file import load_spec
 
