@@ -28,6 +28,8 @@ from typing import Any
 
 DOCS = Path(__file__).resolve().parent
 PAGE = DOCS / "results.md"
+# The short page and its long sections' pages (results-feedback.md, results-table4.md, ...).
+PAGES = (PAGE, *sorted(DOCS.glob("results-*.md")))
 MARK = re.compile(r"(<!-- generated: (?P<name>[\w-]+) -->\n)(?P<body>.*?)(<!-- end generated -->)",
                   re.S)
 
@@ -117,28 +119,31 @@ def render(text: str) -> str:
     def replace(match: re.Match) -> str:
         name = match.group("name")
         if name not in GENERATORS:
-            raise SystemExit(f"{PAGE}: unknown generated block {name!r} "
+            raise SystemExit(f"docs: unknown generated block {name!r} "
                              f"(known: {', '.join(GENERATORS)})")
         return match.group(1) + GENERATORS[name].text() + match.group(4)
     return MARK.sub(replace, text)
 
 
 def main(argv: list[str]) -> int:
-    text = PAGE.read_text()
-    new = render(text)
-    if "--check" in argv:
-        # The commit a file came from depends on the clone's history (a shallow clone knows
-        # one commit): the check compares the tables, the generator writes the commits.
-        def masked(s: str) -> str:
-            return re.sub(r"\(commit (\w+)\)", "(commit -)", s)
-        if masked(new) != masked(text):
-            print(f"{PAGE}: not what the results.json files say; run python docs/make_results.py")
-            return 1
-        return 0
-    temporary = PAGE.with_name(PAGE.name + ".tmp")  # atomically: the page is never half-written
-    temporary.write_text(new)
-    os.replace(temporary, PAGE)
-    return 0
+    # The commit a file came from depends on the clone's history (a shallow clone knows
+    # one commit): the check compares the tables, the generator writes the commits.
+    def masked(s: str) -> str:
+        return re.sub(r"\(commit (\w+)\)", "(commit -)", s)
+    stale = []
+    for page in PAGES:
+        text = page.read_text()
+        new = render(text)
+        if "--check" in argv:
+            if masked(new) != masked(text):
+                stale.append(page)
+            continue
+        temporary = page.with_name(page.name + ".tmp")  # atomically: never half-written
+        temporary.write_text(new)
+        os.replace(temporary, page)
+    for page in stale:
+        print(f"{page}: not what the results.json files say; run python docs/make_results.py")
+    return 1 if stale else 0
 
 
 if __name__ == "__main__":

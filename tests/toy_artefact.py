@@ -17,7 +17,6 @@ from rfdan.experiments.report import fmt, markdown_table, summarise
 from rfdan.grid import Cell
 
 
-
 @dataclass(frozen=True)
 class ToyBudget:
     seeds: tuple[int, ...]

@@ -1,7 +1,8 @@
 """Deep Anticipatory Networks (paper section 3.2): the networks, rewards, Q rules, the
 learner and trainer, configs, checkpoints and the model zoo. torch.
 
-Reading order: ``convlstm.py``, ``inputs.py``, ``networks.py``, ``rewards.py``, ``dqn.py``,
-``counterfactual.py``, ``config.py``, ``replay.py``, ``learner.py``, ``checkpoint.py``,
+Reading order: ``agents.py`` (what each agent name means), ``convlstm.py``, ``inputs.py``,
+``networks.py``, ``rewards.py``, ``dqn.py``,
+``counterfactual.py``, ``config.py``, ``curriculum.py``, ``replay.py``, ``learner.py``, ``checkpoint.py``,
 ``agent.py``, ``rundir.py``, ``train.py``, ``curves.py``, ``zoo.py``.
 """

@@ -38,7 +38,7 @@ AGENT_TABLE: dict[str, Agent] = {a.name: a for a in (
     Agent("dense-shared", "dense-shared", p_head=False, supervised=False,
           display="Shared Dense DAN"),
 )}
-AGENTS = tuple(AGENT_TABLE)
+AGENTS = tuple(AGENT_TABLE)  # the shipped agents (the CLI's --agent choices)
 
 
 def agent_of(name: str) -> Agent:

@@ -14,7 +14,8 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from rfdan.dan.agents import AGENTS, agent_of
+from rfdan.dan.agents import AGENT_TABLE, agent_of
+from rfdan.dan.agents import AGENTS as AGENTS  # re-exported: the CLI's --agent choices
 from rfdan.dan.curriculum import Curriculum
 from rfdan.errors import ConfigError, brief
 from rfdan.shipped import CONFIG_DIR, parse_yaml, shipped_names
@@ -114,13 +115,13 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
         values[key] = value
     config = TrainConfig(**values)
     checks = [
-        ("agent", config.agent in AGENTS, f"must be one of {', '.join(AGENTS)}"),
+        ("agent", config.agent in AGENT_TABLE, f"must be one of {', '.join(AGENT_TABLE)}"),
         ("reward", config.reward in REWARDS, f"must be one of {', '.join(REWARDS)}"),
         ("q_targets", config.q_targets in Q_TARGETS, f"must be one of {', '.join(Q_TARGETS)}"),
         ("engine", config.engine in ENGINES, f"must be one of {', '.join(ENGINES)}"),
         ("supervision", config.supervision in SUPERVISION, f"must be one of {', '.join(SUPERVISION)}"),
         ("supervision", config.supervision == "full" or (
-            config.q_targets == "taken" and not (config.agent in AGENTS
+            config.q_targets == "taken" and not (config.agent in AGENT_TABLE
                                                  and agent_of(config.agent).supervised)),
          "looked needs q_targets: taken and an RL agent (the all-action targets and "
          "InfoMax need the state in bands not looked at)"),
