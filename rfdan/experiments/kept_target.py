@@ -86,3 +86,16 @@ def score(target: KeptTarget, names: list[str], paper: float | None = None) -> s
         text += f" (paper {paper:.2f})"
     marks = target.not_flat(names)
     return text + (f"; not flat: {', '.join(marks)}" if marks else "")
+
+
+def progress_note(target: KeptTarget, names: list[str]) -> str:
+    """What a row of these cells lacks so far: ``2 of 3 seeds; not flat: seed 1 +0.100``
+    (empty when every seed is finished and flat)."""
+    parts = []
+    done = len(target.values(names))
+    if done < len(names):
+        parts.append(f"{done} of {len(names)} seeds")
+    marks = target.not_flat(names)
+    if marks:
+        parts.append("not flat: " + ", ".join(marks))
+    return "; ".join(parts)

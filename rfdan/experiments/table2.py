@@ -24,7 +24,7 @@ from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import open_experiment, overrides_text
-from rfdan.experiments.kept_target import KeptTarget, score
+from rfdan.experiments.kept_target import KeptTarget, progress_note
 from rfdan.experiments.report import (
     InvocationClock,
     fmt,
@@ -99,20 +99,19 @@ def run_table2(budget: str = "default", out: str | Path | None = None,
 
 
 def write_table(root: Path, b: TableBudget, budget: str, results: dict, timing: str) -> Path:
-    rows, data = [], {}
+    data: dict[str, dict[str, Any]] = {}
     for row in MODELS:
         values = [results[row, s] for s in b.seeds]
-        cum = summarise([r["cumulative_iou"] for r in values])
-        count = parameters(row, b)
-        curves = {s: read_curve(root / "runs" / cell_name(row, s)) for s in b.seeds}
-        data[row] = {"cumulative_iou": cum, "parameters": count,
+        data[row] = {"cumulative_iou": summarise([r["cumulative_iou"] for r in values]),
+                     "parameters": parameters(row, b),
                      "block_iou_late": summarise([r["block_iou_late"] for r in values]),
                      "paper": {"iou": PAPER[row][0], "parameters": PAPER[row][1]},
-                     "learning_curves": curves}
-        rows.append([row, fmt(cum), f"{PAPER[row][0]:.2f}", f"{count:,}", f"{PAPER[row][1]:,}",
-                     progress_marks(list(curves.values()))])
-    header = ["model", "cumulative IoU", "paper IoU", "parameters", "paper parameters",
-              "validation IoU at 1/4, 1/2, 3/4, end"]
+                     "learning_curves": {s: read_curve(root / "runs" / cell_name(row, s))
+                                         for s in b.seeds}}
+    everything = {"budget": budget, "seeds": list(b.seeds), "episodes": b.episodes,
+                  "spec": SPEC, "rows": data}
+    progress = [[row, progress_marks(list(data[row]["learning_curves"].values()))]
+                for row in MODELS]
     seeds = ", ".join(map(str, b.seeds))
     text = (f"# Table 2: the original dense DANs against the shared ConvLSTM-DAN\n\n"
             f"Spec {SPEC} (the paper does not name its spec), budget {budget}: {b.episodes} "
@@ -120,23 +119,31 @@ def write_table(root: Path, b: TableBudget, budget: str, results: dict, timing: 
             f"seeds {seeds}, {b.test_episodes} test episodes per seed. Q rule of every row: "
             f"rfdan's all-action targets (q_targets: all). Trainer overrides: "
             f"{overrides_text(b.config)}. Parameters on 20 bands. "
-            f"{timing}\n\n"
-            + markdown_table(header, rows))
+            f"{timing}\n\n" + results_table(everything)
+            + "\nHow far from convergence: validation cumulative IoU (mean over seeds) at a "
+              "quarter, half, three quarters and all of the budget:\n\n"
+            + markdown_table(["model", "validation IoU at 1/4, 1/2, 3/4, end"], progress))
     atomic_write_text(root / "table.md", text)
-    atomic_write_json(root / "results.json", {"budget": budget, "seeds": list(b.seeds),
-                                              "episodes": b.episodes, "spec": SPEC,
-                                              "rows": data})
+    atomic_write_json(root / "results.json", everything)
     return root / "table.md"
 
 
-# -- its views: the results page's table, the kept report's section ----------------------
-def results_table(r: Mapping[str, Any]) -> str:
-    """The table of a Table 2 results.json (``rfdan table 2``'s or a reproduce target's)."""
-    rows = [[name, fmt(row["cumulative_iou"]), seed_values(row["cumulative_iou"]),
-             f"{row['paper']['iou']:.2f}", f"{row['parameters']:,}",
-             f"{row['paper']['parameters']:,}"] for name, row in r["rows"].items()]
-    return markdown_table(["model", "rfdan: cumulative IoU", "seeds 0 / 1 / 2", "paper",
-                           "rfdan: parameters", "paper: parameters"], rows)
+# -- its one table, and where it is drawn from kept cells ---------------------------------
+def results_table(r: Mapping[str, Any], notes: Mapping[str, str] | None = None) -> str:
+    """The table of Table 2 from its results (``rfdan table 2``'s ``results.json``, a
+    reproduce target's, or the kept cells' so far): ``table.md``, the results page and the
+    kept report all draw it here. ``notes``: a last column, by row (the kept report's
+    seeds finished and runs not yet flat)."""
+    rows = []
+    for name, row in r["rows"].items():
+        cum = row.get("cumulative_iou")
+        rows.append([name, fmt(cum) if cum else "–", seed_values(cum) if cum else "",
+                     f"{row['paper']['iou']:.2f}", f"{row['parameters']:,}",
+                     f"{row['paper']['parameters']:,}",
+                     *([notes.get(name, "")] if notes is not None else [])])
+    return markdown_table(["model", "rfdan: cumulative IoU", "seeds", "paper",
+                           "rfdan: parameters", "paper: parameters",
+                           *(["so far"] if notes is not None else [])], rows)
 
 
 def kept_section(keep: Path, budget_name: str) -> tuple[str, str, KeptTarget]:
@@ -144,20 +151,20 @@ def kept_section(keep: Path, budget_name: str) -> tuple[str, str, KeptTarget]:
     finished so far, and the runs that had not flattened."""
     budget = BUDGETS[budget_name]
     target = KeptTarget(keep, "table2", [cell_name(r, s) for r in MODELS for s in budget.seeds])
-    rows = []
+    rows: dict[str, dict[str, Any]] = {}
+    notes: dict[str, str] = {}
     for row in MODELS:
         names = [cell_name(row, s) for s in budget.seeds]
-        paper_iou, paper_count = PAPER[row]
-        rows.append([row, score(target, names), f"{paper_iou:.2f}",
-                     f"{parameters(row, budget):,}", f"{paper_count:,}",
-                     " / ".join(f"{v:.3f}" for v in target.values(names))])
+        values = target.values(names)
+        rows[row] = {"cumulative_iou": summarise(values) if values else None,
+                     "parameters": parameters(row, budget),
+                     "paper": {"iou": PAPER[row][0], "parameters": PAPER[row][1]}}
+        notes[row] = progress_note(target, names)
     return "Table 2", ("## Table 2: the dense DANs against the shared ConvLSTM-DAN\n\n"
                        f"Spec A, {budget.episodes:,} training episodes a cell, "
                        f"{budget.test_episodes} test episodes a seed; cumulative IoU, mean ± "
                        f"sd over seeds. Every row used rfdan's all-action Q rule, not the "
-                       f"paper's.\n\n"
-                       + markdown_table(["model", "ours", "paper", "parameters",
-                                         "paper's parameters", "seeds"], rows)), target
+                       f"paper's.\n\n" + results_table({"rows": rows}, notes)), target
 
 
 def run_artefact(request: RunRequest) -> list[Path]:

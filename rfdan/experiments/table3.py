@@ -33,7 +33,7 @@ from rfdan.dan.agents import agent_of
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
-from rfdan.experiments.kept_target import KeptTarget, score
+from rfdan.experiments.kept_target import KeptTarget, progress_note
 from rfdan.experiments.report import InvocationClock, fmt, markdown_table, progress_marks, summarise
 from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.grid import Grid
@@ -45,6 +45,7 @@ LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
 ENVIRONMENTS = {"Stationary": "stationary", "Non-stationary": "nonstationary",
                 "Multi": "multiclass"}
+WORLDS = tuple(ENVIRONMENTS.values())
 TAKEN = " (paper's DQN)"  # the label's suffix of a row trained by the paper's Q rule
 AGENTS = {  # row label -> (agent, reward, q_targets)
     "ConvLSTM-DAN w/ db_iou": ("convlstm", "db_iou", "all"),
@@ -169,16 +170,14 @@ def run_table3(budget: str = "default", out: str | Path | None = None,
 
 
 def write_table(root: Path, b: TableBudget, budget: str, results: dict, timing: str) -> Path:
-    rows: list[list[str]] = []
     data: dict[str, dict[str, Any]] = {}
-    envs = list(ENVIRONMENTS.values())
     for row in [*AGENTS, *BASELINES]:
-        cells, data[row] = [row, rule(row) if row in AGENTS else "-"], {}
-        for env in envs:
+        data[row] = {}
+        for env in WORLDS:
             values = [results[row, env, s] for s in b.seeds]
-            cum = summarise([r["cumulative_iou"] for r in values])
-            entry: dict[str, Any] = {"cumulative_iou": cum,
-                                     "block_iou_late": summarise([r["block_iou_late"] for r in values])}
+            entry: dict[str, Any] = {
+                "cumulative_iou": summarise([r["cumulative_iou"] for r in values]),
+                "block_iou_late": summarise([r["block_iou_late"] for r in values])}
             if "objectness_cumulative_iou" in values[0]:
                 entry["objectness_cumulative_iou"] = summarise(
                     [r["objectness_cumulative_iou"] for r in values])
@@ -186,50 +185,42 @@ def write_table(root: Path, b: TableBudget, budget: str, results: dict, timing: 
                 entry["learning_curves"] = {s: read_curve(root / "runs" / cell_name(row, env, s))
                                             for s in b.seeds}
             data[row][env] = entry
-            figure = paper_figure(row)
-            paper = f" (paper {figure[envs.index(env)]:.2f})" if figure else ""
-            cells.append(fmt(cum) + paper)
-        rows.append(cells)
-    header = ["agent", "Q rule", *ENVIRONMENTS]
-    seeds = ", ".join(map(str, b.seeds))
-    progress_rows = []
-    for row in AGENTS:
-        cells = [row, rule(row)]
-        for env in envs:
-            cells.append(progress_marks(list(data[row][env]["learning_curves"].values())))
-        progress_rows.append(cells)
+    everything = {"budget": budget, "seeds": list(b.seeds), "episodes": b.episodes,
+                  "multiclass_episodes": b.multiclass_episodes, "rows": data, "paper": PAPER}
+    progress_rows = [[row, rule(row), *(progress_marks(list(data[row][env]["learning_curves"]
+                                                            .values())) for env in WORLDS)]
+                     for row in AGENTS]
     overrides = "; ".join(f"{what}: " + ", ".join(f"{k} {v}" for k, v in changes)
                           for what, changes in (("agent presets", b.config),
                                                 ("configs/multiclass.yaml", b.multiclass_config))
                           if changes) or "none"
+    seeds = ", ".join(map(str, b.seeds))
     text = (f"# Table 3: cumulative IoU per environment\n\n"
             f"Budget {budget}: {b.episodes} training episodes per cell ({b.multiclass_episodes} "
             f"in the 100-band multi-class world); mean ± standard deviation over seeds "
-            f"{seeds}, {b.test_episodes} test episodes per seed; the paper's single numbers "
-            f"in brackets. Multi: a detection counts only with the right class. "
+            f"{seeds}, {b.test_episodes} test episodes per seed; the paper's figures in the "
+            f"last column. Multi: a detection counts only with the right class. "
             f"Q rule: the column says which each row used; the paper's figure stands beside "
-            f"both rules' rows. Config "
-            f"overrides of this budget: {overrides}. "
-            f"{timing}\n\n"
-            + markdown_table(header, rows)
+            f"both rules' rows. Config overrides of this budget: {overrides}. "
+            f"{timing}\n\n" + results_table(everything)
             + "\nHow far from convergence: validation cumulative IoU (mean over seeds, "
               "episodes of the training spec apart from the test seed) at a quarter, half, "
-              "three quarters and all of the budget:\n\n" + markdown_table(header, progress_rows))
+              "three quarters and all of the budget:\n\n"
+            + markdown_table(["agent", "Q rule", *ENVIRONMENTS], progress_rows))
     atomic_write_text(root / "table.md", text)
-    atomic_write_json(root / "results.json", {"budget": budget, "seeds": list(b.seeds),
-                                              "episodes": b.episodes,
-                                              "multiclass_episodes": b.multiclass_episodes,
-                                              "rows": data, "paper": PAPER})
+    atomic_write_json(root / "results.json", everything)
     return root / "table.md"
 
 
-# -- its views: the results page's table, the kept report's section ----------------------
-WORLDS = tuple(ENVIRONMENTS.values())
-
-
-def results_table(r: Mapping[str, Any]) -> str:
-    """The table of a Table 3 results.json: every row in the three worlds, its Q rule and
-    the paper's three figures."""
+# -- its one table, and where it is drawn from kept cells ---------------------------------
+def results_table(r: Mapping[str, Any],
+                  notes: Mapping[tuple[str, str], str] | None = None) -> str:
+    """The table of Table 3 from its results (``rfdan table 3``'s ``results.json``, or the
+    kept cells' so far): every row in the three worlds, its Q rule and the paper's three
+    figures. ``table.md``, the results page and the kept report all draw it here.
+    ``notes``: text after a cell, by (row, world) (the kept report's seeds finished and
+    runs not yet flat)."""
+    notes = notes or {}
     rows = []
     for name, row in r["rows"].items():
         base = name.replace(TAKEN, "")
@@ -237,7 +228,12 @@ def results_table(r: Mapping[str, Any]) -> str:
                      "supervised (no RL)" if base == "InfoMax-DAN" else
                      "-" if base in BASELINES else "all-action (rfdan's)")
         paper = r["paper"].get(base)
-        rows.append([base, rule_text, *(fmt(row[w]["cumulative_iou"]) for w in WORLDS),
+        cells = []
+        for w in WORLDS:
+            cum = row.get(w, {}).get("cumulative_iou")
+            note = notes.get((name, w))
+            cells.append((fmt(cum) if cum else "–") + (f" ({note})" if note else ""))
+        rows.append([base, rule_text, *cells,
                      " / ".join(f"{p:.2f}" for p in paper) if paper else ""])
     return markdown_table(["agent", "Q rule", "Stationary", "Non-stationary", "Multi-class",
                            "paper (S / N / M)"], rows)
@@ -252,19 +248,22 @@ def kept_section(keep: Path, budget_name: str) -> tuple[str, str, KeptTarget]:
                             for env in WORLDS} for name in BASELINES})
     target = KeptTarget(keep, "table3", [n for row in names_of.values()
                                          for env_names in row.values() for n in env_names])
-    rows = []
+    rows: dict[str, dict[str, Any]] = {}
+    notes: dict[tuple[str, str], str] = {}
     for row, by_env in names_of.items():
-        figure = paper_figure(row) if row in AGENTS else None
-        rows.append([row, rule(row) if row in AGENTS else "-",
-                     *(score(target, by_env[env], figure[i] if figure else None)
-                       for i, env in enumerate(WORLDS))])
+        rows[row] = {}
+        for env in WORLDS:
+            values = target.values(by_env[env])
+            if values:
+                rows[row][env] = {"cumulative_iou": summarise(values)}
+            notes[row, env] = progress_note(target, by_env[env])
     return "Table 3", ("## Table 3: cumulative IoU per environment\n\n"
                        f"{budget.episodes:,} training episodes a 20-band cell, "
                        f"{budget.multiclass_episodes:,} a multi-class cell; "
                        f"{budget.test_episodes} test episodes a seed; mean ± sd over seeds. "
                        f"Multi: a detection counts only with the right class. The paper's "
-                       f"figure stands beside both Q rules' rows.\n\n"
-                       + markdown_table(["agent", "Q rule", *ENVIRONMENTS], rows)), target
+                       f"figures stand beside both Q rules' rows.\n\n"
+                       + results_table({"rows": rows, "paper": PAPER}, notes)), target
 
 
 def run_artefact(request: RunRequest) -> list[Path]:

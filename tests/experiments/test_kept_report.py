@@ -56,7 +56,8 @@ def test_a_kept_report_tabulates_the_finished_seeds_and_marks_what_had_not_flatt
     assert "5 of 102 cells finished" in report
     row = next(line for line in report.splitlines() if line.startswith("| InfoMax-DAN |"))
     # mean 0.5, sample sd 0.1414 over two of three seeds; seed 1's last fifth rose 0.10
-    assert "| 0.500 ± 0.141 (2 of 3 seeds) (paper 0.75); not flat: seed 1 +0.100 |" in row
+    assert "| 0.500 ± 0.141 (2 of 3 seeds; not flat: seed 1 +0.100) |" in row
+    assert row.endswith("| 0.75 / 0.39 / 0.52 |")  # the paper's figures, as the results page
     scan = next(line for line in report.splitlines() if line.startswith("| scan |"))
     assert "| 0.300 ± 0.000 |" in scan  # three seeds: no count, no paper figure
     assert "| Table 3 | stationary-infomax-in_iou-seed0 | 40,000 | +0.000 | yes |" in report

@@ -32,7 +32,7 @@ def test_reproduce_quick_on_the_local_pool_and_a_local_cluster_agree(run_cli, tm
     for heading in ("## Table 2", "## Table 3", "## Table 4", "## Figure 6", "(Figure 7a)",
                     "(Figure 7b)", "## Bootstrapping (Figure 8)"):
         assert heading in report
-    assert "(paper 0.75)" in report and "| 0.35 |" in report  # the paper's beside ours
+    assert "| 0.75 / 0.39 / 0.52 |" in report and "| 0.35 |" in report  # the paper's beside ours
     for png in ("figure6/figure6a.png", "figure6/figure6b.png", "feedback/estimate/curves.png"):
         assert f"]({png})" in report and (local / png).stat().st_size > 1000
     everything = json.loads((local / "results.json").read_text())
@@ -40,8 +40,8 @@ def test_reproduce_quick_on_the_local_pool_and_a_local_cluster_agree(run_cli, tm
     table3 = (local / "table3" / "table.md").read_text()  # every row of both Q rules
     assert table3.startswith("# Table 3")
     for row in ("ConvLSTM-DAN w/ db_iou", "InfoMax-DAN", "scan", "expert",
-                "| Predictive-DAN (paper's DQN) | taken-action DQN (paper) |",
-                "| Predictive-DAN | all-action (rfdan) |", "| InfoMax-DAN | supervised (no RL) |"):
+                "| Predictive-DAN | taken-action DQN (paper's rule) |",
+                "| Predictive-DAN | all-action (rfdan's) |", "| InfoMax-DAN | supervised (no RL) |"):
         assert row in table3, row
 
     # Two targets on the cluster keep the suite short: a table of independent cells and
