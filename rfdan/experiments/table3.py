@@ -47,15 +47,21 @@ ENVIRONMENTS = {"Stationary": "stationary", "Non-stationary": "nonstationary",
                 "Multi": "multiclass"}
 WORLDS = tuple(ENVIRONMENTS.values())
 TAKEN = " (paper's DQN)"  # the label's suffix of a row trained by the paper's Q rule
-AGENTS = {  # row label -> (agent, reward, q_targets)
-    "ConvLSTM-DAN w/ db_iou": ("convlstm", "db_iou", "all"),
-    "ConvLSTM-DAN w/ in_iou": ("convlstm", "in_iou", "all"),
-    "Predictive-DAN": ("predictive", "in_iou", "all"),
-    "InfoMax-DAN": ("infomax", "in_iou", "all"),  # supervised: q_targets does not apply
-    "ConvLSTM-DAN w/ db_iou" + TAKEN: ("convlstm", "db_iou", "taken"),
-    "ConvLSTM-DAN w/ in_iou" + TAKEN: ("convlstm", "in_iou", "taken"),
-    "Predictive-DAN" + TAKEN: ("predictive", "in_iou", "taken"),
-}
+
+
+def row_label(agent: str, reward: str, q_targets: str) -> str:
+    """``ConvLSTM-DAN w/ db_iou``, ``Predictive-DAN (paper's DQN)``: the agent's display
+    name (``rfdan/dan/agents.py``), its reward where the paper's rows name it (ConvLSTM-DAN
+    only), and the suffix of the paper's Q rule."""
+    name = agent_of(agent).display + (f" w/ {reward}" if agent == "convlstm" else "")
+    return name + (TAKEN if q_targets == "taken" else "")
+
+
+# The rows: rfdan's rule first, then the paper's (InfoMax-DAN is supervised: no Q rule).
+AGENTS = {row_label(*choice): choice for choice in (  # row label -> (agent, reward, q_targets)
+    ("convlstm", "db_iou", "all"), ("convlstm", "in_iou", "all"), ("predictive", "in_iou", "all"),
+    ("infomax", "in_iou", "all"), ("convlstm", "db_iou", "taken"), ("convlstm", "in_iou", "taken"),
+    ("predictive", "in_iou", "taken"))}
 PAPER = {"ConvLSTM-DAN w/ db_iou": (0.62, 0.37, 0.50), "ConvLSTM-DAN w/ in_iou": (0.63, 0.38, 0.48),
          "Predictive-DAN": (0.68, 0.45, 0.44), "InfoMax-DAN": (0.75, 0.39, 0.52)}
 RULE = {"all": "all-action (rfdan)", "taken": "taken-action DQN (paper)"}
