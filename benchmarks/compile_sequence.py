@@ -52,7 +52,7 @@ def main() -> None:
     torch.set_num_threads(1)
     spec, config = load_spec("A"), load_config("convlstm")
     net = build_network(net_config_for(config, spec))
-    x = channels(0, config.on_off_ages)
+    x = channels(0, config.net.on_off_ages)
     compiled = torch.compile(forward_backward, mode=args.mode, dynamic=False)
     print(f"ConvLSTM-DAN, spec A ({spec.steps + 1} positions, {spec.bands} bands), 1 thread, "
           f"torch {torch.__version__}, mode {args.mode}")

@@ -56,7 +56,7 @@ class PairLoss(nn.Module):
 
     def forward(self, detections, actions, truth):                    # (B, T, F), (B, T), (B, T, F)
         c = self.config
-        inputs = episode_inputs(detections, actions, self.k, on_off=c.on_off_ages)
+        inputs = episode_inputs(detections, actions, self.k, on_off=c.net.on_off_ages)
         if c.q_targets == "all":
             losses = counterfactual_losses(self.online, self.target, inputs, truth,
                                            detections, actions, c, self.k)

@@ -80,7 +80,7 @@ def breakdown(source, c, iterations: int) -> dict[str, float]:
         if learner.score_table is not None:  # the multi-class world, as DANLearner.losses
             classes = torch.from_numpy(replay.classes[index])
             scores = learner.score_table[torch.from_numpy(replay.reports[index]).long()]
-        inputs = episode_inputs(detections, actions, k, scores, c.on_off_ages)
+        inputs = episode_inputs(detections, actions, k, scores, c.net.on_off_ages)
         t7 = time.perf_counter()
         with torch.no_grad():
             if c.agent == "infomax" or c.q_targets == "all":

@@ -3,5 +3,5 @@
 # the one every other figure was measured with; docs/notebook/convlstm-on-A.md sets the two side by side.
 agent: convlstm
 reward: in_iou
-channels: 28
+net: {channels: 28}
 q_targets: all   # rfdan's all-action targets: the rule its figures were measured with

@@ -28,6 +28,21 @@ ENGINES = ("sequence", "step")  # as rfdan/dan/networks.py's unroll takes them (
 
 
 @dataclass(frozen=True)
+class NetSize:
+    """The network settings a training config chooses: its size and its inputs. The rest of
+    the network's ``NetConfig`` comes from the agent (body and heads, ``agents.py``) and the
+    spec (bands, receiver, classes); ``learner.net_config_for`` joins the three."""
+    channels: int = 24
+    layers: int = 2
+    kernel_size: int = 3
+    on_off_ages: bool = False        # two more input channels: steps since each band was
+                                     # last seen on and last seen off (rfdan/world/observation.py)
+
+
+NET_KEYS = tuple(f.name for f in fields(NetSize))  # written flat before 2026-12-24: still read
+
+
+@dataclass(frozen=True)
 class TrainConfig:
     agent: str = "convlstm"          # which DAN (see AGENTS)
     reward: str = "in_iou"           # Q's IoU reward: in_iou or db_iou
@@ -55,9 +70,7 @@ class TrainConfig:
     infogain_weight: float = 10.0    # Predictive-DAN's auxiliary reward weight (paper: 10)
     soft_reward: bool = True         # IoU reward from probabilities instead of thresholded
     block: int = 5                   # db_iou block length
-    channels: int = 24
-    layers: int = 2
-    kernel_size: int = 3
+    net: NetSize = NetSize()         # in a file: net: {channels: 24, ...} (or, as before, flat)
     eval_every: int = 10             # evaluation and checkpoint every this many
                                      # iterations' episodes (eval_every * batch_episodes)
     eval_episodes: int = 100
@@ -70,8 +83,6 @@ class TrainConfig:
                                      # with random looks instead of the taken ones
     supervision: str = "full"        # full: M and Q see the whole state; looked: only the
                                      # bands looked at (field fine-tuning, Table 4 row 6)
-    on_off_ages: bool = False        # two more input channels: steps since each band was
-                                     # last seen on and last seen off (rfdan/world/observation.py)
     expert_looks: float = 0.0        # share of each collected batch looked at by the expert
                                      # (a behaviour policy; rfdan/dan/learner.py), not the agent
     m_warmup_episodes: int = 0       # first episodes: the expert looks and only M (and P)
@@ -82,11 +93,29 @@ class TrainConfig:
     demo_margin: float = 0.0         # M warm-up: Q also learns to rank the expert's look
                                      # first by this margin (DQfD's loss; rfdan/dan/dqn.py)
 
+    def __post_init__(self) -> None:
+        if isinstance(self.net, dict):  # TrainConfig(**config.to_dict()), a saved config
+            object.__setattr__(self, "net", NetSize(**self.net))
+
+    @classmethod
+    def from_saved(cls, data: dict[str, Any]) -> TrainConfig:
+        """A config a run saved (checked when it was made): its network keys nested, as
+        since 2026-12-24, or flat, as before."""
+        flat = {k: data[k] for k in NET_KEYS if k in data}
+        rest = {k: v for k, v in data.items() if k not in NET_KEYS}
+        net = rest.pop("net", None) or {}
+        net = dataclasses.asdict(net) if isinstance(net, NetSize) else net
+        return cls(**rest, net=NetSize(**{**net, **flat}))
+
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
     def replace(self, **changes: Any) -> TrainConfig:
-        return config_from_dict({**self.to_dict(), **changes}, "<overrides>")
+        """A copy with ``changes``; the network's keys may be named flat (``channels=8``)."""
+        data = self.to_dict()
+        net = {**data["net"], **(changes.pop("net", None) or {}),
+               **{k: changes.pop(k) for k in NET_KEYS if k in changes}}
+        return config_from_dict({**data, **changes, "net": net}, "<overrides>")
 
     def gradient_steps(self) -> int:
         """Gradient steps a run of this config takes from scratch: one iteration per
@@ -95,25 +124,53 @@ class TrainConfig:
         return Curriculum.of(self).iterations(self.episodes) * self.updates_per_iteration
 
 
-def config_from_dict(data: Any, source: str) -> TrainConfig:
-    """Validate a config mapping: unknown keys, wrong types and bad values are refused."""
-    if not isinstance(data, dict):
-        raise ConfigError(f"{source}: a config must be a mapping of keys to values")
-    types = {f.name: f.type for f in fields(TrainConfig)}
-    defaults = TrainConfig()
+def _checked_values(data: dict[str, Any], defaults: Any, source: str,
+                    prefix: str = "") -> dict[str, Any]:
+    """Each value of ``data`` checked against the type of ``defaults``' field of its name."""
+    types = [f.name for f in fields(defaults)]
     values = {}
     for key, value in data.items():
         if key not in types:
-            raise ConfigError(f"{source}: {key}: unknown key (allowed: {', '.join(types)})")
+            allowed = ", ".join(types + ([] if prefix else list(NET_KEYS)))
+            raise ConfigError(f"{source}: {prefix}{key}: unknown key (allowed: {allowed})")
         kind = type(getattr(defaults, key))
         if kind is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
-            raise ConfigError(f"{source}: {key}: must be {kind.__name__}, got {brief(value)}")
+            raise ConfigError(f"{source}: {prefix}{key}: must be {kind.__name__}, got "
+                              f"{brief(value)}")
         if kind is float and not math.isfinite(value):
-            raise ConfigError(f"{source}: {key}: must be a finite number, got {value}")
+            raise ConfigError(f"{source}: {prefix}{key}: must be a finite number, got {value}")
         values[key] = value
-    config = TrainConfig(**values)
+    return values
+
+
+def _net_of(data: dict[str, Any], source: str) -> dict[str, Any]:
+    """The ``net`` block, with the network keys a config wrote flat (as every config did
+    before 2026-12-24) moved into it; a key written both ways is ambiguous."""
+    net = data.get("net", {})
+    if isinstance(net, NetSize):
+        net = dataclasses.asdict(net)
+    if not isinstance(net, dict):
+        raise ConfigError(f"{source}: net: must be a mapping of the network's keys "
+                          f"({', '.join(NET_KEYS)}), got {brief(net)}")
+    flat = {k: data[k] for k in NET_KEYS if k in data}
+    both = sorted(set(flat) & set(net))
+    if both:
+        raise ConfigError(f"{source}: {both[0]}: written twice, as net.{both[0]} and as the "
+                          f"flat {both[0]} of older configs; keep one")
+    return {**net, **flat}
+
+
+def config_from_dict(data: Any, source: str) -> TrainConfig:
+    """Validate a config mapping: unknown keys, wrong types and bad values are refused. The
+    network's keys are read from ``net:`` or, as older configs wrote them, flat."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: a config must be a mapping of keys to values")
+    net = NetSize(**_checked_values(_net_of(data, source), NetSize(), source, "net."))
+    rest = {k: v for k, v in data.items() if k != "net" and k not in NET_KEYS}
+    values = _checked_values(rest, TrainConfig(), source)
+    config = TrainConfig(**values, net=net)
     checks = [
         ("agent", config.agent in AGENT_TABLE, f"must be one of {', '.join(AGENT_TABLE)}"),
         ("reward", config.reward in REWARDS, f"must be one of {', '.join(REWARDS)}"),
@@ -145,7 +202,7 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
         ("epsilon_end", 0 <= config.epsilon_end <= config.epsilon_start <= 1,
          "needs 0 <= epsilon_end <= epsilon_start <= 1"),
         ("lr", 0 < config.lr <= 1, "must be in (0, 1]"),
-        ("kernel_size", config.kernel_size % 2 == 1, "must be odd"),
+        ("net.kernel_size", net.kernel_size % 2 == 1, "must be odd"),
         ("learn_batch", config.learn_batch <= config.replay_episodes,
          "must not exceed replay_episodes"),
         ("counterfactual_actions", config.counterfactual_actions >= 0, "must be at least 0"),
@@ -155,11 +212,14 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
     for key in ("episodes", "long_episodes", "batch_episodes", "learn_batch",
                 "updates_per_iteration", "replay_episodes", "counterfactual_stride",
                 "epsilon_decay_episodes", "target_update", "block",
-                "channels", "layers", "eval_every", "eval_episodes", "threads"):
+                "eval_every", "eval_episodes", "threads"):
         checks.append((key, getattr(config, key) >= 1, "must be at least 1"))
+    for key in ("channels", "layers"):
+        checks.append((f"net.{key}", getattr(net, key) >= 1, "must be at least 1"))
     for key, ok, problem in checks:
         if not ok:
-            raise ConfigError(f"{source}: {key}: {problem}, got {brief(getattr(config, key))}")
+            value = getattr(net, key[4:]) if key.startswith("net.") else getattr(config, key)
+            raise ConfigError(f"{source}: {key}: {problem}, got {brief(value)}")
     return config
 
 

@@ -315,7 +315,7 @@ def counterfactual_targets(target, inputs: torch.Tensor, truth: torch.Tensor,
             [s for s in subsets[first:first + per_call] if s is not None]
         ).repeat_interleave(batch, 0)                                     # (S'*B, A')
         x = action_inputs(_rows(detections, chunk), _rows(inputs, chunk), k,
-                          _rows(scores, chunk), subset, config.on_off_ages)
+                          _rows(scores, chunk), subset, config.net.on_off_ages)
         branches = n_actions if subset is None else subset.shape[1]
         x = x.view(rows, branches, *x.shape[1:])                  # (S'*B, A', X, F)
         o = target.step_branches(x, _states_at(kept, chunk))      # StepOut of (S'*B*A', ...)

@@ -74,9 +74,9 @@ def net_config_for(config: TrainConfig, spec: Spec) -> NetConfig:
     config's size, the spec's shape."""
     agent = agent_of(config.agent)
     return NetConfig(kind=agent.network, bands=spec.bands, receiver_bands=spec.receiver_bands,
-                     channels=config.channels, layers=config.layers,
-                     kernel_size=config.kernel_size, predictive=agent.p_head,
-                     classes=spec.n_classes, on_off_ages=config.on_off_ages)
+                     channels=config.net.channels, layers=config.net.layers,
+                     kernel_size=config.net.kernel_size, predictive=agent.p_head,
+                     classes=spec.n_classes, on_off_ages=config.net.on_off_ages)
 
 
 def training_generators(config: TrainConfig) -> list[np.random.Generator]:
@@ -99,8 +99,8 @@ class DANLearner:
         net_config = net_config_for(config, spec)
         # Refused before allocating when it cannot fit (one hidden state a cell of a batch).
         check_network_fits(lambda: build_network(net_config), f"the {config.agent} network",
-                           config.learn_batch * spec.steps * spec.bands * config.channels
-                           * config.layers)
+                           config.learn_batch * spec.steps * spec.bands * config.net.channels
+                           * config.net.layers)
         self.net = build_network(net_config)
         if config.parent:  # fine-tuning: start from the parent run's weights
             parent, _ = load_network(config.parent)
@@ -175,7 +175,7 @@ class DANLearner:
         if c.supervision == "looked":  # the field: what was seen where it looked, nothing else
             b = self.replay.batch(index, self.device)
             looked = window_mask(b.actions, self.spec.bands, k).to(torch.uint8)
-            inputs = episode_inputs(b.detections, b.actions, k, on_off=c.on_off_ages)
+            inputs = episode_inputs(b.detections, b.actions, k, on_off=c.net.on_off_ages)
             return dqn_losses(self.net, self.target, inputs, b.detections * looked, b.actions,
                               c, looked=looked.float())
         relabelled = (self.relabelled(self.replay.actions[index]) if c.relabel_looks > 0
@@ -185,7 +185,7 @@ class DANLearner:
         if self.score_table is not None:  # the multi-class world: its reports' scores
             assert b.reports is not None
             scores = self.score_table[b.reports.long()]
-        inputs = episode_inputs(b.detections, b.actions, k, scores, c.on_off_ages)
+        inputs = episode_inputs(b.detections, b.actions, k, scores, c.net.on_off_ages)
         if agent_of(c.agent).supervised or c.q_targets == "all":
             offset = int(self.replay_rng.integers(0, c.counterfactual_stride))
             return counterfactual_losses(self.net, self.target, inputs, b.state, b.detections,
@@ -210,7 +210,7 @@ class DANLearner:
         ``demo_margin``, Q's large-margin loss on the expert's looks too (as ``loss_q``)."""
         c, k = self.config, self.spec.receiver_bands
         b = self.replay.batch(index, self.device)
-        inputs = episode_inputs(b.detections, b.actions, k, on_off=c.on_off_ages)
+        inputs = episode_inputs(b.detections, b.actions, k, on_off=c.net.on_off_ages)
         out, _ = unroll(self.net, inputs, engine=c.engine)
         losses = {"loss_m": rewards.wbce(out.m[:, 1:], b.state, c.empty_weight)}  # (B, T, F)
         if out.p is not None:

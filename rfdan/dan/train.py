@@ -196,7 +196,7 @@ def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = Fal
     try:
         if resume:
             data = run.read_checkpoint()
-            saved = TrainConfig(**data["train_config"])
+            saved = TrainConfig.from_saved(data["train_config"])
             _check_resume(expect or {}, saved, data["spec"], run.out)
             # The checkpoint's weights replace the parent's.
             how = {k: v for k, v in (("threads", threads), ("device", device)) if v}

@@ -28,7 +28,7 @@ paper is silent are in ``docs/feedback.md``.
 """
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,6 +37,7 @@ from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.dan.agents import agent_of
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.errors import RfdanError
+from rfdan.experiments import figure7_8_report as report
 from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import (
     SHORT_BUDGET,
@@ -45,8 +46,15 @@ from rfdan.experiments.budgets import (
     overrides_text,
     pick_budget,
 )
+from rfdan.experiments.figure7_8_report import (
+    EXPERIMENTS,
+    EXPERIMENTS_OF,
+    PAPER_AGENT,
+    PAPER_Q_TARGETS,
+    rows_table,
+)
 from rfdan.experiments.kept_target import KeptTarget
-from rfdan.experiments.report import fmt, markdown_table, mean_curve, plot_curves, summarise
+from rfdan.experiments.report import markdown_table, plot_curves
 from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.feedback.estimate import SearchSpace
 from rfdan.grid import Grid
@@ -61,9 +69,6 @@ from rfdan.world.streams import DEPLOY_TAG
 LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 
 LAB_WEIGHT = 0.3
-# Section 4.3: "For these experiments, our Predictive-DAN is the ML-based controller used",
-# with the paper's one-step DQN. ``--agent`` / ``--q-targets`` choose others, labelled.
-PAPER_AGENT, PAPER_Q_TARGETS = "predictive", "taken"
 
 
 @dataclass(frozen=True)
@@ -89,7 +94,6 @@ BUDGETS = {
     "default": FeedbackBudget(2_304, 928, 50, 100, (0, 1, 2), SHORT_BUDGET),
     "long": FeedbackBudget(40_000, 10_000, 50, 100, (0, 1, 2)),
 }
-EXPERIMENTS = ("estimate", "retrain", "bootstrap")
 
 
 class Context:
@@ -150,25 +154,6 @@ class Context:
         return estimate
 
 
-def _rows_table(rows: dict[str, dict[str, list[dict]]], columns: list[str]) -> tuple[str, dict]:
-    """Markdown and JSON of ``rows[label][column] = [eval result per seed]``."""
-    data: dict[str, dict[str, Any]] = {}
-    lines: list[list[str]] = []
-    for label, per_column in rows.items():
-        data[label] = {}
-        cells = [label]
-        for column in columns:
-            results = per_column[column]
-            cum = summarise([r["cumulative_iou"] for r in results])
-            late = summarise([r["block_iou_late"] for r in results])
-            data[label][column] = {"cumulative_iou": cum, "block_iou_late": late,
-                                   "block_iou_curve": mean_curve(results)}
-            cells.append(f"{fmt(cum)} / {late['mean']:.3f}")
-        lines.append(cells)
-    header = ["controller"] + [f"{c}: cumulative IoU / late block IoU" for c in columns]
-    return markdown_table(header, lines), data
-
-
 def _write(ctx: Context, name: str, title: str, table: str, data: dict, runs: list[str],
            curves: dict[str, list[float]], note: str) -> Path:
     folder = ctx.ws.root / name
@@ -225,7 +210,7 @@ def estimate_seed(ctx: Context, seed: int) -> dict[str, Any]:
 
 def estimate_table(ctx: Context, per_seed: list[dict[str, Any]]) -> Path:
     rows, runs = gather(per_seed)
-    table, data = _rows_table(rows, ["test"])
+    table, data = rows_table(rows, ["test"])
     curves = {k: v["test"]["block_iou_curve"] for k, v in data.items()}
     return _write(ctx, "estimate", "Estimating spec from feedback (Figure 7a)", table, data,
                   runs, curves, "Lab spec A, field spec F3 (hidden). The expert assumes only the "
@@ -268,7 +253,7 @@ def retrain_seed(ctx: Context, seed: int) -> dict[str, Any]:
 
 def retrain_table(ctx: Context, per_seed: list[dict[str, Any]]) -> Path:
     rows, runs = gather(per_seed)
-    table, data = _rows_table(rows, RETRAIN_COLUMNS)
+    table, data = rows_table(rows, RETRAIN_COLUMNS)
     curves = {k: v["mix"]["block_iou_curve"] for k, v in data.items()}
     return _write(ctx, "retrain", "Estimating spec for retraining (Figure 7b)", table, data,
                   runs, curves, "Lab spec A (2 pairs, width 2), field spec F1 (1 pair, width 3); "
@@ -325,7 +310,7 @@ def bootstrap_seed(ctx: Context, seed: int) -> dict[str, Any]:
 def bootstrap_table(ctx: Context, per_seed: list[dict[str, Any]]) -> Path:
     rows, runs = gather(per_seed)
     tests = BOOTSTRAP_TESTS
-    table, data = _rows_table(rows, list(tests))
+    table, data = rows_table(rows, list(tests))
     mean_rows = []
     for label, per in data.items():
         means = [per[s]["cumulative_iou"]["mean"] for s in tests]
@@ -360,7 +345,7 @@ def run_bootstrap(lab_ref: str, field_refs: list[str], out: str | Path, budget: 
     rows = {label: {s.name: [ctx.test(f"{tag}-on-{s.name}", ctx.dan(model), s, seed, label)]
                     for s in tests}
             for label, tag, model in (("start", "start", first), ("bootstrapped", "final", final))}
-    table, data = _rows_table(rows, [s.name for s in tests])
+    table, data = rows_table(rows, [s.name for s in tests])
     curves = {k: v[lab.name]["block_iou_curve"] for k, v in data.items()}
     return _write(ctx, "bootstrap-loop", f"Bootstrap from {lab.name} through "
                   + ", ".join(f.name for f in fields), table, data, runs, curves,
@@ -418,71 +403,9 @@ def run_feedback_experiments(names: list[str], budget: str = "default", out: str
 
 
 # -- the artefacts: Figures 7a and 7b, and Figure 8, one grid and one workspace ------------
-# What the paper says of them (by results folder); the verdicts are in docs/results.md.
-CLAIMS = {
-    "estimate": "Lab on Field cannot cope with the field; Field Est on Field performs like "
-                "Field on Field; the hand-coded controller takes long to reduce uncertainty.",
-    "retrain": "Controllers trained on one spec (Lab, Field) cannot cope with the mix; "
-               "Re Lab Field Est copes best of the DANs.",
-    "bootstrap": "the detection rate of Retrain Estimated (~60%) is close to that of Retrain "
-                 "Ground Truth (~65%) after the third iteration, on all four specs; using "
-                 "only the current estimated spec results in poor performance. (The paper's "
-                 "percentages are detection rates, block IoU of 5 steps in its figure; "
-                 "rfdan's table gives IoU, not a detection rate.)",
-}
-FEEDBACK_ROOT = "feedback"  # rfdan reproduce's folder of Figures 7-8
-FEEDBACK_TITLES = {"estimate": "Figure 7a", "retrain": "Figure 7b", "bootstrap": "Figure 8"}
-EXPERIMENTS_OF = {"fig7": ("estimate", "retrain"), "fig8": ("bootstrap",)}
-
-
-def results_table(r: Mapping[str, Any]) -> str:
-    """The table of one experiment's results.json (``feedback/estimate`` and the others):
-    its agent and budget, and cumulative IoU per controller and test spec."""
-    columns = [c for c in next(iter(r["rows"].values())) if c != "mean of the four"]
-    rows = []
-    for name, row in r["rows"].items():
-        cells = [fmt(row[c]["cumulative_iou"]) for c in columns]
-        if "mean of the four" in row:
-            cells.append(f"{row['mean of the four']:.3f}")
-        rows.append([name, *cells])
-    extra = ["mean of the four"] if any("mean of the four" in v for v in r["rows"].values()) else []
-    # Results made before --agent / --q-targets existed name no rule: ConvLSTM-DAN with
-    # all-action targets, which the command then ran.
-    rule = r.get("q_targets", "all")
-    named = "the paper's taken-action DQN" if rule == "taken" else "rfdan's all-action Q targets"
-    if (r["agent"], rule) != (PAPER_AGENT, PAPER_Q_TARGETS):
-        named += "; the paper's agent is Predictive-DAN with the DQN, section 4.3"
-    return (f"Agent: {r['agent']} ({named}); {r['budget']['train_episodes']:,} training and "
-            f"{r['budget']['retrain_episodes']:,} retraining episodes, seeds "
-            f"{', '.join(map(str, r['budget']['seeds']))}; cumulative IoU, mean ± sd over "
-            f"seeds.\n\n" + markdown_table(["controller", *columns, *extra], rows))
-
-
 def kept_section(keep: Path, budget_name: str) -> tuple[str, str, KeptTarget]:
-    """Figures 7-8 from the cells kept under ``keep`` (``rfdan kept-report``): the cells
-    finished, and each experiment's table where its finished target's ``table.md`` was
-    copied beside the cells (``KEEP/../feedback/NAME/``)."""
-    budget = BUDGETS[budget_name]
-    labs = [f"lab-A-seed{s}" for s in budget.seeds]
-    target = KeptTarget(keep, FEEDBACK_ROOT, labs + [f"{e}-seed{s}" for e in EXPERIMENTS
-                                                     for s in budget.seeds])
-    text = ("## Figures 7a, 7b and 8: experience feedback (Predictive-DAN, the paper's Q "
-            "rule)\n\n")
-    for experiment, title in FEEDBACK_TITLES.items():
-        table = keep.parent / FEEDBACK_ROOT / experiment / "table.md"
-        cells = [f"{experiment}-seed{s}" for s in budget.seeds]
-        done = sum(n in target.results for n in cells)
-        if table.is_file():
-            text += f"### {title}\n\n" + table.read_text().split("\n", 1)[-1].lstrip() + "\n"
-            if (table.parent / "curves.png").is_file():  # linked from KEEP/../report.md
-                text += f"\n![{title}]({FEEDBACK_ROOT}/{experiment}/curves.png)\n\n"
-            text += (f"The paper's claim: {CLAIMS[experiment]} Verdicts, with their "
-                     "figures: docs/results.md, section \"Figures 7a, 7b and 8\".\n\n")
-        else:
-            text += f"- {title} ({experiment}): {done} of {len(cells)} seeds finished.\n"
-    labs_done = sum(n in target.results for n in labs)
-    return ("Figures 7-8", text + f"- Lab models (shared): {labs_done} of {len(labs)} "
-            "finished.\n", target)
+    """Figures 7-8 from the cells kept under ``keep`` (``figure7_8_report.kept_section``)."""
+    return report.kept_section(keep, BUDGETS[budget_name].seeds)
 
 
 def run_artefacts(request: RunRequest) -> list[Path]:
@@ -499,10 +422,10 @@ def run_artefacts(request: RunRequest) -> list[Path]:
 FIGURE7 = Artefact(
     name="fig7", title="Figures 7a and 7b", section="4.3", budgets=tuple(BUDGETS),
     run=run_artefacts, folders=("feedback/estimate", "feedback/retrain"),
-    claims={k: CLAIMS[k] for k in EXPERIMENTS_OF["fig7"]}, options=frozenset({"agent", "q_targets"}),
-    group="feedback", kept=kept_section, render=results_table)
+    claims={k: report.CLAIMS[k] for k in EXPERIMENTS_OF["fig7"]}, options=frozenset({"agent", "q_targets"}),
+    group="feedback", kept=kept_section, render=report.results_table)
 FIGURE8 = Artefact(
     name="fig8", title="Figure 8", section="4.3", budgets=tuple(BUDGETS), run=run_artefacts,
-    folders=("feedback/bootstrap",), claims={"bootstrap": CLAIMS["bootstrap"]},
+    folders=("feedback/bootstrap",), claims={"bootstrap": report.CLAIMS["bootstrap"]},
     claim_has_numbers=frozenset({"bootstrap"}), options=frozenset({"agent", "q_targets"}),
-    group="feedback", render=results_table)  # its kept cells are in FIGURE7's section
+    group="feedback", render=report.results_table)  # its kept cells: FIGURE7's section

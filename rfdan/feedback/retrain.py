@@ -13,7 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from rfdan.dan.checkpoint import read_checkpoint
-from rfdan.dan.config import TrainConfig
+from rfdan.dan.config import NET_KEYS, TrainConfig
 from rfdan.dan.train import train
 from rfdan.world.sources import Source
 
@@ -25,8 +25,8 @@ def retrain_config(parent_config: dict[str, Any], parent: str | Path, episodes: 
     generator stream after the parent's, so it does not draw its parent's episodes again.
     The warm-ups are the parent's past: a fine-tuning run does not repeat them (and the
     field's partial supervision admits none)."""
-    base = TrainConfig(**{k: v for k, v in parent_config.items()
-                          if k in {f.name for f in dataclasses.fields(TrainConfig)}})
+    known = {f.name for f in dataclasses.fields(TrainConfig)} | set(NET_KEYS)
+    base = TrainConfig.from_saved({k: v for k, v in parent_config.items() if k in known})
     return base.replace(parent=str(parent), episodes=episodes, seed=seed,
                         stream=base.stream + 1,
                         epsilon_start=max(base.epsilon_end, 0.3),

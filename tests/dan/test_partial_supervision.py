@@ -66,7 +66,7 @@ def _masked_losses_by_hand(lr: DANLearner, index: np.ndarray) -> dict[str, float
     c, k, bands = lr.config, lr.spec.receiver_bands, lr.spec.bands
     detections = torch.from_numpy(lr.replay.detections[index])
     actions = torch.from_numpy(lr.replay.actions[index])
-    inputs = episode_inputs(detections, actions, k, on_off=c.on_off_ages)
+    inputs = episode_inputs(detections, actions, k, on_off=c.net.on_off_ages)
     with torch.no_grad():
         out, target = unroll(lr.net, inputs)[0], unroll(lr.target, inputs)[0]
     a = actions.numpy()

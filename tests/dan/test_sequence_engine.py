@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from rfdan.dan import convlstm, counterfactual as cf
-from rfdan.dan.config import TrainConfig
+from rfdan.dan.config import NetSize, TrainConfig
 from rfdan.dan.inputs import episode_inputs
 from rfdan.dan.networks import NetConfig, build_network, unroll, unroll_steps
 from rfdan.world.observation import channels
@@ -155,7 +155,8 @@ def test_batched_targets_equal_the_stepwise_walk(monkeypatch, agent, reward, kin
     (``branch_band_rows`` 240 splits the counterfactual steps over several calls)."""
     monkeypatch.setattr(cf, "BRANCH_BAND_ROWS", branch_band_rows)
     config = TrainConfig(agent=agent, reward=reward, counterfactual_stride=stride, block=2,
-                         counterfactual_actions=sampled, on_off_ages=on_off, soft_reward=True)
+                         counterfactual_actions=sampled, net=NetSize(on_off_ages=on_off),
+                         soft_reward=True)
     net = _net(kind, agent != "convlstm", k, classes, on_off, torch.float64, bands=8)
     truth, actions, codes, scores = _episodes(k, classes=classes)
     inputs = episode_inputs(truth, actions, k, scores, on_off).double()

@@ -175,6 +175,28 @@ def test_config_validation(tmp_path):
         load_config(bad)
 
 
+def test_the_network_block_is_read_nested_or_flat_and_refused_when_written_twice(tmp_path):
+    from rfdan.dan.config import NetSize, TrainConfig
+    nested, flat, both = (tmp_path / f"{n}.yaml" for n in ("nested", "flat", "both"))
+    nested.write_text("agent: dense-shared\nnet: {channels: 81, layers: 3}\n")
+    flat.write_text("agent: dense-shared\nchannels: 81\nlayers: 3\n")  # as before 2026-12-24
+    both.write_text("net: {channels: 8}\nchannels: 16\n")
+    assert load_config(nested) == load_config(flat)
+    assert load_config(nested).net == load_config("dense-shared").net  # the preset, nested now
+    assert load_config(nested).net == NetSize(channels=81, layers=3)
+    with pytest.raises(ConfigError, match=f"{both}: channels: written twice, as net.channels"):
+        load_config(both)
+    with pytest.raises(ConfigError, match="net.kernel_size: must be odd, got 4"):
+        config_from_dict({"net": {"kernel_size": 4}}, "c.yaml")
+    with pytest.raises(ConfigError, match="net.layer: unknown key"):
+        config_from_dict({"net": {"layer": 4}}, "c.yaml")
+    config = TrainConfig().replace(channels=8, layers=1)  # overrides may stay flat
+    assert config.net == NetSize(channels=8, layers=1) and config.to_dict()["net"]["channels"] == 8
+    old = {k: v for k, v in config.to_dict().items() if k != "net"} | {"channels": 8, "layers": 1}
+    assert TrainConfig.from_saved(old) == TrainConfig.from_saved(config.to_dict()) == config
+    assert TrainConfig(**config.to_dict()) == config  # a saved config.yaml's train block
+
+
 def test_cli_train_eval_and_bad_checkpoints(run_cli, tmp_path):
     spec = tmp_path / "tiny.yaml"
     spec.write_text("\n".join(f"{k}: {v}" for k, v in TINY.items()) + "\n")

@@ -111,11 +111,11 @@ def test_ctrl_c_stops_the_grid_in_one_line_and_the_same_command_finishes_it(run_
 
 def test_a_cell_stopped_inside_its_first_save_trains_afresh(tmp_path):
     # The race of the Ctrl-C test above: model.pt written, checkpoint.pt not yet.
-    from rfdan.dan.config import TrainConfig
+    from rfdan.dan.config import NetSize, TrainConfig
     from rfdan.experiments.workspace import Workspace
     from rfdan.world.spec_file import load_spec
     config = TrainConfig(episodes=32, batch_episodes=16, learn_batch=8, eval_every=1,
-                         eval_episodes=4, channels=4, layers=1)
+                         eval_episodes=4, net=NetSize(channels=4, layers=1))
     ws = Workspace(tmp_path / "w", 1, log=lambda line: None)
     out = tmp_path / "w" / "runs" / "cell"
     out.mkdir(parents=True)
