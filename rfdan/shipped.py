@@ -9,6 +9,7 @@ key, never a traceback and never a silent choice between the two values.
 """
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Any
 
@@ -77,6 +78,13 @@ class _StrictLoader(yaml.SafeLoader):
 
 _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
                               _StrictLoader.construct_mapping)
+# Numbers as people write them: YAML 1.1 (PyYAML's) reads 1e-4 and 1.0e300 as strings (its
+# floats need a dot and a signed exponent); YAML 1.2 and every other reader take them as
+# floats, and so does rfdan. Checked after PyYAML's own int and float patterns.
+_StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)(?:[eE][-+]?[0-9]+)$"),
+    list("-+0123456789."))
 
 
 def parse_yaml(path: Path, error: type[RfdanError] = SpecError) -> Any:

@@ -92,6 +92,9 @@ class DANLearner:
         self.source, self.config = source, config
         self.spec = spec = cover_of(source)  # the shape: bands, steps, receiver_bands
         self.device = resolve_device(config.device)
+        if config.block > spec.steps:
+            raise RfdanError(f"block: must be at most the episode's {spec.steps} steps, got "
+                             f"{config.block}")
         if config.supervision == "looked" and spec.n_classes:
             raise RfdanError("supervision: looked is for the binary world; "
                              f"{spec.name} has signal classes")

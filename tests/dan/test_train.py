@@ -1,6 +1,8 @@
 """The trainer: checkpoints, resume, determinism, the CLI, and a real learning test."""
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 import torch
@@ -14,7 +16,7 @@ from rfdan.errors import RfdanError
 from rfdan.world.spec_file import spec_from_dict
 from rfdan.dan.train import train
 from rfdan.world.streams import VALIDATION_TAG
-from tiny import QUICK, TINY, assert_same_run, quick
+from tiny import QUICK, TINY, assert_same_run, learner, quick
 
 
 @pytest.mark.parametrize("agent", ["convlstm", "predictive", "infomax", "dense-shared",
@@ -175,6 +177,26 @@ def test_config_validation(tmp_path):
         load_config(bad)
 
 
+def test_numbers_as_people_write_them_and_each_bad_value_blamed_on_its_key(tmp_path):
+    written = tmp_path / "sci.yaml"
+    written.write_text("lr: 1e-4\nepsilon_end: 5.0e-2\ngrad_clip: 1E1\n")  # YAML 1.1: strings
+    config = load_config(written)
+    assert (config.lr, config.epsilon_end, config.grad_clip) == (1e-4, 0.05, 10.0)
+    for data, message in (
+            ({"epsilon_start": 2.0}, "epsilon_start: must be in [0, 1], got 2.0"),
+            ({"epsilon_start": 0.1, "epsilon_end": 0.2}, "epsilon_end: must be in [0, epsilon_start]"),
+            ({"grad_clip": 0.0}, "grad_clip: must be above 0"),
+            ({"grad_clip": -1.0}, "grad_clip: must be above 0"),
+            ({"empty_weight": -0.1}, "empty_weight: must be at least 0"),
+            ({"infogain_weight": -1.0}, "infogain_weight: must be at least 0"),
+            ({"seed": 2**64}, "seed: must be in 0..2"),
+            ({"net": {"kernel_size": -1}}, "net.kernel_size: must be odd and at least 1")):
+        with pytest.raises(ConfigError, match=re.escape(f"c.yaml: {message}")):
+            config_from_dict(data, "c.yaml")
+    with pytest.raises(RfdanError, match="block: must be at most the episode's 24 steps, got 25"):
+        learner(block=25)  # TINY's episodes are 24 steps
+
+
 def test_the_network_block_is_read_nested_or_flat_and_refused_when_written_twice(tmp_path):
     from rfdan.dan.config import NetSize, TrainConfig
     nested, flat, both = (tmp_path / f"{n}.yaml" for n in ("nested", "flat", "both"))
@@ -186,7 +208,7 @@ def test_the_network_block_is_read_nested_or_flat_and_refused_when_written_twice
     assert load_config(nested).net == NetSize(channels=81, layers=3)
     with pytest.raises(ConfigError, match=f"{both}: channels: written twice, as net.channels"):
         load_config(both)
-    with pytest.raises(ConfigError, match="net.kernel_size: must be odd, got 4"):
+    with pytest.raises(ConfigError, match="net.kernel_size: must be odd and at least 1, got 4"):
         config_from_dict({"net": {"kernel_size": 4}}, "c.yaml")
     with pytest.raises(ConfigError, match="net.layer: unknown key"):
         config_from_dict({"net": {"layer": 4}}, "c.yaml")
