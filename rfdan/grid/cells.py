@@ -16,6 +16,7 @@ import contextlib
 import contextvars
 import hashlib
 import os
+import signal
 import threading
 import time
 import traceback
@@ -30,9 +31,10 @@ except ImportError:  # Windows: no POSIX locks; the grid runs each cell once the
     fcntl = None  # type: ignore[assignment]
 
 from rfdan.atomic import atomic_write_json, read_json
-from rfdan.errors import RfdanError
+from rfdan.errors import Interrupted, RfdanError
 from rfdan.grid.kept import keep_cell, outputs_path
 from rfdan.log import ensure_handler, logger
+from rfdan.stop import clear_stop, request_stop
 
 Log = Callable[[str], None]
 
@@ -172,6 +174,33 @@ def worker_init(threads: int) -> None:
     # after its threads started; `set_threads` limits numba at run time instead.
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(threads)
+    signal.signal(signal.SIGTERM, _worker_sigterm)
+
+
+def _worker_sigterm(signum: int, frame: Any) -> None:
+    """SIGTERM to a local pool's worker (the grid's client sends it when it is stopped; the
+    pool, when it breaks). Inside a cell, the cell ends with :class:`Interrupted` (a
+    training step has its own handler, which saves a checkpoint first). Between cells the
+    worker ends a moment later, not at once: it may be sending the last cell's result down
+    the pool's one result pipe, and dying in mid-message would leave the pool's reader
+    waiting for the rest of it forever (the grid's client then hung in its shutdown)."""
+    request_stop("SIGTERM to the grid's worker")
+    if _running[0]:
+        raise Interrupted("stopped by SIGTERM")
+    ending = threading.Timer(WORKER_GRACE, os._exit, args=(128 + signal.SIGTERM,))
+    ending.daemon = True
+    ending.start()
+
+
+WORKER_GRACE = 1.0  # seconds: a result's message is long sent by then
+
+
+def local_cell(root: str, cell: Cell, threads: int, version: str | None = None,
+               keep: str | None = None) -> tuple[dict[str, Any], float]:
+    """What a local pool's worker runs: a stop asked for between two cells is not the
+    next cell's (:func:`_worker_sigterm`)."""
+    clear_stop()
+    return timed_cell(root, cell, threads, version, keep)
 
 
 class Progress:

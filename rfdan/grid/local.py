@@ -19,7 +19,7 @@ from typing import Any
 
 from rfdan.errors import Interrupted, Terminated
 from rfdan.grid.backend import Event, Outcome
-from rfdan.grid.cells import Cell, Log, describe, timed_cell, worker_init
+from rfdan.grid.cells import Cell, Log, describe, local_cell, timed_cell, worker_init
 from rfdan.grid.settings import GridSettings
 
 
@@ -92,7 +92,7 @@ class LocalBackend:
                             break
                         cell = queue.popleft()
                         try:
-                            future = pool.submit(timed_cell, root, cell, self.settings.threads,
+                            future = pool.submit(local_cell, root, cell, self.settings.threads,
                                                  None, self.settings.keep)
                         except BrokenProcessPool:
                             queue.appendleft(cell)
