@@ -64,7 +64,8 @@ AGENTS = {row_label(*choice): choice for choice in (  # row label -> (agent, rew
     ("predictive", "in_iou", "taken"))}
 PAPER = {"ConvLSTM-DAN w/ db_iou": (0.62, 0.37, 0.50), "ConvLSTM-DAN w/ in_iou": (0.63, 0.38, 0.48),
          "Predictive-DAN": (0.68, 0.45, 0.44), "InfoMax-DAN": (0.75, 0.39, 0.52)}
-RULE = {"all": "all-action (rfdan)", "taken": "taken-action DQN (paper)"}
+RULE = {"all": "all-action (rfdan's)", "taken": "taken-action DQN (paper's rule)"}
+BASELINES = ("scan", "expert")
 
 
 def paper_figure(row: str) -> tuple[float, ...] | None:
@@ -73,9 +74,11 @@ def paper_figure(row: str) -> tuple[float, ...] | None:
 
 
 def rule(row: str) -> str:
+    """The Q rule a row used, as the table says it ("-" for a baseline)."""
+    if row not in AGENTS:
+        return "-"
     agent, _, q_targets = AGENTS[row]
     return "supervised (no RL)" if agent_of(agent).supervised else RULE[q_targets]
-BASELINES = ("scan", "expert")
 
 
 @dataclass(frozen=True)
@@ -230,16 +233,13 @@ def results_table(r: Mapping[str, Any],
     rows = []
     for name, row in r["rows"].items():
         base = name.replace(TAKEN, "")
-        rule_text = ("taken-action DQN (paper's rule)" if TAKEN in name else
-                     "supervised (no RL)" if base == "InfoMax-DAN" else
-                     "-" if base in BASELINES else "all-action (rfdan's)")
         paper = r["paper"].get(base)
         cells = []
         for w in WORLDS:
             cum = row.get(w, {}).get("cumulative_iou")
             note = notes.get((name, w))
             cells.append((fmt(cum) if cum else "–") + (f" ({note})" if note else ""))
-        rows.append([base, rule_text, *cells,
+        rows.append([base, rule(name), *cells,
                      " / ".join(f"{p:.2f}" for p in paper) if paper else ""])
     return markdown_table(["agent", "Q rule", "Stationary", "Non-stationary", "Multi-class",
                            "paper (S / N / M)"], rows)
