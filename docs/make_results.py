@@ -89,7 +89,7 @@ GENERATORS: dict[str, Block] = {
     "table2": Block("table2", "reproduce-default/results.json", "table2", DEFAULT),
     "table2-long": Block("table2", "reproduce-long/table2/results.json", None,
                          "rfdan reproduce table2 table3 fig7 fig8 --budget long --jobs 2 "
-                         "--threads 1 --keep docs/reproduce-long/cells"),
+                         "--threads 1 --keep docs/reproduce-long"),
     "table3": Block("table3", "table3-default/results.json", None,
                     "rfdan table 3 --budget default --jobs 2"),
     "figure7a": Block("fig7", "reproduce-feedback-default/results.json", "feedback/estimate",

@@ -109,10 +109,21 @@ def read_json(path: str | Path, what: str) -> Any:
     line naming it, never a traceback and never taken as done."""
     try:
         return json.loads(Path(path).read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise RfdanError(f"{path}: {what} is missing") from None
     except (OSError, UnicodeDecodeError, ValueError) as exc:
         why = "empty" if isinstance(exc, ValueError) and not Path(path).read_bytes().strip() \
             else f"damaged ({str(exc).splitlines()[0][:80]})"
         raise RfdanError(f"{path}: {what} is {why}; delete it to make it again") from None
+
+
+def read_text(path: str | Path, what: str) -> str:
+    """A text file rfdan wrote, as UTF-8; unreadable or not UTF-8 is one line naming it."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        why = "not UTF-8 text" if isinstance(exc, UnicodeDecodeError) else exc.strerror
+        raise RfdanError(f"{path}: {what} cannot be read ({why})") from None
 
 
 MARK = ".rfdan"  # in every folder rfdan made: it may write there again

@@ -94,3 +94,13 @@ def stops_when_asked(root: str, name: str) -> dict:
     checkpoint.write_text(json.dumps({"ticks": ticks, "why": stop_requested(),
                                       "pid": os.getpid(), "saved": time.time()}))
     raise Interrupted(f"interrupted ({stop_requested()}); saved a checkpoint")
+
+
+def makes_a_file(root: str, x: int, budget: dict | None = None) -> dict:
+    """Writes ``made/x.txt`` and records it as the cell's output (what kept cells carry)."""
+    from rfdan.grid.cells import record_output
+    path = Path(root) / "made" / f"{x}.txt"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(str(x * x))
+    record_output(root, path)
+    return {"x": x, "cumulative_iou": x / 10}

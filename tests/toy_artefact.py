@@ -38,12 +38,16 @@ def results_table(r: Mapping[str, Any]) -> str:
     return markdown_table(["row", "ours", "paper"], rows)
 
 
+def grid_cells(seeds: tuple[int, ...]) -> list[Cell]:
+    return [Cell(f"toy-seed{s}", seed_cell, {"seed": s}) for s in seeds]
+
+
 def run(request: RunRequest) -> list[Path]:
     budget, grid, root = open_experiment(BUDGETS, request.budget, request.out,
                                         f"results/toy-{request.budget}", request.grid,
                                         request.log, table="toy")
     seeds = budget.seeds
-    done = grid.run(root, [Cell(f"toy-seed{s}", seed_cell, {"seed": s}) for s in seeds])
+    done = grid.run(root, grid_cells(seeds))
     results = {"budget": request.budget, "paper": PAPER, "rows": {"square root": {
         "cumulative_iou": summarise([done[f"toy-seed{s}"]["cumulative_iou"] for s in seeds])}}}
     atomic_write_json(root / "results.json", results)
@@ -52,8 +56,9 @@ def run(request: RunRequest) -> list[Path]:
 
 
 def kept_section(keep: Path, budget: str) -> tuple[str, str, KeptTarget]:
-    names = [f"toy-seed{s}" for s in BUDGETS[budget].seeds]
-    target = KeptTarget(keep, "toy", names)
+    cells = grid_cells(BUDGETS[budget].seeds)
+    names = [c.name for c in cells]
+    target = KeptTarget(keep, "toy", cells)
     return "Table 9", f"## Table 9: the toy\n\n{score(target, names, 0.5)}\n", target
 
 

@@ -371,6 +371,15 @@ def experiment_cell(root: str, experiment: str, seed: int, budget: FeedbackBudge
     return EXPERIMENT_STEPS[experiment][0](ctx, seed)
 
 
+def grid_cells(b: FeedbackBudget, names: list[str], agent: str, q_targets: str,
+               threads: int) -> tuple[list[Cell], list[Cell]]:
+    """The lab models' cells (one per seed), then one cell per experiment and seed."""
+    settings = dict(budget=b, agent=agent, q_targets=q_targets, threads=threads)
+    return ([Cell(f"lab-A-seed{seed}", lab_cell, dict(seed=seed, **settings)) for seed in b.seeds],
+            [Cell(f"{name}-seed{seed}", experiment_cell, dict(experiment=name, seed=seed, **settings))
+             for name in names for seed in b.seeds])
+
+
 def run_feedback_experiments(names: list[str], budget: str = "default", out: str | Path =
                              "results/feedback", agent: str = PAPER_AGENT,
                              grid: Grid | None = None, log: Callable[[str], None] = LOG,
@@ -387,12 +396,9 @@ def run_feedback_experiments(names: list[str], budget: str = "default", out: str
     root = Path(out)
     claim_workspace(root, {"budget": budget, "agent": agent, "q_targets": q_targets,
                            **budget_settings(b)})
-    settings = dict(budget=b, agent=agent, q_targets=q_targets, threads=grid.threads)
-    grid.run(root, [Cell(f"lab-A-seed{seed}", lab_cell, dict(seed=seed, **settings))
-                    for seed in b.seeds])
-    done = grid.run(root, [Cell(f"{name}-seed{seed}", experiment_cell,
-                                dict(experiment=name, seed=seed, **settings))
-                           for name in names for seed in b.seeds])
+    labs, experiments = grid_cells(b, names, agent, q_targets, grid.threads)
+    grid.run(root, labs)
+    done = grid.run(root, experiments)
     ctx = Context(Workspace(root, 0, log, grid.threads), b, agent, q_targets)
     written = []
     for name in names:
@@ -405,7 +411,9 @@ def run_feedback_experiments(names: list[str], budget: str = "default", out: str
 # -- the artefacts: Figures 7a and 7b, and Figure 8, one grid and one workspace ------------
 def kept_section(keep: Path, budget_name: str) -> tuple[str, str, KeptTarget]:
     """Figures 7-8 from the cells kept under ``keep`` (``figure7_8_report.kept_section``)."""
-    return report.kept_section(keep, BUDGETS[budget_name].seeds)
+    labs, experiments = grid_cells(BUDGETS[budget_name], list(EXPERIMENTS), PAPER_AGENT,
+                                   PAPER_Q_TARGETS, 1)
+    return report.kept_section(keep, labs, experiments)
 
 
 def run_artefacts(request: RunRequest) -> list[Path]:

@@ -11,8 +11,11 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from rfdan.atomic import read_text
 from rfdan.experiments.kept_target import KeptTarget
 from rfdan.experiments.report import fmt, markdown_table, mean_curve, summarise
+from rfdan.grid.cells import Cell
+from rfdan.grid.kept import inside
 
 # Section 4.3: "For these experiments, our Predictive-DAN is the ML-based controller used",
 # with the paper's one-step DQN. ``--agent`` / ``--q-targets`` choose others, labelled.
@@ -58,28 +61,28 @@ def results_table(r: Mapping[str, Any]) -> str:
             f"seeds.\n\n" + markdown_table(["controller", *columns, *extra], rows))
 
 
-def kept_section(keep: Path, seeds: tuple[int, ...]) -> tuple[str, str, KeptTarget]:
+def kept_section(keep: Path, labs: list[Cell],
+                 experiments: list[Cell]) -> tuple[str, str, KeptTarget]:
     """Figures 7-8 from the cells kept under ``keep`` (``rfdan kept-report``): the cells
     finished, and each experiment's table where its finished target's ``table.md`` was
-    copied beside the cells (``KEEP/../feedback/NAME/``)."""
-    labs = [f"lab-A-seed{s}" for s in seeds]
-    target = KeptTarget(keep, FEEDBACK_ROOT, labs + [f"{e}-seed{s}" for e in EXPERIMENTS
-                                                     for s in seeds])
+    kept (``KEEP/feedback/NAME/``)."""
+    target = KeptTarget(keep, FEEDBACK_ROOT, labs + experiments)
+    seeds = sorted({c.kwargs["seed"] for c in labs})
     text = ("## Figures 7a, 7b and 8: experience feedback (Predictive-DAN, the paper's Q "
             "rule)\n\n")
     for experiment, title in FEEDBACK_TITLES.items():
-        table = keep.parent / FEEDBACK_ROOT / experiment / "table.md"
+        table = inside(keep, f"{FEEDBACK_ROOT}/{experiment}/table.md", "--keep")
         cells = [f"{experiment}-seed{s}" for s in seeds]
         done = sum(n in target.results for n in cells)
         if table.is_file():
-            text += f"### {title}\n\n" + table.read_text().split("\n", 1)[-1].lstrip() + "\n"
-            if (table.parent / "curves.png").is_file():  # linked from KEEP/../report.md
+            text += f"### {title}\n\n" + read_text(table, "a kept table").split("\n", 1)[-1].lstrip() + "\n"
+            if (table.parent / "curves.png").is_file():  # linked from KEEP/report.md
                 text += f"\n![{title}]({FEEDBACK_ROOT}/{experiment}/curves.png)\n\n"
             text += (f"The paper's claim: {CLAIMS[experiment]} Verdicts, with their "
                      "figures: docs/results.md, section \"Figures 7a, 7b and 8\".\n\n")
         else:
             text += f"- {title} ({experiment}): {done} of {len(cells)} seeds finished.\n"
-    labs_done = sum(n in target.results for n in labs)
+    labs_done = sum(c.name in target.results for c in labs)
     return ("Figures 7-8", text + f"- Lab models (shared): {labs_done} of {len(labs)} "
             "finished.\n", target)
 

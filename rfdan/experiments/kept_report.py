@@ -1,7 +1,7 @@
 """The report of a kept grid: Tables 2-3 and Figures 7-8 from the cells committed so far.
 
 Not a paper concept, but how the long grid of issue 34 (``rfdan reproduce table2 table3
-fig7 fig8 --budget long --keep docs/reproduce-long/cells``) is read while it runs over many
+fig7 fig8 --budget long --keep docs/reproduce-long``) is read while it runs over many
 sessions, and once it is done. ``rfdan kept-report KEEP --budget long`` reads only what is committed
 (``rfdan/grid/kept.py``): each target's finished cells, their results and their
 runs' curves and ``done.json``. It writes, for the artefacts of
@@ -14,8 +14,8 @@ in its own module; ``kept_target.py`` reads the cells):
   median validation IoU over the last fifth of the episodes against the fifth before; a
   change under 0.02 is flat), beside its number where it had not;
 - **Figures 7-8**: the cells finished, and each experiment's table where the finished
-  target's ``table.md`` was copied beside the cells (``KEEP/../feedback/NAME/table.md``),
-  with its ``curves.png`` linked relative to ``KEEP/..``, where the report is written;
+  target's ``table.md`` was kept (``KEEP/feedback/NAME/table.md``), with its
+  ``curves.png`` linked relative to ``KEEP``, where the report is written;
 - **the cost**: per target, the training runs' wall seconds (``done.json``, carried across
   resumes) and their CPU seconds where the run recorded them (runs since 2026-12-20).
 """
@@ -38,6 +38,7 @@ from rfdan.experiments.flattening import (
 )
 from rfdan.experiments.kept_target import KeptTarget
 from rfdan.experiments.report import markdown_table
+from rfdan.grid.kept import check_layout
 
 
 def flattening_section(targets: dict[str, KeptTarget]) -> str:
@@ -151,6 +152,7 @@ def kept_report(keep: str | Path, budget: str = "default") -> str:
     keep = Path(keep)
     if not keep.is_dir():
         raise RfdanError(f"{keep}: no such folder of kept cells")
+    check_layout(keep)
     kept = [a for a in paper.ARTEFACTS if a.kept is not None]
     if any(budget not in a.budgets for a in kept):
         known = [b for b in kept[0].budgets if all(b in a.budgets for a in kept)]

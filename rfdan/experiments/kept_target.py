@@ -1,7 +1,7 @@
 """A target's kept cells, read back: results, training runs, flattening and cost.
 
 Not a paper concept. What ``rfdan kept-report`` reads of one grid root kept under
-``--keep DIR`` (``rfdan/grid/kept.py``): each finished cell's result, its training runs'
+``--keep DIR`` (``rfdan/grid/kept.py``), checked as a restore checks it: each finished cell's result, its training runs'
 ``done.json`` and curves, whether each run had flattened (``flattening.py``), and
 :func:`score`, a row's ``mean ± sd`` with the seeds finished and the runs not yet flat.
 Each artefact's section of the kept report (``table2.kept_section``, ...) builds on these.
@@ -13,44 +13,68 @@ from typing import Any
 
 from rfdan.atomic import read_json
 from rfdan.dan.curves import read_curve
+from rfdan.errors import RfdanError, brief
 from rfdan.experiments.flattening import flattening, is_flat
 from rfdan.experiments.report import summarise
+from rfdan.grid.cells import Cell
+from rfdan.grid.kept import (
+    check_identity,
+    inside,
+    kept_root,
+    manifest_path,
+    read_manifest,
+    verified_files,
+)
 
 
 class KeptTarget:
-    """One grid root's kept cells (``KEEP/ROOT``): results, runs, flattening and cost."""
+    """One grid root's kept cells (``KEEP/cells/ROOT``): results, runs, flattening and cost.
 
-    def __init__(self, keep: Path, root: str, names: list[str]):
-        self.folder, self.names = keep / root, names
+    Each cell's manifest is checked as a restore checks it (``rfdan/grid/kept.py``): the
+    cell it records must be ``cells``' (another budget's or agent's is refused in one
+    line), every file must match its digest, no path may leave the folder."""
+
+    def __init__(self, keep: Path, root: str, cells: list[Cell]):
+        self.folder, self.names = kept_root(keep, root), [c.name for c in cells]
         self.results: dict[str, dict[str, Any]] = {}
         self.runs: dict[str, list[dict[str, Any]]] = {}  # cell -> its training runs
         listed: dict[str, list[str]] = {}
         owner: dict[str, str] = {}  # run -> the one cell it is counted in
-        for name in names:
-            path = self.folder / "cells" / f"{name}.json"
-            if path.is_file():
-                self.results[name] = read_json(path, "a kept cell's result")
-                listed[name] = [rel for rel in self._outputs(name) if rel.startswith("runs/")]
-                for rel in listed[name]:
-                    # A later cell also lists the runs it started from (Figure 8's lab
-                    # model): a run counts once, in its own cell where there is one.
-                    if rel not in owner or rel == f"runs/{name}":
-                        owner[rel] = name
+        for cell in cells:
+            name = cell.name
+            manifest = read_manifest(self.folder, name) if self.folder.is_dir() else None
+            if manifest is None:
+                continue
+            path = manifest_path(self.folder, name)
+            check_identity(manifest, path, name, cell.function, cell.kwargs)
+            verified_files(self.folder, manifest, path)
+            result = read_json(self.folder / "cells" / f"{name}.json", "a kept cell's result")
+            if not isinstance(result, dict):
+                raise RfdanError(f"{self.folder / 'cells' / name}.json: a kept cell's result "
+                                 f"is a JSON object, not {brief(result, 40)}")
+            self.results[name] = result
+            listed[name] = [rel for rel in manifest["outputs"] if rel.startswith("runs/")]
+            for rel in listed[name]:
+                # A later cell also lists the runs it started from (Figure 8's lab
+                # model): a run counts once, in its own cell where there is one.
+                if rel not in owner or rel == f"runs/{name}":
+                    owner[rel] = name
         for name, rels in listed.items():
             self.runs[name] = [self._run(rel) for rel in rels if owner[rel] == name]
 
-    def _outputs(self, name: str) -> list[str]:
-        path = self.folder / "cells" / f"{name}.outputs.json"
-        return read_json(path, "a kept cell's list of outputs") if path.is_file() else []
-
     def _run(self, rel: str) -> dict[str, Any]:
-        folder = self.folder / rel
+        folder = inside(self.folder, rel, str(self.folder))
         done = read_json(folder / "done.json", "a kept run's summary")
+        try:
+            episodes, wall = int(done["episodes"]), float(done["wall_s"])
+            cpu = None if done.get("cpu_s") is None else float(done["cpu_s"])
+        except (KeyError, TypeError, ValueError, AttributeError):
+            raise RfdanError(f"{folder / 'done.json'}: a kept run's summary holds numbers "
+                             "episodes and wall_s (and cpu_s where recorded)") from None
         curve = read_curve(folder)
-        change = flattening(curve, int(done["episodes"]))
-        return {"name": folder.name, "episodes": int(done["episodes"]),
-                "wall_s": float(done["wall_s"]), "cpu_s": done.get("cpu_s"), "change": change,
-                "curve": curve}
+        change = flattening(curve, episodes)
+        return {"name": folder.name, "episodes": episodes, "wall_s": wall, "cpu_s": cpu,
+                "change": change, "curve": curve}
 
     @property
     def finished(self) -> int:
@@ -58,7 +82,14 @@ class KeptTarget:
 
     def values(self, names: list[str]) -> list[float]:
         """The cumulative IoU of each of these cells that is finished."""
-        return [self.results[n]["cumulative_iou"] for n in names if n in self.results]
+        values = []
+        for name in (n for n in names if n in self.results):
+            value = self.results[name].get("cumulative_iou")
+            if not isinstance(value, int | float) or isinstance(value, bool):
+                raise RfdanError(f"{self.folder / 'cells' / name}.json: a kept cell's result "
+                                 f"has no number cumulative_iou (got {brief(value, 40)})")
+            values.append(float(value))
+        return values
 
     def not_flat(self, names: list[str]) -> list[str]:
         """``seed N +0.031`` for each run of these cells that had not flattened."""

@@ -81,14 +81,19 @@ def train_and_test(root: str, row: str, seed: int, budget: TableBudget,
                        budget.test_episodes, seed, row)
 
 
+def grid_cells(b: TableBudget, threads: int) -> list[Cell]:
+    """Every cell of the table: a dense or shared DAN, trained and tested, per seed."""
+    return [Cell(cell_name(row, seed), train_and_test,
+                 dict(row=row, seed=seed, budget=b, threads=threads))
+            for row in MODELS for seed in b.seeds]
+
+
 def run_table2(budget: str = "default", out: str | Path | None = None,
                grid: Grid | None = None, log: Callable[[str], None] = LOG) -> Path:
     """Train, test and tabulate every cell through ``grid``; returns the path of ``table.md``."""
     b, grid, root = open_experiment(BUDGETS, budget, out, f"results/table2-{budget}", grid,
                                     log, table=2)
-    cells = [Cell(cell_name(row, seed), train_and_test,
-                  dict(row=row, seed=seed, budget=b, threads=grid.threads))
-             for row in MODELS for seed in b.seeds]
+    cells = grid_cells(b, grid.threads)
     clock = InvocationClock(grid)
     log(f"Table 2 ({budget} budget) in {root}")
     done = grid.run(root, cells)
@@ -150,7 +155,7 @@ def kept_section(keep: Path, budget_name: str) -> tuple[str, str, KeptTarget]:
     """Table 2 from the cells kept under ``keep`` (``rfdan kept-report``): the seeds
     finished so far, and the runs that had not flattened."""
     budget = BUDGETS[budget_name]
-    target = KeptTarget(keep, "table2", [cell_name(r, s) for r in MODELS for s in budget.seeds])
+    target = KeptTarget(keep, "table2", grid_cells(budget, 1))
     rows: dict[str, dict[str, Any]] = {}
     notes: dict[str, str] = {}
     for row in MODELS:

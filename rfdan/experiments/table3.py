@@ -147,7 +147,7 @@ def test_baseline(root: str, name: str, env: str, seed: int, episodes: int) -> d
         name)
 
 
-def grid_cells(root: Path, b: TableBudget, threads: int) -> list[Cell]:
+def grid_cells(b: TableBudget, threads: int) -> list[Cell]:
     """Every cell of the table: the DANs', then the baselines'."""
     cells = [Cell(cell_name(row, env, seed), train_and_test,
                   dict(row=row, env=env, seed=seed, budget=b, threads=threads))
@@ -165,7 +165,7 @@ def run_table3(budget: str = "default", out: str | Path | None = None,
                                     log, table=3)
     clock = InvocationClock(grid)
     log(f"Table 3 ({budget} budget) in {root}")
-    done = grid.run(root, grid_cells(root, b, grid.threads))
+    done = grid.run(root, grid_cells(b, grid.threads))
     results = {}
     for env in ENVIRONMENTS.values():
         for seed in b.seeds:
@@ -252,7 +252,8 @@ def kept_section(keep: Path, budget_name: str) -> tuple[str, str, KeptTarget]:
                 for row in AGENTS}
     names_of.update({name: {env: [f"{name}-{env}-seed{s}" for s in budget.seeds]
                             for env in WORLDS} for name in BASELINES})
-    target = KeptTarget(keep, "table3", [n for row in names_of.values()
+    cells = {cell.name: cell for cell in grid_cells(budget, 1)}
+    target = KeptTarget(keep, "table3", [cells[n] for row in names_of.values()  # row by row
                                          for env_names in row.values() for n in env_names])
     rows: dict[str, dict[str, Any]] = {}
     notes: dict[tuple[str, str], str] = {}

@@ -153,7 +153,7 @@ def run_cell(root: str, cell: Cell, threads: int, version: str | None = None,
                 _outputs.paths = None
             atomic_write_json(done, result)
             if keep is not None:
-                keep_cell(root, keep, cell.name)
+                keep_cell(root, keep, cell.name, cell.function, cell.kwargs)
             return result
     finally:
         _cell_log.reset(token)

@@ -50,7 +50,7 @@ from rfdan.errors import Interrupted, RfdanError, Terminated, file_name
 from rfdan.grid.backend import Backend, Event
 from rfdan.grid.cells import Cell, Log, Progress, grid_log, result_path
 from rfdan.grid.dask import DaskBackend
-from rfdan.grid.kept import restore_cell
+from rfdan.grid.kept import check_keep_folder, checked_restore
 from rfdan.grid.local import LocalBackend
 from rfdan.grid.settings import GridSettings
 
@@ -123,11 +123,15 @@ class Grid:
             raise ValueError(f"grid: cell names repeat: {sorted(n for n in names if names.count(n) > 1)}")
         results: dict[str, dict[str, Any]] = {}
         todo, restored = [], 0
+        if self.keep is not None:  # every kept cell checked before one is restored
+            check_keep_folder(self.keep)
+            restores = [checked_restore(root, self.keep, c.name, c.function, c.kwargs)
+                        for c in cells if not result_path(root, c.name).is_file()]
+            for restore in filter(None, restores):
+                restore.write()  # finished elsewhere and committed: read back
+                restored += 1
         for cell in cells:
             path = result_path(root, cell.name)
-            if not path.is_file() and self.keep is not None and \
-                    restore_cell(root, self.keep, cell.name):
-                restored += 1  # finished elsewhere and committed: read back
             if path.is_file():
                 results[cell.name] = read_json(path, "a finished cell's result")
                 if f"{root}/{cell.name}" not in self.ran:

@@ -50,9 +50,13 @@ def test_a_toy_artefact_in_one_line_is_in_the_kept_report_and_the_results_page(w
                                                                                tmp_path,
                                                                                monkeypatch):
     from rfdan.experiments.kept_report import kept_report
-    keep = tmp_path / "cells"
-    (keep / "toy" / "cells").mkdir(parents=True)
-    (keep / "toy" / "cells" / "toy-seed0.json").write_text('{"cumulative_iou": 0.25}')
+    from rfdan.grid.kept import keep_cell
+    keep, root = tmp_path / "keep", tmp_path / "toy"
+    (root / "cells").mkdir(parents=True)
+    (root / "cells" / "toy-seed0.json").write_text('{"cumulative_iou": 0.25}')
+    (root / "cells" / "toy-seed0.outputs.json").write_text("[]")
+    cell = toy_artefact.grid_cells((0,))[0]
+    keep_cell(root, keep, cell.name, cell.function, cell.kwargs)
     report = kept_report(keep, "quick")
     assert "## Table 9: the toy\n\n0.250 (1 of 2 seeds) (paper 0.50)" in report
     assert report.startswith("# Tables 2, 3, 9 and Figures 7-8, quick budget")

@@ -25,14 +25,28 @@ def _run(folder, episodes, values, cpu_s=None):
          "eval_cumulative_iou": values[-1]}))
 
 
-def _cell(root, name, score, values=None, cpu_s=None, episodes=40_000):
+def _long_cells() -> dict:
+    from rfdan.experiments import figure7_8, table3
+    labs, experiments = figure7_8.grid_cells(
+        figure7_8.BUDGETS["long"], list(figure7_8.EXPERIMENTS), figure7_8.PAPER_AGENT,
+        figure7_8.PAPER_Q_TARGETS, 1)
+    return {c.name: c for c in [*table3.grid_cells(table3.BUDGETS["long"], 1), *labs,
+                                *experiments]}
+
+
+def _cell(keep, root_name, name, score, values=None, cpu_s=None, episodes=40_000,
+          outputs=None):
+    """A finished cell of the long grid, made in a scratch root and kept as a grid keeps it."""
+    from rfdan.grid.kept import keep_cell
+    root = keep.parent / "roots" / root_name
     (root / "cells").mkdir(parents=True, exist_ok=True)
-    outputs = []
     if values is not None:
         _run(root / "runs" / name, episodes, values, cpu_s)
-        outputs.append(f"runs/{name}")
+    outputs = outputs if outputs is not None else [f"runs/{name}"] if values is not None else []
     (root / "cells" / f"{name}.json").write_text(json.dumps({"cumulative_iou": score}))
     (root / "cells" / f"{name}.outputs.json").write_text(json.dumps(outputs))
+    cell = _long_cells()[name]
+    keep_cell(root, keep, name, cell.function, cell.kwargs)
 
 
 FLAT = [0.1] * 6 + [0.5, 0.5, 0.5, 0.5]
@@ -41,13 +55,12 @@ RISING = [0.1] * 6 + [0.4, 0.4, 0.5, 0.5]  # the last fifth moved +0.10
 
 @pytest.fixture
 def keep(tmp_path):
-    keep = tmp_path / "cells"
-    t3 = keep / "table3"
-    _cell(t3, "stationary-infomax-in_iou-seed0", 0.4, FLAT, cpu_s=390.0)
-    _cell(t3, "stationary-infomax-in_iou-seed1", 0.6, RISING)
-    _cell(t3, "scan-stationary-seed0", 0.3)
-    _cell(t3, "scan-stationary-seed1", 0.3)
-    _cell(t3, "scan-stationary-seed2", 0.3)
+    keep = tmp_path / "keep"
+    _cell(keep, "table3", "stationary-infomax-in_iou-seed0", 0.4, FLAT, cpu_s=390.0)
+    _cell(keep, "table3", "stationary-infomax-in_iou-seed1", 0.6, RISING)
+    _cell(keep, "table3", "scan-stationary-seed0", 0.3)
+    _cell(keep, "table3", "scan-stationary-seed1", 0.3)
+    _cell(keep, "table3", "scan-stationary-seed2", 0.3)
     return keep
 
 
@@ -71,7 +84,7 @@ def test_a_kept_report_tabulates_the_finished_seeds_and_marks_what_had_not_flatt
 
 
 def test_a_finished_figure_copied_beside_the_cells_is_shown_with_its_curves(keep):
-    folder = keep.parent / "feedback" / "bootstrap"
+    folder = keep / "feedback" / "bootstrap"
     folder.mkdir(parents=True)
     (folder / "table.md").write_text("## Figure 8\n\n| controller | test |\n|---|---|\n"
                                      "| 1 Lab | 0.300 ± 0.010 |\n")
@@ -85,11 +98,9 @@ def test_a_finished_figure_copied_beside_the_cells_is_shown_with_its_curves(keep
 
 def test_a_run_listed_by_two_cells_counts_once_in_its_own_cell(keep):
     # Figure 8's bootstrap cell lists the lab model it started from among its outputs.
-    fb = keep / "feedback"
-    _cell(fb, "lab-A-seed0", 0.5, RISING)
-    _cell(fb, "bootstrap-seed0", 0.6, FLAT)
-    listed = fb / "cells" / "bootstrap-seed0.outputs.json"
-    listed.write_text(json.dumps(["runs/lab-A-seed0", "runs/bootstrap-seed0"]))
+    _cell(keep, "feedback", "lab-A-seed0", 0.5, RISING)
+    _cell(keep, "feedback", "bootstrap-seed0", 0.6, FLAT,
+          outputs=["runs/lab-A-seed0", "runs/bootstrap-seed0"])
     report = kept_report(keep, "long")
     assert report.count("| Figures 7-8 | lab-A-seed0 | 40,000 |") == 1
     assert "2 of 4 runs had flattened" in report  # two Table 3 runs, two Figure 7-8 runs
@@ -98,11 +109,9 @@ def test_a_run_listed_by_two_cells_counts_once_in_its_own_cell(keep):
 
 def test_runs_of_two_budgets_in_one_target_get_a_budget_proposal_each(keep):
     # Figures 7-8: lab models of 40,000 episodes, retrainings of 10,000.
-    fb = keep / "feedback"
-    _cell(fb, "lab-A-seed0", 0.5, RISING)
-    _cell(fb, "bootstrap-seed0", 0.6, RISING, episodes=10_000)
-    (fb / "cells" / "bootstrap-seed0.outputs.json").write_text(
-        json.dumps(["runs/lab-A-seed0", "runs/bootstrap-seed0"]))
+    _cell(keep, "feedback", "lab-A-seed0", 0.5, RISING)
+    _cell(keep, "feedback", "bootstrap-seed0", 0.6, RISING, episodes=10_000,
+          outputs=["runs/lab-A-seed0", "runs/bootstrap-seed0"])
     report = kept_report(keep, "long")
     assert "- Figures 7-8, runs of 40,000 episodes: " in report
     assert "- Figures 7-8, runs of 10,000 episodes: " in report
@@ -116,3 +125,24 @@ def test_kept_report_on_the_command_line(run_cli, keep, tmp_path):
     assert out.read_text() == kept_report(keep, "long")
     r = run_cli("kept-report", tmp_path / "nowhere")
     assert r.code == 2 and len(r.err.strip().splitlines()) == 1 and "nowhere" in r.err
+
+
+def test_a_report_of_another_budget_or_agent_than_the_cells_kept_is_refused(run_cli, keep):
+    r = run_cli("kept-report", keep, "--budget", "quick")
+    assert r.code == 2 and len(r.err.strip().splitlines()) == 1
+    assert "kept from a cell with arguments.budget" in r.err
+
+
+def test_damaged_kept_files_are_one_line(run_cli, keep):
+    kept = keep / "cells" / "table3"
+    done = kept / "runs" / "stationary-infomax-in_iou-seed1" / "done.json"
+    done.write_text("{}")
+    r = run_cli("kept-report", keep, "--budget", "long")
+    assert r.code == 2 and "its SHA-256 differs" in r.err  # altered after it was kept
+    table = keep / "feedback" / "bootstrap" / "table.md"
+    table.parent.mkdir(parents=True)
+    table.write_bytes(b"\xff\xfe not text")
+    from rfdan.errors import RfdanError
+    from rfdan.experiments.figure7_8_report import kept_section
+    with pytest.raises(RfdanError, match="not UTF-8 text"):
+        kept_section(keep, [], [])

@@ -18,18 +18,20 @@ def test_a_grid_finishes_on_a_second_clone_from_the_cells_the_first_kept(run_cli
     assert whole.code == 0, whole.err
     r = run_cli(*args, keep, "--out", first / "table2")
     assert r.code == 0, r.err
-    kept = keep / "table2"
-    names = sorted(p.stem for p in (kept / "cells").glob("*.json") if ".outputs" not in p.name)
+    kept = keep / "cells" / "table2"
+    names = sorted(p.name[:-len(".kept.json")] for p in (kept / "cells").glob("*.kept.json"))
     assert len(names) == 3
     # Small enough to commit: results, weights and curves, never a checkpoint.
     assert not list(kept.rglob("checkpoint.pt")) and list(kept.rglob("best.pt"))
     assert sum(p.stat().st_size for p in kept.rglob("*") if p.is_file()) < 5_000_000
     # The first clone was interrupted after two cells: the third was never kept.
     lost = names[0]
-    (kept / "cells" / f"{lost}.json").unlink()
-    for run in json.loads((kept / "cells" / f"{lost}.outputs.json").read_text()):
+    manifest = kept / "cells" / f"{lost}.kept.json"
+    for run in json.loads(manifest.read_text())["outputs"]:
         shutil.rmtree(kept / run, ignore_errors=True)
         (kept / run).unlink(missing_ok=True)
+    manifest.unlink()
+    (kept / "cells" / f"{lost}.json").unlink()
     # A fresh clone: nothing but the committed folder. Two cells restored, one run.
     r = run_cli(*args, keep, "--out", second / "table2")
     assert r.code == 0, r.err
@@ -57,9 +59,9 @@ def test_keep_refuses_table_4_in_one_line(run_cli, tmp_path):
     assert not (tmp_path / "t").exists() and not (tmp_path / "k").exists()
 
 
-def test_a_finished_targets_tables_are_copied_beside_the_keep_folder(tmp_path):
+def test_a_finished_targets_tables_are_kept_in_the_keep_folder(tmp_path):
     from rfdan.grid.kept import keep_tables
-    out, keep = tmp_path / "results", tmp_path / "docs" / "cells"
+    out, keep = tmp_path / "results", tmp_path / "docs"
     folder = out / "feedback" / "estimate"
     folder.mkdir(parents=True)
     for name, data in [("table.md", b"# Figure 7a\n"), ("results.json", b"{}"),
@@ -75,7 +77,7 @@ def test_a_finished_targets_tables_are_copied_beside_the_keep_folder(tmp_path):
 
 def test_a_kept_table_is_left_when_the_invocation_ran_none_of_its_cells(tmp_path):
     from rfdan.grid.kept import keep_tables
-    out, keep = tmp_path / "results", tmp_path / "docs" / "cells"
+    out, keep = tmp_path / "results", tmp_path / "docs"
     folder = out / "table2"
     folder.mkdir(parents=True)
     (folder / "table.md").write_text("This invocation took 0 s and ran 0 cells.\n")
@@ -92,7 +94,7 @@ def test_a_kept_table_is_left_when_the_invocation_ran_none_of_its_cells(tmp_path
 
 @pytest.mark.slow
 def test_reproduce_run_again_on_finished_kept_cells_leaves_their_kept_table(run_cli, tmp_path):
-    keep = tmp_path / "docs" / "cells"
+    keep = tmp_path / "docs"
     args = ("reproduce", "table2", "--budget", "quick", "--jobs", "1", "--keep", keep, "--out")
     r = run_cli(*args, tmp_path / "first")
     assert r.code == 0, r.err
