@@ -8,7 +8,7 @@ from pathlib import Path
 
 import click
 
-from rfdan.atomic import atomic_write_json, check_writable
+from rfdan.atomic import WRITTEN_BY, atomic_write_json, claim_file
 from rfdan.cli.options import (
     CONFIG_HELP,
     COUNT,
@@ -16,6 +16,7 @@ from rfdan.cli.options import (
     THREADS,
     TRAIN_BUDGETS,
     budget_option,
+    force_option,
     progress_bar,
     renamed,
     spec_option,
@@ -47,12 +48,13 @@ from rfdan.world.spec_file import load_spec
 @click.option("--looks", "looks_name", default=None,
               help="the controller whose looks are used (a diagnostic: it looks, --controller "
                    "predicts) [default: --controller's own]")
+@force_option("--json")
 def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, episodes: int,
                  seed: int, block: int, late_from: int | None, json_path: Path | None,
-                 looks_name: str | None) -> None:
+                 looks_name: str | None, force: bool) -> None:
     """Evaluate a controller on fresh episodes of a spec and print the IoU table."""
     if json_path is not None:
-        check_writable(json_path, "--json")  # before the evaluation, not after it
+        claim_file(json_path, "--json", force)  # before the evaluation, not after it
     spec = load_source(spec_ref)
     assumed = load_spec(assume_ref) if assume_ref else cover_of(spec)
     controller = make_controller(controller_name, assumed, looks=looks_name)
@@ -62,7 +64,7 @@ def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, ep
                           late_from=late_from, label=label, progress=update)
     click.echo(result.table())
     if json_path is not None:
-        atomic_write_json(json_path, result.to_json())
+        atomic_write_json(json_path, {"written_by": WRITTEN_BY, **result.to_json()})
         click.echo(f"wrote {json_path}")
 
 
@@ -150,13 +152,14 @@ def train_command(spec_ref: str, agent: str | None, config_ref: str | None, rewa
 @click.option("--reference", default="scan", show_default=True,
               help="scan (its score on the first run's spec), zoo:NAME (a shipped agent's "
                    "curve) or none")
-def plot_command(runs: tuple[Path, ...], out: Path, reference: str) -> None:
+@force_option("--out")
+def plot_command(runs: tuple[Path, ...], out: Path, reference: str, force: bool) -> None:
     """Draw the learning curves of training runs (validation IoU against episodes and
     against wall time) to one PNG; needs matplotlib (the [plot] extra)."""
     from rfdan.dan.curves import draw_runs
     if out.suffix.lower() != ".png":
         raise RfdanError(f"--out: {out}: the file name must end in .png (the image is a PNG)")
-    check_writable(out, "--out")
+    claim_file(out, "--out", force)
     click.echo(f"wrote {draw_runs(list(runs), out, reference)}")
 
 
@@ -170,13 +173,14 @@ def plot_command(runs: tuple[Path, ...], out: Path, reference: str) -> None:
 @click.option("--out", "png", type=click.Path(dir_okay=False, path_type=Path),
               help="also draw the episode as an image, FILE.png (needs matplotlib)")
 @renamed("--png", "--out")
+@force_option("--out")
 def show_command(controller_name: str, spec_ref: str, assume_ref: str | None, seed: int,
-                 png: Path | None) -> None:
+                 png: Path | None, force: bool) -> None:
     """Draw one episode: signals, sampled bands, predictions and errors over time."""
     if png is not None:
         if png.suffix.lower() != ".png":
             raise RfdanError(f"--out: {png}: the file name must end in .png (the image is a PNG)")
-        check_writable(png, "--out")
+        claim_file(png, "--out", force)
     spec = load_spec(spec_ref)
     controller = make_controller(controller_name, load_spec(assume_ref) if assume_ref else spec)
     click.echo(show_episode(controller, spec, seed, png))

@@ -16,6 +16,7 @@ from rfdan.cli.options import (
     THREADS,
     budget_option,
     feedback_agent_options,
+    force_option,
     grid_options,
     make_grid,
 )
@@ -108,11 +109,12 @@ def reproduce_command(targets: tuple[str, ...], budget: str, agent: str, q_targe
 @budget_option(EXPERIMENT_BUDGETS, help="the budget the kept grid ran (its cells and episodes)")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="write the report here (atomically) [default: print it]")
-def kept_report_command(keep: Path, budget: str, out: Path | None) -> None:
+@force_option("--out")
+def kept_report_command(keep: Path, budget: str, out: Path | None, force: bool) -> None:
     """Tables 2-3 and Figures 7-8 from a grid's kept cells (--keep KEEP): scores so far,
     whether each run had flattened, and the cost."""
     from rfdan.experiments.kept_report import kept_report, write_kept_report
     if out is None:
         click.echo(kept_report(keep, budget), nl=False)
     else:
-        click.echo(str(write_kept_report(keep, out, budget)))
+        click.echo(str(write_kept_report(keep, out, budget, force)))

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import click
 
-from rfdan.atomic import check_writable
-from rfdan.cli.options import COUNT, SEED, spec_option
+from rfdan.atomic import claim_file
+from rfdan.cli.options import COUNT, SEED, force_option, spec_option
 from rfdan.errors import RfdanError
 from rfdan.registry import make_controller, make_controllers
 from rfdan.world.episode_set import store_spec_episodes
@@ -70,14 +70,15 @@ def store_sample_command(store: Path, collection: str, spec_ref: str, episodes: 
 @click.option("--root", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="minari: datasets folder [default: Minari's: MINARI_DATASETS_PATH or "
                    "~/.minari/datasets]")
+@force_option("TARGET")
 def store_export_command(store: Path, target: str, collection: str | None, fmt: str,
                          controller_name: str | None, spec_ref: str | None,
-                         root: Path | None) -> None:
+                         root: Path | None, force: bool) -> None:
     """Write a store's episodes (or one collection's) to an .npz, or one collection to a
     Minari dataset (full states played by --controller; partial episodes as they are, with
     NaN rewards: they have no truth)."""
     if fmt == "npz":
-        check_writable(Path(target), "TARGET")
+        claim_file(Path(target), "TARGET", force)
         with EpisodeStore(store, readonly=True) as s:
             click.echo(f"exported {export_npz(s, target, collection)} episodes to {target}")
         return

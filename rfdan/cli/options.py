@@ -13,6 +13,7 @@ every command (``tests/cli/test_vocabulary.py`` walks them all).
 - ``--episodes``, ``--jobs``, ``--threads``: whole numbers >= 1.
 - ``--out``: where results go.
 - ``--config``: a training config (file or shipped preset, listed).
+- ``--force``: replace a named output file rfdan did not write (:func:`force_option`).
 
 Old spellings users may have in scripts (``--from``, ``--png``) give one line naming the
 new one (:func:`renamed`).
@@ -93,6 +94,14 @@ def spec_option(*names: str, help: str, **kwargs) -> Callable:
 def budget_option(choices: tuple[str, ...], help: str = BUDGET_HELP) -> Callable:
     return click.option("--budget", type=click.Choice(choices), default="default",
                         show_default=True, help=help)
+
+
+def force_option(option: str) -> Callable:
+    """``--force``: replace what ``option`` names though rfdan did not write it (the output
+    policy, ``rfdan/atomic.py``)."""
+    return click.option("--force", is_flag=True,
+                        help=f"replace {option}'s file even if rfdan did not write it (a "
+                             "link there is replaced, never followed)")
 
 
 def renamed(old: str, new: str) -> Callable:

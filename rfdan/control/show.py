@@ -18,12 +18,11 @@ when matplotlib is installed.
 """
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import numpy as np
 
-from rfdan.atomic import atomic_write_bytes
+from rfdan.atomic import save_png
 from rfdan.control.controllers import Controller
 from rfdan.control.rollout import Rollout, rollout
 from rfdan.errors import RfdanError
@@ -116,11 +115,7 @@ def episode_png(batch: EpisodeBatch, result: Rollout, path: str | Path, e: int =
     axes[-1].set_ylim(0, 1.05)
     axes[-1].set_ylabel("IoU")
     axes[-1].set_xlabel("step")
-    fig.tight_layout()
-    buffer = io.BytesIO()
-    fig.savefig(buffer, format="png", dpi=100)
-    plt.close(fig)
-    return atomic_write_bytes(path, buffer.getvalue())  # atomic, like every result file
+    return save_png(fig, path)  # atomic, like every result file, and signed as rfdan's
 
 
 def show_episode(controller: Controller, spec: Spec, seed: int = 0,

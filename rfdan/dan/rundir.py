@@ -72,9 +72,7 @@ class RunDirectory:
 
     def claim(self) -> None:
         """Lock the directory for this process, or refuse in one line."""
-        # Never into a folder of someone else's files; a run made before the mark is ours.
-        claim_folder(self.out, "--out", made_by_rfdan=("config.yaml", "spec.yaml"),
-                     only=(".lock",))
+        claim_folder(self.out, "--out")  # never into a folder of someone else's files
         try:
             fd = os.open(self.out / ".lock", os.O_RDWR | os.O_CREAT, 0o666)
         except OSError as exc:

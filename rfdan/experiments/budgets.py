@@ -50,7 +50,7 @@ def budget_settings(budget: Any) -> dict[str, Any]:
 def claim_workspace(root: Path, settings: dict[str, Any]) -> None:
     """Refuse to mix budgets or agents in one workspace: cached steps would be reused."""
     settings = json.loads(json.dumps(settings))  # tuples to lists, as read back
-    claim_folder(root, "--out", made_by_rfdan=("settings.json",))  # never someone else's files
+    claim_folder(root, "--out")  # never someone else's files
     path = root / "settings.json"
     if path.is_file():
         saved = read_json(path, "the experiment's settings file")

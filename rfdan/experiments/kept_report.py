@@ -24,7 +24,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from rfdan.atomic import atomic_write_text
+from rfdan.atomic import atomic_write_text, claim_file
 from rfdan.errors import RfdanError
 from rfdan.experiments import paper
 from rfdan.experiments.flattening import (
@@ -186,6 +186,8 @@ def _titles(labels: list[str]) -> str:
     return " and ".join(parts + rest)
 
 
-def write_kept_report(keep: str | Path, out: str | Path, budget: str = "default") -> Path:
+def write_kept_report(keep: str | Path, out: str | Path, budget: str = "default",
+                      force: bool = False) -> Path:
+    claim_file(out, "--out", force)
     atomic_write_text(Path(out), kept_report(keep, budget))
     return Path(out)

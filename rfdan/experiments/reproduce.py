@@ -82,9 +82,7 @@ def reproduce(names: list[str], budget: str = "default", out: str | Path | None 
         for artefact in chosen:
             if not artefact.keepable:
                 raise RfdanError(artefact.keep_refused)
-    folders = {folder.split("/")[0] for a in paper.ARTEFACTS if a.in_reproduce for folder in a.folders}
-    out = claim_folder(out or f"results/reproduce-{budget}", "--out",
-                       only=("report.md", "results.json", *sorted(folders)))  # a run of before the mark
+    out = claim_folder(out or f"results/reproduce-{budget}", "--out")
     claims = paper_claims()
     sections, everything, times = [], {}, {}
     start = time.perf_counter()

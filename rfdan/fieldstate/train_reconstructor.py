@@ -84,7 +84,7 @@ def train_reconstructor(config: ReconConfig, out: str | Path,
     them by name, ``rfdan/registry.py``). It is called after the torch seed is set, so a
     trained agent's network draws from the same stream in every run."""
     source = training_source(config)  # a bad spec or weight is refused before --out is made
-    out = claim_folder(out, "--out", made_by_rfdan=("checkpoint.pt", "metrics.csv"))
+    out = claim_folder(out, "--out")
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
     geometry = cover_of(source)

@@ -43,7 +43,13 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from rfdan.atomic import atomic_write_bytes, atomic_write_json, claim_folder, read_json
+from rfdan.atomic import (
+    atomic_write_bytes,
+    atomic_write_json,
+    claim_folder,
+    mark_folder,
+    read_json,
+)
 from rfdan.errors import RfdanError, brief
 
 RUN_FILES = ("model.pt", "best.pt", "config.yaml", "spec.yaml", "metrics.csv", "timing.csv",
@@ -222,11 +228,14 @@ class Restore:
     """A kept cell checked and read, ready to be written into its root."""
     files: dict[Path, bytes]  # the result's last: the mark that the cell is done
     outputs: tuple[Path, list[str]]
+    folders: tuple[Path, ...]  # the run folders restored: rfdan's, so marked (claim_folder)
 
     def write(self) -> None:
         *others, result = self.files.items()
         for target, data in others:
             atomic_write_bytes(target, data)
+        for folder in self.folders:
+            mark_folder(folder)
         atomic_write_json(*self.outputs)
         atomic_write_bytes(*result)
 
@@ -246,8 +255,11 @@ def checked_restore(root: str | Path, keep: str | Path, name: str,
     result = f"cells/{name}.json"
     order = [rel for rel in contents if rel != result] + [result]
     where = f"{path}: restoring into {root}"
+    folders = tuple(inside(root, rel, where) for rel in manifest["outputs"]
+                    if any(f.startswith(f"{rel}/") for f in contents))
     return Restore({inside(root, rel, where): contents[rel] for rel in order},
-                   (inside(root, f"cells/{name}.outputs.json", where), manifest["outputs"]))
+                   (inside(root, f"cells/{name}.outputs.json", where), manifest["outputs"]),
+                   folders)
 
 
 def restore_cell(root: str | Path, keep: str | Path, name: str, function: Callable[..., Any],

@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from rfdan.atomic import atomic_write_bytes
+from rfdan.atomic import WRITTEN_BY, atomic_write_bytes
 from rfdan.errors import RfdanError, brief
 from rfdan.world.store import FORMAT, KINDS, EpisodeStore
 
@@ -37,7 +37,9 @@ def export_npz(store: EpisodeStore, path: str | Path, collection: str | None = N
         raise RfdanError(f"{store.path}: nothing to export"
                          + (f" in collection {collection!r}" if collection else ""))
     buffer = io.BytesIO()
-    np.savez_compressed(buffer, index=np.array(json.dumps({"format": FORMAT, "episodes": index})),
+    # rfdan's signature first: its member name leads the file (atomic.written_by_rfdan)
+    np.savez_compressed(buffer, written_by_rfdan=np.array(WRITTEN_BY),
+                        index=np.array(json.dumps({"format": FORMAT, "episodes": index})),
                         **arrays)  # type: ignore[arg-type]  # numpy's stub: **kwds as allow_pickle
     atomic_write_bytes(path, buffer.getvalue())
     return len(index)
@@ -53,7 +55,7 @@ def read_export(path: str | Path) -> tuple[dict[str, Any], dict[str, np.ndarray]
     try:
         with np.load(path) as data:
             index = json.loads(str(data["index"]))
-            arrays = {k: data[k] for k in data.files if k != "index"}
+            arrays = {k: data[k] for k in data.files if k not in ("index", "written_by_rfdan")}
     except (OSError, EOFError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         raise RfdanError(f"{path}: not an rfdan episode export ({exc})") from None
     if not isinstance(index, dict) or index.get("format") != FORMAT:

@@ -93,7 +93,12 @@ def test_an_out_folder_rfdan_made_is_used_again(run_cli, tmp_path):
     assert run_cli("train", "--spec", spec, "--config", config, "--out", out).code == 0
     assert (out / ".rfdan").is_file()
     assert run_cli("train", "--resume", "--episodes", "24", "--out", out).code == 0
-    (out / ".rfdan").unlink()  # a run made before the mark is known by its files
+    # Without the mark, a folder of config.yaml and spec.yaml could be anyone's: refused,
+    # with how to claim it; the empty mark a user adds makes it rfdan's again.
+    (out / ".rfdan").unlink()
+    one_line(run_cli("train", "--resume", "--episodes", "32", "--out", out),
+             "holds files rfdan did not write")
+    (out / ".rfdan").write_text("")
     assert run_cli("train", "--resume", "--episodes", "32", "--out", out).code == 0
 
 

@@ -190,7 +190,7 @@ def test_written_files_follow_the_umask(tmp_path):
     assert stat.S_IMODE((tmp_path / "a.txt").stat().st_mode) == 0o604
 
 
-def test_devices_pipes_and_links_are_written_through(tmp_path):
+def test_devices_and_pipes_are_written_through_and_links_to_files_replaced(tmp_path):
     atomic_write_json("/dev/null", {"a": 1})
     assert stat.S_ISCHR(os.stat("/dev/null").st_mode)  # still the device
     fifo = tmp_path / "fifo"
@@ -203,8 +203,13 @@ def test_devices_pipes_and_links_are_written_through(tmp_path):
     target.write_text("old")
     link = tmp_path / "link.json"
     link.symlink_to(target)
-    atomic_write_json(link, {"b": 2})
-    assert link.is_symlink() and '"b": 2' in target.read_text()
+    atomic_write_json(link, {"b": 2})  # a link to a file: the link replaced, never followed
+    assert not link.is_symlink() and '"b": 2' in link.read_text()
+    assert target.read_text() == "old"
+    stdout = tmp_path / "stdout"  # a link to a device (/dev/stdout): written through
+    stdout.symlink_to("/dev/null")
+    atomic_write_json(stdout, {"c": 3})
+    assert stdout.is_symlink()
 
 
 def test_a_pool_of_multiclass_specs_is_scored_class_aware(tmp_path):
