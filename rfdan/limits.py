@@ -58,11 +58,17 @@ def check_threads(threads: int, where: str) -> int:
     return threads
 
 
-def check_network_fits(build, what: str, activations: int = 0) -> None:
+def check_network_fits(build, what: str, activations: int = 0,
+                       least_parameters: float = 0.0) -> None:
     """Refuse a network that cannot be trained here, before any weight is allocated: it is
     built on torch's ``meta`` device (shapes only), and its weights, their gradients and
     Adam's two moments (4 copies) plus ``activations`` floats must fit. A lower bound of
-    what training needs, so nothing that fits is refused."""
+    what training needs, so nothing that fits is refused. ``least_parameters``, a lower
+    bound on the count from the settings alone, is checked first: a network of 10^12
+    layers is refused before a meta build that would never end."""
+    check_fits(4.0 * (4 * least_parameters + activations),
+               f"{what} (at least {least_parameters:,.0f} parameters, {activations:,} "
+               "activations a step)")
     import torch
     with torch.device("meta"):
         params = sum(p.numel() for p in build().parameters())

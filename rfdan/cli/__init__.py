@@ -5,9 +5,14 @@ Bad input (a malformed spec, an unknown controller, a wrong flag) prints one lin
 """
 from __future__ import annotations
 
+import contextlib
 import errno
 import logging
+import signal
 import sys
+import threading
+from collections.abc import Iterator
+from typing import Any
 
 import click
 
@@ -23,7 +28,7 @@ from rfdan.cli.agents import (
 from rfdan.cli.experiments import demo_command, kept_report_command, reproduce_command, table_command
 from rfdan.cli.feedback import feedback_group
 from rfdan.cli.field import reconstruct_group, store_group
-from rfdan.errors import Interrupted, RfdanError
+from rfdan.errors import Interrupted, RfdanError, Terminated
 from rfdan.log import log_to_stderr
 
 
@@ -57,7 +62,37 @@ def _interrupted(exc: BaseException | None) -> bool:
     while exc is not None and id(exc) not in seen:
         if isinstance(exc, click.exceptions.Abort) and isinstance(exc.__context__, EOFError):
             return False  # click turns any EOFError into Abort: a short file, not a Ctrl-C
-        if isinstance(exc, (KeyboardInterrupt, click.exceptions.Abort)):
+        if isinstance(exc, (KeyboardInterrupt, Terminated, click.exceptions.Abort)):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
+@contextlib.contextmanager
+def _sigterm_raises() -> Iterator[None]:
+    """The signal policy, one for every command: SIGTERM raises :class:`Terminated`, as
+    Ctrl-C raises KeyboardInterrupt, so that ``finally`` blocks and transactions undo what
+    was half done (a staging folder, a store's open transaction) and the command ends in
+    one line with exit code 130. Training and grids set their own handlers inside (a run
+    saves its checkpoint first; a grid stops its workers)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise Terminated()
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _caused_by(exc: BaseException | None, kind: type[BaseException]) -> bool:
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, kind):
             return True
         seen.add(id(exc))
         exc = exc.__cause__ or exc.__context__
@@ -76,7 +111,8 @@ def main(argv: list[str] | None = None) -> None:
     """Console-script entry: runs the CLI, turning user errors into one line and exit code 2,
     and an interrupt into one line and exit code 130."""
     try:
-        code = cli.main(args=argv, prog_name="rfdan", standalone_mode=False)
+        with _sigterm_raises():
+            code = cli.main(args=argv, prog_name="rfdan", standalone_mode=False)
     except Interrupted as exc:
         click.echo(f"{_command_name(argv)}: {exc}", err=True)
         sys.exit(130)
@@ -100,7 +136,9 @@ def main(argv: list[str] | None = None) -> None:
     except BaseException as exc:
         if not _interrupted(exc):
             raise
-        click.echo(f"{_command_name(argv)}: interrupted", err=True)
+        by = " by SIGTERM" if _caused_by(exc, Terminated) else ""
+        click.echo(f"{_command_name(argv)}: interrupted{by}; what it had finished is kept, "
+                   "nothing half-written", err=True)
         sys.exit(130)
     sys.exit(code if isinstance(code, int) else 0)
 

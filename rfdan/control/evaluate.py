@@ -19,6 +19,7 @@ import numpy as np
 from rfdan.control.controllers import Controller
 from rfdan.control.rollout import Rollout, rollout
 from rfdan.errors import RfdanError
+from rfdan.limits import check_fits
 from rfdan.world import metrics
 from rfdan.world.episode_set import EpisodeSet
 from rfdan.world.sim import EpisodeBatch
@@ -154,6 +155,14 @@ def evaluate(controller: Controller, source: Source, episodes: int = 100, seed: 
     if fixed is not None and episodes > fixed.n:
         raise RfdanError(f"--episodes: {fixed.name} holds {fixed.n} episodes; "
                          f"cannot evaluate on {episodes}")
+    # Refused before anything is allocated: a chunk's episodes (state and detections, a
+    # byte a cell each, world/sim.py) and its predictions (float32, rollout.py), and each
+    # episode's scores kept to the end.
+    chunk, classes = min(CHUNK, episodes), spec.n_classes or 0
+    check_fits(chunk * spec.steps * (3.0 * spec.bands + 4.0 * (spec.bands * (1 + classes) + 2))
+               + 8.0 * 4 * episodes,
+               f"--episodes: evaluating {episodes:,} episodes of {spec.steps:,} steps x "
+               f"{spec.bands:,} bands")
     env_rng, ctrl_rng = generators(seed, 2)
     sums = {k: np.zeros(spec.steps) for k in ("instant", "block", "cumulative")}
     finals, objectness, per_class, coverage, last = [], [], [], [], []

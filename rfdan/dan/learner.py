@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import json
 import operator
+from collections.abc import Callable
 from functools import reduce
 from typing import Any
 
@@ -51,12 +52,21 @@ from rfdan.dan.inputs import episode_inputs, window_mask
 from rfdan.dan.networks import NetConfig, build_network, unroll
 from rfdan.dan.replay import Replay
 from rfdan.errors import RfdanError
-from rfdan.limits import check_network_fits
+from rfdan.limits import check_fits, check_network_fits
 from rfdan.world import metrics
 from rfdan.world.multiclass import score_table
 from rfdan.world.sources import Source, cover_of, sample_source
 from rfdan.world.spec import Spec
 from rfdan.world.streams import TRAIN_TAG, generators
+
+
+class IterationAbandoned(Exception):
+    """A stop request outlasted its grace in the middle of an iteration's gradient steps:
+    the iteration is given up, unsaved (``train.py``); its number is the argument."""
+
+
+def never() -> bool:
+    return False
 
 
 def resolve_device(name: str) -> torch.device:
@@ -90,6 +100,8 @@ class DANLearner:
 
     def __init__(self, source: Source, config: TrainConfig):
         self.source, self.config = source, config
+        # Asked before each gradient step: True gives the iteration up (IterationAbandoned).
+        self.abandon: Callable[[], bool] = never
         self.spec = spec = cover_of(source)  # the shape: bands, steps, receiver_bands
         self.device = resolve_device(config.device)
         if config.block > spec.steps:
@@ -101,9 +113,16 @@ class DANLearner:
         torch.manual_seed(config.seed)  # seeds CUDA too; CUDA kernels may still not be exact
         net_config = net_config_for(config, spec)
         # Refused before allocating when it cannot fit (one hidden state a cell of a batch).
+        # The validation's scores, kept to its end (control/evaluate.py), before any work.
+        check_fits(8.0 * 4 * config.eval_episodes,
+                   f"eval_episodes: the scores of {config.eval_episodes:,} validation episodes")
+        size = config.net
         check_network_fits(lambda: build_network(net_config), f"the {config.agent} network",
-                           config.learn_batch * spec.steps * spec.bands * config.net.channels
-                           * config.net.layers)
+                           config.learn_batch * spec.steps * spec.bands * size.channels
+                           * size.layers,
+                           # each layer's gates: 4 x channels x channels x kernel^2 at least
+                           least_parameters=float(size.layers) * 4 * size.channels ** 2
+                           * size.kernel_size ** 2)
         self.net = build_network(net_config)
         if config.parent:  # fine-tuning: start from the parent run's weights
             parent, _ = load_network(config.parent)
@@ -261,6 +280,8 @@ class DANLearner:
         its metrics row (losses averaged over the steps)."""
         losses: dict[str, list[float]] = {}
         for _ in range(self.config.updates_per_iteration):
+            if self.abandon():  # a stop that cannot wait for the iteration's end (train.py)
+                raise IterationAbandoned(self.iteration + 1)
             for k, v in self.learn(m_only).items():
                 losses.setdefault(k, []).append(v)
         self.iteration += 1

@@ -37,7 +37,7 @@ from rfdan.dan.agent import DANController
 from rfdan.dan.checkpoint import save_model
 from rfdan.dan.config import TrainConfig
 from rfdan.dan.curves import have_matplotlib, plot_runs
-from rfdan.dan.learner import DANLearner, resolve_device
+from rfdan.dan.learner import DANLearner, IterationAbandoned, resolve_device
 from rfdan.dan.rundir import RunDirectory
 from rfdan.dan.tensorboard import TensorBoardLog, check_tensorboard
 from rfdan.errors import Interrupted, RfdanError
@@ -57,8 +57,12 @@ def validate(learner: DANLearner) -> tuple[float, float]:
     source = learner.source
     episodes = (min(c.eval_episodes, source.n) if isinstance(source, EpisodeSet)
                 else c.eval_episodes)
+    def give_up_if_stopped(done: int) -> None:  # a stop is honoured between chunks too
+        if learner.abandon():
+            raise IterationAbandoned(learner.iteration)
+
     r = evaluate(DANController(learner.net), learner.source, episodes=episodes,
-                 seed=VALIDATION_TAG + c.seed)
+                 seed=VALIDATION_TAG + c.seed, progress=give_up_if_stopped)
     return round(r.cumulative_iou, 6), round(r.block_iou_late, 6)
 
 
@@ -83,6 +87,34 @@ def deferred_interrupts() -> Iterator[dict[str, int | None]]:
             signal.signal(s, h)
 
 
+STOP_GRACE = 10.0  # seconds a stop waits for the iteration's end before it gives it up
+
+
+def _abandon_after(grace: float, stopping: Callable[[], bool]) -> Callable[[], bool]:
+    """True once a stop has been asked for more than ``grace`` seconds: an iteration of a
+    second finishes and is saved; one of a billion gradient steps is given up."""
+    seen: list[float] = []
+
+    def abandon() -> bool:
+        if not stopping():
+            return False
+        if not seen:
+            seen.append(time.monotonic())
+        return time.monotonic() - seen[0] > grace
+    return abandon
+
+
+def _abandoned_line(learner: DANLearner, run: RunDirectory, iteration: int,
+                    where_in: str = "gradient steps") -> str:
+    saved = run.out / "checkpoint.pt"
+    where = (f"{run.out} resumes from its last checkpoint (rfdan train --resume --out "
+             f"{run.out})" if saved.exists() else f"nothing was saved yet in {run.out}")
+    size = (f"{learner.config.updates_per_iteration:,} an iteration" if where_in ==
+            "gradient steps" else f"{learner.config.eval_episodes:,} episodes")
+    return (f"interrupted in iteration {iteration}'s {where_in} ({size}), more than "
+            f"{STOP_GRACE:.0f} s after the stop; that iteration is given up, and {where}")
+
+
 def _check_finite(row: dict[str, Any], learner: DANLearner, run: RunDirectory) -> None:
     """A loss that is no longer a number means the weights are not either: stop with one
     line, before it is saved; the checkpoint on disk is the last good one."""
@@ -103,10 +135,15 @@ def _loop(learner: DANLearner, run: RunDirectory,
     saved = True
     period = c.eval_every * c.batch_episodes  # episodes between validations
     with deferred_interrupts() as stop:
+        learner.abandon = _abandon_after(STOP_GRACE, lambda: stop["signal"] is not None
+                                         or stop_requested() is not None)
         while learner.episodes < c.episodes:
             start, cpu_start, before = time.perf_counter(), time.process_time(), learner.episodes
             n = learner.next_batch(c.episodes - learner.episodes)  # train what was asked
-            row = learner.iterate(n)
+            try:
+                row = learner.iterate(n)
+            except IterationAbandoned as abandoned:
+                raise Interrupted(_abandoned_line(learner, run, abandoned.args[0])) from None
             _check_finite(row, learner, run)
             train_s = time.perf_counter() - start
             rate = n * learner.spec.steps / train_s
@@ -115,7 +152,11 @@ def _loop(learner: DANLearner, run: RunDirectory,
                       "device": learner.device.type}
             evaluated = learner.episodes // period > before // period
             if evaluated:
-                row["eval_cumulative_iou"], row["eval_block_iou_late"] = validate(learner)
+                try:
+                    row["eval_cumulative_iou"], row["eval_block_iou_late"] = validate(learner)
+                except IterationAbandoned as abandoned:
+                    raise Interrupted(_abandoned_line(learner, run, abandoned.args[0],
+                                                      "validation")) from None
                 timing["eval_cumulative_iou"] = row["eval_cumulative_iou"]
                 timing["eval_block_iou_late"] = row["eval_block_iou_late"]
             timing["wall_s"] = round(run.wall_s + time.perf_counter() - start, 3)

@@ -66,11 +66,13 @@ def _minari() -> Any:
 def dataset_root(root: str | Path | None = None) -> Path:
     """Where datasets go: ``root``, else Minari's own (``MINARI_DATASETS_PATH`` or
     ``~/.minari/datasets``)."""
+    # Absolute: Minari joins a relative root onto paths it has already joined (a relative
+    # --root or MINARI_DATASETS_PATH always failed, naming a doubled path).
     if root is not None:
-        return Path(root)
+        return Path(root).absolute()
     # Minari's rule (minari/storage/datasets_root_dir.py), whose signature changed in 0.5
     default = Path.home() / ".minari" / "datasets"
-    return Path(os.environ.get("MINARI_DATASETS_PATH") or default)
+    return Path(os.environ.get("MINARI_DATASETS_PATH") or default).absolute()
 
 
 def check_dataset_id(dataset_id: str, root: Path) -> None:

@@ -36,6 +36,7 @@ from rfdan.dan.checkpoint import read_checkpoint
 from rfdan.errors import RfdanError
 from rfdan.feedback.estimate import SearchSpace
 from rfdan.fieldstate.reconstructor import ReconConfig, build_reconstructor, look_grid
+from rfdan.limits import check_network_fits
 from rfdan.log import logger
 from rfdan.world.metrics import THRESHOLD, iou_ratio
 from rfdan.world.pool import make_pool
@@ -84,10 +85,15 @@ def train_reconstructor(config: ReconConfig, out: str | Path,
     them by name, ``rfdan/registry.py``). It is called after the torch seed is set, so a
     trained agent's network draws from the same stream in every run."""
     source = training_source(config)  # a bad spec or weight is refused before --out is made
+    geometry = cover_of(source)
+    # Sized before anything is allocated: a conv of channels x channels x 3 x 3 at least,
+    # and a batch of activations per channel (rfdan/limits.py).
+    check_network_fits(lambda: build_reconstructor(config), "the reconstructor",
+                       config.batch_episodes * geometry.steps * geometry.bands * config.channels,
+                       least_parameters=9.0 * config.channels ** 2)
     out = claim_folder(out, "--out")
     torch.set_num_threads(config.threads)
     torch.manual_seed(config.seed)
-    geometry = cover_of(source)
     controllers = list(make_looks(geometry))
     if len(controllers) != len(config.looks):
         raise RfdanError(f"looks: {len(config.looks)} named, {len(controllers)} built")

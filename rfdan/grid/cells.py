@@ -175,6 +175,10 @@ def worker_init(threads: int) -> None:
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(threads)
     signal.signal(signal.SIGTERM, _worker_sigterm)
+    # Ctrl-C reaches the whole process group; the client stops the workers (SIGTERM), so
+    # an idle worker ignores it rather than print a traceback. A training run sets its own
+    # handler while it runs, and saves its checkpoint on either signal (rfdan/dan/train.py).
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _worker_sigterm(signum: int, frame: Any) -> None:

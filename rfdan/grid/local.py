@@ -128,9 +128,10 @@ class LocalBackend:
                         self._alone.add(cell.name)
                     yield Outcome(Event.DIED if len(lost) == 1 else Event.LOST, cell,
                                   why="a worker died; it resumes in a new pool")
-        except Terminated:
-            # SIGTERM to this process: its workers are told too (a training cell saves a
-            # checkpoint and stops), and none is left running once the grid has gone.
+        except (Terminated, KeyboardInterrupt):
+            # SIGTERM or Ctrl-C to this process: its workers are told (SIGTERM: a training
+            # cell saves a checkpoint and stops; an idle worker ignores Ctrl-C itself), and
+            # none is left running once the grid has gone.
             self._close_pool(terminate=True)
             raise
         finally:

@@ -183,10 +183,10 @@ class Grid:
                             failures[name] = (f"its worker died {ends[name]} times"
                                               if outcome.event is Event.DIED else outcome.why)
                             progress.fail(name, failures[name])
-        except (Interrupted, Terminated) as exc:
-            if isinstance(exc, Terminated):
+        except (Interrupted, Terminated, KeyboardInterrupt) as exc:
+            if isinstance(exc, Terminated | KeyboardInterrupt):
                 # Raised here, between two outcomes: the backend stops its workers too.
-                with contextlib.suppress(Terminated):
+                with contextlib.suppress(Terminated, KeyboardInterrupt):
                     events.throw(exc)
             raise self._interrupted(root, todo, results, running, exc) from None
         return failures
@@ -197,8 +197,9 @@ class Grid:
         """The grid's one interrupt message: how far it got, and that the same command
         continues (a training cell's own message would say ``rfdan train --resume``)."""
         done = sum(1 for c in todo if c.name in results)
-        if isinstance(exc, Terminated):
-            how = ("stopped by SIGTERM", "; its workers were stopped too (a training cell "
+        if isinstance(exc, Terminated | KeyboardInterrupt):
+            by = "SIGTERM" if isinstance(exc, Terminated) else "Ctrl-C"
+            how = (f"stopped by {by}", "; its workers were stopped too (a training cell "
                    "saves a checkpoint)")
         else:  # a cell run in this process was stopped by Ctrl-C or SIGTERM
             where = f", in {running[-1]}" if running else ""

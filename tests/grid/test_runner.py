@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -265,3 +266,31 @@ def test_dask_without_the_extra_is_one_line(tmp_path, monkeypatch):
     monkeypatch.setitem(__import__("sys").modules, "distributed", None)
     with pytest.raises(RfdanError, match=r"needs the cluster extra .*rfdan\[cluster\]"):
         Grid(backend="dask", log=lambda line: None).run(tmp_path, squares(1))
+
+
+@pytest.mark.slow
+def test_ctrl_c_to_a_grid_prints_no_idle_workers_tracebacks(tmp_path):
+    # Ctrl-C reaches the whole process group: the idle worker ignores it (the client
+    # stops it), so the terminal shows the grid's line, not a KeyboardInterrupt per worker.
+    script = tmp_path / "main.py"
+    script.write_text(
+        "import sys\n"
+        "from rfdan.errors import Interrupted\n"
+        "from rfdan.grid.cells import Cell\n"
+        "from rfdan.grid import Grid\n"
+        "import grid_cells\n"
+        "if __name__ == '__main__':\n"
+        "    try:\n"
+        "        Grid(jobs=2).run(sys.argv[1], [Cell('slow', grid_cells.square,\n"
+        "                                            {'x': 1, 'pause': 60})])\n"
+        "    except Interrupted as exc:\n"
+        "        print('interrupted:', exc, file=sys.stderr)\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([os.path.dirname(grid_cells.__file__),
+                                                        os.environ.get("PYTHONPATH", "")])}
+    process = subprocess.Popen([sys.executable, str(script), str(tmp_path / "grid")], env=env,
+                               stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(6)  # the pool's two workers started, one running the cell
+    os.killpg(process.pid, signal.SIGINT)
+    err = process.communicate(timeout=60)[1]
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert "interrupted:" in err
