@@ -97,6 +97,10 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
             os.fchmod(f.fileno(), mode)
             os.fsync(f.fileno())
         os.replace(tmp, target)
+    except OSError as exc:  # a full disk, a quota: one line naming the file, the old kept
+        os.unlink(tmp)
+        raise RfdanError(f"{path}: cannot write it ({exc.strerror}); the file as it was is "
+                         "kept") from None
     except BaseException:
         os.unlink(tmp)
         raise

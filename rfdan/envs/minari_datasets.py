@@ -172,7 +172,12 @@ def write_dataset(dataset_id: str, buffers: list, env_kwargs: dict[str, Any],
         if "/" in dataset_id and namespace.is_file() and \
                 not (target.parent / "namespace_metadata.json").exists():
             os.replace(namespace, target.parent / "namespace_metadata.json")
-        os.replace(made, target)
+        try:
+            os.replace(made, target)
+        except OSError as exc:  # another process wrote the same id since it was checked
+            raise RfdanError(f"{target}: the Minari dataset {dataset_id} was written by "
+                             f"another process meanwhile ({exc.strerror}); this one is "
+                             "discarded") from None
     return target
 
 

@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from rfdan.errors import SpecError, brief, file_name
+from rfdan.errors import RfdanError, SpecError, brief, file_name
 from rfdan.world.sim import EpisodeBatch, PairParams, detect, sample_episodes
 from rfdan.world.spec import Spec
 from rfdan.world.spec_file import load_spec, spec_from_dict
@@ -154,5 +154,12 @@ def store_spec_episodes(store_path: str | Path, collection: str, spec: Spec, n: 
     (rng,) = generators(seed, 1)
     batch = sample_episodes(spec, n, rng)
     with EpisodeStore(store_path, create=True) as store:
+        # The same spec and seed again would store the same episodes again, under the same
+        # provenance: a set of "unique" episodes with repeats.
+        if any(e.provenance.get("spec") == spec.name and e.provenance.get("seed") == seed
+               for e in store.episodes(collection)):
+            raise RfdanError(f"{store_path}: collection {collection!r} already holds episodes "
+                             f"of {spec.name} drawn with seed {seed}; these would repeat them "
+                             "(another --seed, or another collection)")
         return store.add_states(collection, "full", batch.state,
                                 [{"spec": spec.name, "seed": seed, "episode": e} for e in range(n)])

@@ -39,6 +39,7 @@ line and exit code 2.
 """
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import sqlite3
@@ -50,7 +51,7 @@ from typing import Any
 
 import numpy as np
 
-from rfdan.errors import RfdanError
+from rfdan.errors import RfdanError, brief
 
 FORMAT, VERSION = "rfdan-episode-store", 1
 APPLICATION_ID = int.from_bytes(b"rfda", "big")  # PRAGMA application_id of every rfdan store
@@ -75,6 +76,16 @@ CREATE TABLE IF NOT EXISTS episodes (
 );
 CREATE INDEX IF NOT EXISTS episodes_by_collection ON episodes (collection, kind, id);
 """
+
+
+def check_collection_name(name: str, where: str) -> str:
+    """A collection's name: one line of at most 200 printable characters, not empty (it
+    is shown in listings and named on command lines)."""
+    if not isinstance(name, str) or not name.strip() or len(name) > 200 or \
+            any(not c.isprintable() for c in name):
+        raise RfdanError(f"{where}: collection name {brief(name)} must be 1 to 200 printable "
+                         "characters, not blank, no newline or other control character")
+    return name
 
 
 def pack(bits: np.ndarray) -> bytes:
@@ -198,10 +209,25 @@ class EpisodeStore:
                     self.store._depth -= 1
                     raise RfdanError(f"{self.store.path}: cannot write the store ({exc})") from None
 
-        def __exit__(self, kind: Any, *rest: Any) -> None:
+        def __exit__(self, kind: Any, value: Any, *rest: Any) -> None:
+            # The store's one write guard: whatever SQLite refuses inside a transaction or
+            # at its commit (a read-only file, a full disk, a lock held past the timeout)
+            # is undone and becomes one line naming the store.
             self.store._depth -= 1
-            if self.store._depth == 0:
-                self.store.db.execute("COMMIT" if kind is None else "ROLLBACK")
+            if self.store._depth > 0:
+                return
+            failed = value if isinstance(value, sqlite3.Error) else None
+            if kind is None:
+                try:
+                    self.store.db.execute("COMMIT")
+                    return
+                except sqlite3.Error as exc:
+                    failed = exc
+            with contextlib.suppress(sqlite3.Error):
+                self.store.db.execute("ROLLBACK")
+            if failed is not None:
+                raise RfdanError(f"{self.store.path}: cannot write the store ({failed}); "
+                                 "nothing of this write was kept") from None
 
     def transaction(self) -> _Transaction:
         return self._Transaction(self)
@@ -249,6 +275,14 @@ class EpisodeStore:
         now = time.time()
         ids = []
         with self.transaction():
+            for collection, shape in {(r[0], (r[2], r[3])) for r in rows}:
+                check_collection_name(collection, str(self.path))
+                held = self.shape_of(collection)
+                if held is not None and held != shape:
+                    raise RfdanError(f"{self.path}: collection {collection!r} holds episodes "
+                                     f"of {held[0]} steps x {held[1]} bands; these are "
+                                     f"{shape[0]} x {shape[1]} (one shape a collection: "
+                                     "choose another name)")
             for row, prov in zip(rows, each):
                 cursor = self.db.execute(
                     "INSERT INTO episodes (collection, kind, steps, bands, receiver_bands, "
@@ -260,8 +294,20 @@ class EpisodeStore:
         return ids
 
     # -- reading -------------------------------------------------------------------------
+    @contextlib.contextmanager
+    def _reading(self) -> Iterator[None]:
+        """What SQLite refuses on a read (a table missing, a damaged page) is one line."""
+        try:
+            yield
+        except sqlite3.DatabaseError as exc:
+            raise RfdanError(f"{self.path}: unreadable episode store ({exc})") from None
+
     def collections(self) -> list[dict[str, Any]]:
         """One summary per (collection, kind): count, shape, id range."""
+        with self._reading():
+            return self._collections()
+
+    def _collections(self) -> list[dict[str, Any]]:
         rows = self.db.execute(
             "SELECT collection, kind, COUNT(*), MIN(steps), MAX(steps), MIN(bands), "
             "MAX(bands), MIN(id), MAX(id) FROM episodes GROUP BY collection, kind "
@@ -280,17 +326,30 @@ class EpisodeStore:
                 where.append(f"{column} = ?")
                 args.append(value)
         sql = "SELECT * FROM episodes" + (" WHERE " + " AND ".join(where) if where else "")
-        for row in self.db.execute(sql + " ORDER BY id", args):
-            yield self._decode(row)
+        with self._reading():
+            for row in self.db.execute(sql + " ORDER BY id", args):
+                yield self._decode(row)
 
     def episode(self, episode_id: int) -> Episode:
-        row = self.db.execute("SELECT * FROM episodes WHERE id = ?", (episode_id,)).fetchone()
+        if not 0 <= episode_id < 2 ** 63:  # SQLite's integers: a bigger id cannot be stored
+            raise RfdanError(f"{self.path}: no episode {episode_id}")
+        with self._reading():
+            row = self.db.execute("SELECT * FROM episodes WHERE id = ?",
+                                  (episode_id,)).fetchone()
         if row is None:
             raise RfdanError(f"{self.path}: no episode {episode_id}")
         return self._decode(row)
 
     def count(self) -> int:
-        return int(self.db.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
+        with self._reading():
+            return int(self.db.execute("SELECT COUNT(*) FROM episodes").fetchone()[0])
+
+    def shape_of(self, collection: str) -> tuple[int, int] | None:
+        """A collection's (steps, bands), or None if it holds nothing yet."""
+        with self._reading():
+            row = self.db.execute("SELECT steps, bands FROM episodes WHERE collection = ? "
+                                  "LIMIT 1", (collection,)).fetchone()
+        return None if row is None else (int(row[0]), int(row[1]))
 
     def states(self, collection: str, kind: str | None = None) -> np.ndarray:
         """``(n, steps, bands)`` uint8: the full states of a collection, in id order."""
