@@ -30,21 +30,29 @@ class Interrupted(Exception):
     prints the message as one line and exits with code 130."""
 
 
+# Windows' device names, with any extension (NUL.txt is NUL there).
+_RESERVED = frozenset({"CON", "PRN", "AUX", "NUL", *(f"COM{i}" for i in range(10)),
+                       *(f"LPT{i}" for i in range(10))})
 _NAME_CHARS = frozenset("abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789._+=-")
 
 
 def file_name(name: str, where: str, error: type[RfdanError] = RfdanError) -> str:
     """``name`` if it can become one file or folder name under a results folder (a spec's,
     a pool's or a set's ``name`` becomes ``runs/NAME-...``); otherwise one line. Letters,
-    digits and ``. _ + = -``, not starting with a dot, at most 100 characters: no
+    digits and ``. _ + = -``, not starting with a dot or a dash, not a Windows device name
+    (``NUL.txt``), at most 100 characters: no
     ``/``, no ``..``, nothing a shell or another OS would read differently."""
     bad = sorted(set(name) - _NAME_CHARS)
-    if not name or bad or name.startswith(".") or len(name) > 100:
+    reserved = name.split(".")[0].upper() in _RESERVED
+    if not name or bad or name.startswith((".", "-")) or len(name) > 100 or reserved:
         why = (f"holds {bad[0]!r}" if bad else "is empty" if not name else
-               "starts with a dot" if name.startswith(".") else f"is {len(name)} characters long")
+               "starts with a dot" if name.startswith(".") else
+               "starts with a dash (a shell reads it as an option)" if name.startswith("-")
+               else "is a name Windows reserves for a device" if reserved
+               else f"is {len(name)} characters long")
         raise error(f"{where}: {brief(name)} {why}; a name becomes a file name, so it may "
                          "hold only letters, digits and . _ + = - (at most 100, not starting "
-                         "with a dot)")
+                         "with a dot or a dash, not a device name such as NUL)")
     return name
 
 

@@ -99,6 +99,12 @@ def _caused_by(exc: BaseException | None, kind: type[BaseException]) -> bool:
     return False
 
 
+def _line(message: str) -> str:
+    """A message as one line: a newline or another control character in a name the user
+    gave (a path, a collection) is shown escaped, never breaks the line."""
+    return "".join(c if c.isprintable() else repr(c)[1:-1] for c in message)
+
+
 def _command_name(argv: list[str] | None) -> str:
     args = sys.argv[1:] if argv is None else argv
     words = [a for a in args[:2] if not a.startswith("-")]
@@ -114,16 +120,16 @@ def main(argv: list[str] | None = None) -> None:
         with _sigterm_raises():
             code = cli.main(args=argv, prog_name="rfdan", standalone_mode=False)
     except Interrupted as exc:
-        click.echo(f"{_command_name(argv)}: {exc}", err=True)
+        click.echo(_line(f"{_command_name(argv)}: {exc}"), err=True)
         sys.exit(130)
     except click.ClickException as exc:
         ctx = getattr(exc, "ctx", None)  # a UsageError's; other ClickExceptions have none
         where = ctx.command_path if ctx else "rfdan"
         hint = f" (see '{where} --help')" if isinstance(exc, click.UsageError) else ""
-        click.echo(f"{where}: error: {exc.format_message()}{hint}", err=True)
+        click.echo(_line(f"{where}: error: {exc.format_message()}{hint}"), err=True)
         sys.exit(2)
     except RfdanError as exc:
-        click.echo(f"{_command_name(argv)}: error: {exc}", err=True)
+        click.echo(_line(f"{_command_name(argv)}: error: {exc}"), err=True)
         sys.exit(2)
     except OSError as exc:
         # A folder that cannot be written (read-only, not ours, full): the user's machine,
@@ -131,7 +137,7 @@ def main(argv: list[str] | None = None) -> None:
         if exc.errno not in _FILE_ERRNOS:
             raise
         where = exc.filename if exc.filename is not None else "a file"
-        click.echo(f"{_command_name(argv)}: error: {where}: {exc.strerror}", err=True)
+        click.echo(_line(f"{_command_name(argv)}: error: {where}: {exc.strerror}"), err=True)
         sys.exit(2)
     except BaseException as exc:
         if not _interrupted(exc):

@@ -57,4 +57,12 @@ def load_network(path: str | Path) -> tuple[DANNetwork, dict[str, Any]]:
     except (KeyError, TypeError, RuntimeError, ValueError) as exc:
         reason = str(exc).splitlines()[0][:120]
         raise RfdanError(f"{path}: model does not match its config ({reason})") from None
+    # A run that diverged saves no such model, but a file may hold one: it would predict
+    # NaN everywhere (an IoU of 0 with no word) or, as a parent, diverge at once.
+    bad = [name for name, value in net.state_dict().items()
+           if value.is_floating_point() and not bool(value.isfinite().all())]
+    if bad:
+        raise RfdanError(f"{path}: the model's weights hold NaN or infinity ({bad[0]}"
+                         f"{f' and {len(bad) - 1} more' if len(bad) > 1 else ''}); it "
+                         "cannot predict")
     return net, data

@@ -104,7 +104,9 @@ def draw_runs(runs: list[Path], out: Path, reference: str = "scan") -> Path:
     if not have_matplotlib():
         raise RfdanError("rfdan plot: needs matplotlib (pip install 'rfdan[plot]')")
     for run in runs:
-        read_curve(run)
+        if not read_curve(run):  # an empty or foreign metrics.csv would draw an empty chart
+            raise RfdanError(f"{run}: its metrics.csv holds no validation yet (no "
+                             "eval_cumulative_iou row): nothing to draw")
     return plot_runs(runs, out, resolve_reference(reference, runs[0]))
 
 

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from rfdan.dan.agents import agent_of
-from rfdan.errors import RfdanError
+from rfdan.errors import RfdanError, brief
 from rfdan.shipped import ZOO_DIR
 
 PREFIX = "zoo:"
@@ -138,6 +138,9 @@ ENTRIES: tuple[ZooEntry, ...] = (
 
 def entry(name: str) -> ZooEntry:
     """The zoo entry ``name`` (with or without the ``zoo:`` prefix)."""
+    if not isinstance(name, str):
+        raise RfdanError(f"--controller: a zoo agent is named by a string such as "
+                         f"'{PREFIX}A-predictive', got {brief(name)}")
     bare = name[len(PREFIX):] if name.startswith(PREFIX) else name
     for e in ENTRIES:
         if e.name == bare:

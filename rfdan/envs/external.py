@@ -57,7 +57,10 @@ class PolicyController(Controller):
         self.scores: np.ndarray | None = None
 
     def act(self, t: int) -> np.ndarray:
-        looks = np.asarray(self.policy(self.obs)).reshape(-1)
+        try:
+            looks = np.asarray(self.policy(self.obs)).reshape(-1)
+        except Exception as exc:  # the user's code, not rfdan's: say where, in one line
+            raise RfdanError(f"--controller: {self.name} raised {user_error(exc)}") from None
         if looks.shape != (self.n,) or not np.issubdtype(looks.dtype, np.integer) or \
                 looks.min() < 0 or looks.max() >= self.geometry.n_actions:
             raise RfdanError(f"--controller: {self.name} must return {self.n} integer looks in "
@@ -114,6 +117,19 @@ def stalest_window(obs: np.ndarray) -> np.ndarray:
     return (cum[:, k:] - cum[:, :-k]).argmax(axis=1)             # (n,) over the n_actions windows
 
 
+def user_error(exc: BaseException) -> str:
+    """``ValueError: boom (at mypolicy.py:12)``: an exception raised in a user's module,
+    with the last line of it that ran (the user's file, not rfdan's)."""
+    import traceback
+    frames = traceback.extract_tb(exc.__traceback__)
+    package = str(Path(__file__).parents[1])
+    theirs = [f for f in frames if not f.filename.startswith(package)]
+    where = f" (at {Path(theirs[-1].filename).name}:{theirs[-1].lineno})" if theirs else ""
+    if isinstance(exc, SyntaxError) and exc.filename:
+        where = f" (at {Path(exc.filename).name}:{exc.lineno})"
+    return f"{type(exc).__name__}: {brief(str(exc).splitlines()[0] if str(exc) else '', 120)}{where}"
+
+
 def load_callable(reference: str, option: str = "--controller") -> PolicyController:
     """``MODULE:NAME`` -> a controller around the callable it names."""
     module_name, _, attr = reference.partition(":")
@@ -121,6 +137,9 @@ def load_callable(reference: str, option: str = "--controller") -> PolicyControl
         module = importlib.import_module(module_name)
     except ImportError as e:
         raise RfdanError(f"{option}: {reference}: cannot import {module_name} ({e})") from None
+    except Exception as exc:  # the module itself raised while it was imported
+        raise RfdanError(f"{option}: {reference}: importing {module_name} raised "
+                         f"{user_error(exc)}") from None
     policy = getattr(module, attr, None)
     if not callable(policy):
         raise RfdanError(f"{option}: {reference}: {module_name} has no callable {attr!r}")

@@ -31,7 +31,8 @@ from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices,
 
 from rfdan.envs.spectrum_monitor import SpectrumMonitorVectorEnv
 from rfdan.errors import RfdanError, brief
-from rfdan.world.sources import Source
+from rfdan.limits import check_fits
+from rfdan.world.sources import Source, cover_of, load_source
 
 
 class SpectrumMonitorSB3VecEnv(VecEnv):
@@ -110,7 +111,13 @@ def sb3_vec_env(spec: str | Source = "A", n_envs: int = 8, seed: int | None = No
     ``env_kwargs``: the environment's ``reward``, ``block``, ``report``, ``backend``."""
     if seed is not None and (not isinstance(seed, (int, np.integer)) or isinstance(seed, bool)):
         raise RfdanError(f"seed: must be a whole number or None, got {brief(seed)}")
-    env = SpectrumMonitorSB3VecEnv(n_envs, spec, **env_kwargs)
+    if not isinstance(n_envs, (int, np.integer)) or isinstance(n_envs, bool) or n_envs < 1:
+        raise RfdanError(f"n_envs: must be a whole number of at least 1, got {brief(n_envs)}")
+    # Each copy holds its episode (state and detections, a byte a cell, world/sim.py).
+    shape = cover_of(load_source(spec) if isinstance(spec, str) else spec)
+    check_fits(3.0 * int(n_envs) * shape.steps * shape.bands,
+               f"n_envs: {int(n_envs):,} environments' episodes")
+    env = SpectrumMonitorSB3VecEnv(int(n_envs), spec, **env_kwargs)
     if seed is not None:
         env.seed(int(seed))
     return env

@@ -57,6 +57,7 @@ exactly what ``num_envs`` single environments give, but steps them as one batch.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -198,8 +199,9 @@ class SpectrumMonitor:
         info: dict[str, np.ndarray] = {}
         reward = np.zeros(n)
         if self.report == "agent":
+            report = self._agent_report(reports)  # checked at every step, the first too
             if self.k > 0:  # score the report of the step seen last
-                reward, info = self._score(self.k - 1, self._agent_report(reports))
+                reward, info = self._score(self.k - 1, report)
             if self.k < steps:
                 self._observe(self.k, looks)
         else:
@@ -221,6 +223,9 @@ class SpectrumMonitor:
         n, _, bands = self.state.shape
         codes = np.asarray(reports)
         top = self.classes if self.classes else 1
+        if codes.dtype.kind not in "iub":  # 0.7 is not a report: the env does not round
+            raise RfdanError(f"action: report must be {bands} integers in 0..{top} per "
+                             f"episode, got values of type {codes.dtype}")
         if codes.shape != (n, bands) or codes.min() < 0 or codes.max() > top:
             raise RfdanError(f"action: report must be {bands} integers in 0..{top} per "
                              f"episode, got shape {codes.shape}")
@@ -288,6 +293,9 @@ class SpectrumMonitorEnv(gym.Env):
 
     def step(self, action):
         if self.engine.report == "agent":
+            if not isinstance(action, Mapping) or set(action) != {"look", "report"}:
+                raise RfdanError(f"action: with report='agent' an action is a dict of look "
+                                 f"and report, got {brief(action)}")
             looks, reports = np.array([action["look"]]), np.asarray(action["report"])[None]
         else:
             looks, reports = np.array([action]), None
@@ -380,6 +388,9 @@ class SpectrumMonitorVectorEnv(VectorEnv):
             obs = self.start_episodes()
             return obs, np.zeros(n), np.zeros(n, bool), np.zeros(n, bool), {}
         if self.engine.report == "agent":
+            if not isinstance(actions, Mapping) or set(actions) != {"look", "report"}:
+                raise RfdanError(f"action: with report='agent' the actions are a dict of look "
+                                 f"and report, got {brief(actions)}")
             looks, reports = actions["look"], actions["report"]
         else:
             looks, reports = actions, None

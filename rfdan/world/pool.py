@@ -34,6 +34,7 @@ import numpy as np
 import yaml
 
 from rfdan.errors import SpecError, brief, file_name
+from rfdan.shipped import parse_yaml
 from rfdan.world.sim import EpisodeBatch, PairParams, sample_episodes
 from rfdan.world.spec import IntRange, Spec
 from rfdan.world.spec_file import load_spec, spec_from_dict
@@ -176,6 +177,15 @@ def pool_from_dict(data: dict[str, Any], source: str = "<dict>", default_name: s
             path = Path(ref)
             if base is not None and not path.is_absolute() and (base / path).is_file():
                 path = base / path
+            if path.is_file() and str(source) != "<dict>" and \
+                    path.resolve() == Path(source).resolve():
+                raise SpecError(f"{where}: spec: {ref} is this pool file itself; a pool "
+                                "lists spec files")
+            if path.is_file() and path.suffix in (".yaml", ".yml"):
+                held = parse_yaml(path)
+                if isinstance(held, dict) and ("pool" in held or "episodes" in held):
+                    raise SpecError(f"{where}: spec: {ref} is a pool or an episode set, not a "
+                                    "spec; a pool cannot hold another pool")
             specs.append(load_spec(path))
         else:
             raise SpecError(f"{where}: spec: must be a spec file, a shipped name or a mapping, "
