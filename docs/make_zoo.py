@@ -16,8 +16,15 @@ import sys
 from pathlib import Path
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
-from rfdan.dan.zoo import (ENTRIES, SCORE_EPISODES, SCORE_SEED, SCORES_PATH, measure_scores,
-                           stored_scores)
+from rfdan.dan.zoo import (
+    ENTRIES,
+    SCORE_EPISODES,
+    SCORE_SEED,
+    SCORES_PATH,
+    cpu_capability,
+    measure_scores,
+    stored_scores,
+)
 
 PAGE = Path(__file__).resolve().parent / "zoo.md"
 MARK = re.compile(r"(<!-- generated: zoo-scores -->\n)(?P<body>.*?)(<!-- end generated -->)", re.S)
@@ -65,6 +72,7 @@ def main() -> int:
         return 0
     scores = {"episodes": SCORE_EPISODES, "seed": SCORE_SEED,
               "command": "rfdan eval --controller zoo:NAME --spec SPEC",
+              "cpu_capability": cpu_capability(),
               "agents": {e.name: measure_scores(e.name) for e in ENTRIES}}
     atomic_write_json(SCORES_PATH, scores)
     # read again: the page may have been edited during the minutes of measuring

@@ -188,6 +188,13 @@ def measure_scores(name: str) -> dict[str, dict[str, float]]:
     return scores
 
 
+def cpu_capability() -> str:
+    """The SIMD kernels torch runs on this CPU (``AVX512``, ``AVX2``, ...): scores measured
+    under one are equal to the digit only under the same (``scores.json`` records it)."""
+    import torch
+    return str(torch.backends.cpu.get_cpu_capability())
+
+
 def stored_scores() -> dict[str, Any]:
     """``rfdan/zoo/scores.json``: ``{"episodes", "seed", "agents": {NAME: {SPEC: {...}}}}``
     ({} when the file is missing)."""

@@ -120,10 +120,24 @@ def test_a_missing_zoo_file_is_one_line_naming_the_command_that_remakes_it(run_c
     assert listed.code == 0 and "[file missing]" in listed.out
 
 
+CROSS_CPU = 0.005  # what torch's other SIMD kernels moved a score by (AVX2 against AVX512)
+
+
 def _stored_equal_measured(name):
-    stored = zoo.stored_scores()["agents"][name]
-    measured = zoo.measure_scores(name)
-    assert measured == stored, f"{name}: rfdan/zoo/scores.json is stale; run docs/make_zoo.py"
+    """Equal to the digit on the kind of CPU the file was measured on; on another (torch
+    picks other SIMD kernels, whose float sums round differently, and a few looks flip),
+    within CROSS_CPU."""
+    scores = zoo.stored_scores()
+    stored, measured = scores["agents"][name], zoo.measure_scores(name)
+    if scores.get("cpu_capability") == zoo.cpu_capability():
+        assert measured == stored, f"{name}: rfdan/zoo/scores.json is stale; run docs/make_zoo.py"
+        return
+    assert measured.keys() == stored.keys()
+    for spec, values in stored.items():
+        for key, value in values.items():
+            assert abs(measured[spec][key] - value) <= CROSS_CPU, (
+                f"{name} {spec} {key}: {measured[spec][key]} measured on "
+                f"{zoo.cpu_capability()}, {value} stored from {scores.get('cpu_capability')}")
 
 
 def test_the_stored_scores_are_what_rfdan_eval_measures():

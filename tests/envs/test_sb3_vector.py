@@ -58,7 +58,7 @@ def test_dqn_learns_through_it_and_vec_monitor_counts_episodes():
 def test_bad_arguments_are_one_line_errors():
     with pytest.raises(RfdanError, match="seed"):
         sb3_vec_env("A", 2, seed="zero")
-    with pytest.raises(RfdanError, match="num_envs"):
+    with pytest.raises(RfdanError, match="n_envs: must be a whole number of at least 1"):
         sb3_vec_env("A", 0)
     with pytest.raises(RfdanError, match="set_attr"):
         sb3_vec_env("A", 2).set_attr("reward", "db_iou")

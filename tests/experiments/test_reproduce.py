@@ -103,7 +103,10 @@ def test_ctrl_c_stops_the_grid_in_one_line_and_the_same_command_finishes_it(run_
     time.sleep(0.5)  # a cell under way (its run folder is made as it starts)
     os.killpg(p.pid, signal.SIGINT)  # what Ctrl-C does: the command and its workers
     _, err = p.communicate(timeout=60)
-    assert p.returncode == 130 and err.strip().splitlines()[-1] == "rfdan table 2: interrupted"
+    last = err.strip().splitlines()[-1]
+    assert p.returncode == 130 and last.startswith("rfdan table 2: grid: stopped by Ctrl-C "
+                                                   "after 0 of 3 cells; its workers were stopped")
+    assert "Traceback" not in err  # the idle worker ignored Ctrl-C; the client stopped it
     assert not (out / "table.md").exists()
     r = run_cli(*args)
     assert r.code == 0 and "| Shared Conv. |" in r.out
