@@ -92,8 +92,9 @@ BUDGETS = {
 
 
 def selection_spec(seed: int = SELECTION_SEED, space: SearchSpace | None = None) -> Spec:
-    """S: a spec drawn from ``space`` in C2's geometry (start 0, as every spec of the
-    paper's Table 1), redrawn while it equals C1 or C2 in its pair parameters."""
+    """S: a spec drawn from ``space`` in C2's geometry (start 0, C2's; not every spec of
+    the paper's Table 1 has it: B2 draws its starts from [0, 10]), redrawn while it equals
+    C1 or C2 in its pair parameters."""
     space = space or SearchSpace()
     rng = np.random.default_rng(seed)
     field = load_spec("C2")
