@@ -18,6 +18,7 @@ import numpy as np
 
 from rfdan.control.controllers import Controller
 from rfdan.control.rollout import Rollout, rollout
+from rfdan.control.search import first_detections, search_summary
 from rfdan.errors import RfdanError
 from rfdan.limits import check_fits
 from rfdan.world import metrics
@@ -91,6 +92,15 @@ class EvalResult:
         if "band_coverage" in self.extra:
             lines.append(f"bands looked at, at least once per episode: "
                          f"{self.extra['band_coverage']:.0%}")
+        search = self.extra.get("search")
+        if search and search["signals_found"] is not None:
+            split = ", ".join(f"{k}: {v['cumulative_iou']:.3f} ({v['episodes']})"
+                              for k, v in search["by_signals"].items())
+            mean = search["first_detection_mean"]
+            when = f"first seen at step {mean:.1f} on average" if mean is not None else "none"
+            lines.append(f"signals found: {search['signals_found']:.0%} of "
+                         f"{search['signals_present']}, {when}; cumulative IoU by signals "
+                         f"in the episode (episodes): {split}")
         if "class_cumulative_iou" in self.extra:
             lines.insert(1, "(multi-class: a predicted signal counts only with its class right)")
             per = ", ".join(f"{k} {v:.3f}" for k, v in self.extra["class_cumulative_iou"].items())
@@ -166,11 +176,15 @@ def evaluate(controller: Controller, source: Source, episodes: int = 100, seed: 
     env_rng, ctrl_rng = generators(seed, 2)
     sums = {k: np.zeros(spec.steps) for k in ("instant", "block", "cumulative")}
     finals, objectness, per_class, coverage, last = [], [], [], [], []
+    signals, firsts = [], []  # the search diagnostics (rfdan/control/search.py)
     for lo in range(0, episodes, CHUNK):
         hi = min(lo + CHUNK, episodes)
         batch = (fixed.take(lo, hi, env_rng) if fixed is not None else
                  sample_source(source, hi - lo, env_rng, backend=backend))
-        curves = score(batch, rollout(controller, batch, ctrl_rng), block, last_block)
+        played = rollout(controller, batch, ctrl_rng)
+        curves = score(batch, played, block, last_block)
+        signals.append(batch.params.count)
+        firsts.append(first_detections(batch, played.actions))
         if last_block:
             last.append(curves["last_block"])
         for key in sums:
@@ -183,6 +197,11 @@ def evaluate(controller: Controller, source: Source, episodes: int = 100, seed: 
         if progress is not None:
             progress(batch.n)
     extra: dict[str, Any] = {"band_coverage": float(np.concatenate(coverage).mean())}
+    slots = max(f.shape[1] for f in firsts)  # a chunk's pair slots: its specs' most pairs
+    extra["search"] = search_summary(
+        np.concatenate(signals), np.concatenate([np.pad(f, ((0, 0), (0, slots - f.shape[1])),
+                                                        constant_values=-1) for f in firsts]),
+        np.concatenate(coverage), np.concatenate(finals))
     if last:
         extra["last_block_steps"] = last_block
         extra["last_block_iou"] = float(np.concatenate(last).mean())
