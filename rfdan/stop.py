@@ -10,7 +10,13 @@ stops at the end of its iteration.
 """
 from __future__ import annotations
 
+import contextlib
+import signal
 import threading
+from collections.abc import Iterator
+from typing import Any
+
+from rfdan.errors import Terminated
 
 _STOP = threading.Event()
 _why: list[str] = []
@@ -30,3 +36,24 @@ def stop_requested() -> str | None:
 def clear_stop() -> None:
     _STOP.clear()
     _why.clear()
+
+
+@contextlib.contextmanager
+def terminate_raises() -> Iterator[None]:
+    """While it is open, SIGTERM raises :class:`Terminated` in this (main) thread, as Ctrl-C
+    raises KeyboardInterrupt, instead of ending the process at once: ``finally`` blocks and
+    transactions then undo half-done work, and a grid stops its worker processes. The CLI
+    opens it around every command (its signal policy); a grid again around its run; a
+    training run sets a handler of its own inside (``rfdan/dan/train.py``). Elsewhere than
+    the main thread (a Dask worker's cell) it does nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, frame: Any) -> None:
+        raise Terminated()
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)

@@ -5,14 +5,9 @@ Bad input (a malformed spec, an unknown controller, a wrong flag) prints one lin
 """
 from __future__ import annotations
 
-import contextlib
 import errno
 import logging
-import signal
 import sys
-import threading
-from collections.abc import Iterator
-from typing import Any
 
 import click
 
@@ -30,6 +25,7 @@ from rfdan.cli.feedback import feedback_group
 from rfdan.cli.field import reconstruct_group, store_group
 from rfdan.errors import Interrupted, RfdanError, Terminated
 from rfdan.log import log_to_stderr
+from rfdan.stop import terminate_raises
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
@@ -69,26 +65,6 @@ def _interrupted(exc: BaseException | None) -> bool:
     return False
 
 
-@contextlib.contextmanager
-def _sigterm_raises() -> Iterator[None]:
-    """The signal policy, one for every command: SIGTERM raises :class:`Terminated`, as
-    Ctrl-C raises KeyboardInterrupt, so that ``finally`` blocks and transactions undo what
-    was half done (a staging folder, a store's open transaction) and the command ends in
-    one line with exit code 130. Training and grids set their own handlers inside (a run
-    saves its checkpoint first; a grid stops its workers)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum: int, frame: Any) -> None:
-        raise Terminated()
-    old = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, old)
-
-
 def _caused_by(exc: BaseException | None, kind: type[BaseException]) -> bool:
     seen = set()
     while exc is not None and id(exc) not in seen:
@@ -117,7 +93,7 @@ def main(argv: list[str] | None = None) -> None:
     """Console-script entry: runs the CLI, turning user errors into one line and exit code 2,
     and an interrupt into one line and exit code 130."""
     try:
-        with _sigterm_raises():
+        with terminate_raises():  # the signal policy (rfdan/stop.py)
             code = cli.main(args=argv, prog_name="rfdan", standalone_mode=False)
     except Interrupted as exc:
         click.echo(_line(f"{_command_name(argv)}: {exc}"), err=True)

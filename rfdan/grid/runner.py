@@ -39,9 +39,7 @@ by cell name:
 from __future__ import annotations
 
 import contextlib
-import signal
-import threading
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -53,23 +51,7 @@ from rfdan.grid.dask import DaskBackend
 from rfdan.grid.kept import check_keep_folder, checked_restore
 from rfdan.grid.local import LocalBackend
 from rfdan.grid.settings import GridSettings
-
-
-@contextlib.contextmanager
-def _terminate_raises() -> Iterator[None]:
-    """While a grid runs, SIGTERM raises :class:`Terminated` in this (main) thread instead
-    of ending the process at once, which would leave its worker processes running."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum: int, frame: Any) -> None:
-        raise Terminated()
-    old = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, old)
+from rfdan.stop import terminate_raises
 
 
 class Grid:
@@ -160,7 +142,7 @@ class Grid:
         running: list[str] = []
         events = self._backend.run(root, todo)
         try:
-            with _terminate_raises():
+            with terminate_raises():
                 for outcome in events:
                     name = outcome.cell.name
                     if outcome.event is Event.STARTED:
