@@ -11,7 +11,9 @@ stops at the end of its iteration.
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 from typing import Any
@@ -39,18 +41,32 @@ def clear_stop() -> None:
 
 
 @contextlib.contextmanager
-def terminate_raises() -> Iterator[None]:
+def terminate_raises(backstop: float | None = None, last_words: str = "") -> Iterator[None]:
     """While it is open, SIGTERM raises :class:`Terminated` in this (main) thread, as Ctrl-C
     raises KeyboardInterrupt, instead of ending the process at once: ``finally`` blocks and
     transactions then undo half-done work, and a grid stops its worker processes. The CLI
     opens it around every command (its signal policy); a grid again around its run; a
     training run sets a handler of its own inside (``rfdan/dan/train.py``). Elsewhere than
-    the main thread (a Dask worker's cell) it does nothing."""
+    the main thread (a Dask worker's cell) it does nothing.
+
+    ``backstop`` seconds after the signal, a process still running (the exception was
+    swallowed: raised inside a finalizer, or inside a compiler that caught it) prints
+    ``last_words`` and ends with exit code 130 (``os._exit``): a SIGTERM is always obeyed."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
+    def end() -> None:
+        if last_words:
+            sys.stderr.write(last_words + "\n")
+            sys.stderr.flush()
+        os._exit(130)
+
     def handler(signum: int, frame: Any) -> None:
+        if backstop is not None:
+            timer = threading.Timer(backstop, end)
+            timer.daemon = True
+            timer.start()
         raise Terminated()
     old = signal.signal(signal.SIGTERM, handler)
     try:

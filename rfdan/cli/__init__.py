@@ -75,6 +75,9 @@ def _caused_by(exc: BaseException | None, kind: type[BaseException]) -> bool:
     return False
 
 
+BACKSTOP = 30.0  # seconds a command may take to unwind after SIGTERM (rfdan/stop.py)
+
+
 def _line(message: str) -> str:
     """A message as one line: a newline or another control character in a name the user
     gave (a path, a collection) is shown escaped, never breaks the line."""
@@ -93,7 +96,8 @@ def main(argv: list[str] | None = None) -> None:
     """Console-script entry: runs the CLI, turning user errors into one line and exit code 2,
     and an interrupt into one line and exit code 130."""
     try:
-        with terminate_raises():  # the signal policy (rfdan/stop.py)
+        with terminate_raises(BACKSTOP, f"{_command_name(argv)}: interrupted by SIGTERM; it "
+                              f"did not unwind within {BACKSTOP:.0f} s and was ended"):
             code = cli.main(args=argv, prog_name="rfdan", standalone_mode=False)
     except Interrupted as exc:
         click.echo(_line(f"{_command_name(argv)}: {exc}"), err=True)

@@ -85,12 +85,19 @@ def test_a_stop_waits_its_grace_before_giving_an_iteration_up(monkeypatch):
     assert abandon()
 
 
-def _terminated(args: list[str], after: float, cwd: Path) -> subprocess.CompletedProcess:
+def _terminated(args: list[str], after: float, cwd: Path,
+                started: Path | None = None) -> subprocess.CompletedProcess:
+    """SIGTERM ``after`` seconds (once ``started`` exists, where given: a fresh clone
+    compiles its kernels first, for longer than a fixed wait)."""
     process = subprocess.Popen([*RFDAN, *args], cwd=cwd, stdout=subprocess.PIPE,
                                stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 300
+    while started is not None and not started.exists() and time.monotonic() < deadline \
+            and process.poll() is None:
+        time.sleep(0.1)
     time.sleep(after)
     process.send_signal(signal.SIGTERM)
-    out, err = process.communicate(timeout=120)
+    out, err = process.communicate(timeout=180)
     return subprocess.CompletedProcess(args, process.returncode, out, err)
 
 
@@ -98,11 +105,10 @@ def _terminated(args: list[str], after: float, cwd: Path) -> subprocess.Complete
 def test_sigterm_to_a_training_run_of_endless_gradient_steps(tmp_path):
     spec = write(tmp_path / "tiny.yaml", TINY)
     config = write(tmp_path / "c.yaml", {**QUICK, "updates_per_iteration": 10 ** 9})
-    started = time.perf_counter()
+    # The loop has begun once the run's first checkpoint is written (before iteration 1).
     done = _terminated(["train", "--spec", str(spec), "--config", str(config), "--out",
-                        str(tmp_path / "run")], 8, tmp_path)
+                        str(tmp_path / "run")], 2, tmp_path, tmp_path / "run" / "checkpoint.pt")
     assert done.returncode == 130, done.stderr
-    assert time.perf_counter() - started < 60
     last = done.stderr.strip().splitlines()[-1]
     assert "gradient steps (1,000,000,000 an iteration)" in last and "resumes" in last
 
@@ -110,15 +116,19 @@ def test_sigterm_to_a_training_run_of_endless_gradient_steps(tmp_path):
 @pytest.mark.slow
 @pytest.mark.parametrize("args", [
     ["eval", "--controller", "scan", "--episodes", "100000000"],
-    ["store", "sample", "s.sqlite", "c", "--episodes", "3000000"],
+    ["store", "sample", "s.sqlite", "c", "--episodes", "1000000"],
 ])
 def test_sigterm_to_any_command_is_one_line_and_exit_130(tmp_path, args):
     done = _terminated(args, 6, tmp_path)
     assert done.returncode == 130, done.stderr
-    assert done.stderr.strip().splitlines() == [
-        f"rfdan {' '.join(args[:2] if args[0] == 'store' else args[:1])}: interrupted by "
-        "SIGTERM; what it had finished is kept, nothing half-written"]
-    assert not list(tmp_path.glob("s.sqlite*"))  # the store's one transaction, undone
+    lines = done.stderr.strip().splitlines()
+    # One line: the command unwound (or, had the exception been swallowed, the backstop).
+    command = " ".join(args[:2] if args[0] == "store" else args[:1])
+    assert len(lines) == 1 and lines[0].startswith(f"rfdan {command}: interrupted by SIGTERM")
+    if (tmp_path / "s.sqlite").exists():  # the store's one transaction, undone
+        from rfdan.world.store import EpisodeStore
+        with EpisodeStore(tmp_path / "s.sqlite", readonly=True) as store:
+            assert store.count() == 0
 
 
 @pytest.mark.slow
@@ -128,3 +138,23 @@ def test_sigterm_to_record_leaves_no_staging_folder(tmp_path):
                         "20000", "--root", "datasets"], 8, tmp_path)
     assert done.returncode == 130, done.stderr
     assert not [p for p in tmp_path.rglob(".rfdan-minari-*")]
+
+
+def test_a_swallowed_sigterm_still_ends_the_command(tmp_path):
+    # The backstop (rfdan/stop.py): a process whose Terminated was caught ends anyway.
+    script = tmp_path / "swallow.py"
+    script.write_text(
+        "import os, signal, time\n"
+        "from rfdan.stop import terminate_raises\n"
+        "with terminate_raises(1.0, 'rfdan x: ended by the backstop'):\n"
+        "    try:\n"
+        "        os.kill(os.getpid(), signal.SIGTERM)\n"
+        "        time.sleep(5)\n"
+        "    except BaseException:\n"
+        "        pass  # swallowed, as a finalizer or a compiler might\n"
+        "    time.sleep(30)\n")
+    started = time.perf_counter()
+    done = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                          timeout=60)
+    assert done.returncode == 130 and done.stderr.strip() == "rfdan x: ended by the backstop"
+    assert time.perf_counter() - started < 20

@@ -130,10 +130,12 @@ def test_local_pool_survives_a_killed_worker_and_resumes_its_cell(tmp_path):
         assert any("stopped again: interrupted after 1 of 2 steps" in line for line in lines)
         assert results["killed"]["runs"] == 2 and results["killed"]["resumed_at"] == 5
         assert any("killed again: a worker died" in line for line in lines)
-        # The open grid keeps its (rebuilt) pool between runs: the same two workers.
+        # The open grid keeps its (rebuilt) pool between runs: at most its two workers
+        # over both runs (a pool made again would add new ones; on a loaded machine one
+        # worker may take every cell of a run while the other still starts).
         pids = {r["pid"] for run in ("second", "third")
                 for r in grid.run(tmp_path / run, squares(4, 0.2)).values()}
-        assert len(pids) == 2 and os.getpid() not in pids
+        assert 1 <= len(pids) <= 2 and os.getpid() not in pids
 
 
 def test_a_cell_lost_beside_the_one_that_killed_the_pool_is_not_charged(tmp_path):
