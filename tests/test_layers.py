@@ -12,7 +12,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "rfdan"
 # Lowest first; a module may import its own layer and those before it, never one after.
 LAYERS = [("errors", "atomic", "shipped", "log", "stop", "limits"), ("grid",), ("world",), ("control",), ("envs",), ("dan",), ("zoo",),
-          ("feedback",), ("fieldstate",), ("registry",), ("experiments",), ("cli",)]
+          ("feedback",), ("fieldstate",), ("registry",), ("experiments",), ("cli", "__main__")]
 RANK = {name: i for i, names in enumerate(LAYERS) for name in names}
 
 

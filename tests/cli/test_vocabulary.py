@@ -143,3 +143,14 @@ def test_shell_completion_completes_commands_choices_and_shipped_specs():
     assert "plain,table" in _complete("rfdan tab").splitlines()
     assert {"plain,C1", "plain,C2"} <= set(_complete("rfdan train --spec C").splitlines())
     assert "plain,long-warmup" in _complete("rfdan table 4 --budget l").splitlines()
+
+
+def test_python_dash_m_rfdan_is_the_console_script():
+    import subprocess
+    import sys
+    done = subprocess.run([sys.executable, "-m", "rfdan", "--version"], capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0 and "version" in done.stdout, done.stderr
+    bad = subprocess.run([sys.executable, "-m", "rfdan", "eval", "--controller", "nobody"],
+                         capture_output=True, text=True, timeout=120)
+    assert bad.returncode == 2 and bad.stderr.startswith("rfdan eval: error:"), bad.stderr
