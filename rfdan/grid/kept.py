@@ -262,16 +262,6 @@ def checked_restore(root: str | Path, keep: str | Path, name: str,
                    folders)
 
 
-def restore_cell(root: str | Path, keep: str | Path, name: str, function: Callable[..., Any],
-                 kwargs: dict[str, Any]) -> bool:
-    """A kept cell back into ``root``, every check passed before anything is written;
-    False if it was not kept."""
-    restore = checked_restore(root, keep, name, function, kwargs)
-    if restore is not None:
-        restore.write()
-    return restore is not None
-
-
 TABLE_FILES = ("table.md", "results.json")  # and every .png beside them
 
 
