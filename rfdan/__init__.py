@@ -21,7 +21,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"  # the one place it is written (setup.cfg reads it; CHANGELOG.md)
 
 # name -> the module that defines it (lowest layer first)
 _FACE = {

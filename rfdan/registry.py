@@ -33,7 +33,8 @@ def make_controllers(names: Sequence[str], assume_spec: Spec | None = None,
 
 
 def make_controller(name: str, assume_spec: Spec | None = None, looks: str | None = None,
-                    option: str = "--controller", backend: str = "numba") -> Controller:
+                    option: str = "--controller", backend: str = "numba",
+                    vecnormalize: str | None = None) -> Controller:
     """A controller by name; unknown names raise :class:`RfdanError`.
 
     ``assume_spec`` is the spec the estimating controllers (Scan-and-Dwell, Expert) assume;
@@ -42,7 +43,12 @@ def make_controller(name: str, assume_spec: Spec | None = None, looks: str | Non
     model and ``MODULE:NAME`` a callable policy (``rfdan/envs/external.py``). ``looks`` names a second controller
     whose looks replace the first one's (:class:`~rfdan.control.controllers.BorrowedLooks`, a
     diagnostic). ``backend`` picks the estimators' numba kernels or their numpy twins.
+    ``vecnormalize`` names an SB3 model's ``VecNormalize`` statistics (else they are looked
+    for beside the model, ``rfdan/envs/external.py``).
     """
+    if vecnormalize is not None and not name.endswith(".zip"):
+        raise RfdanError(f"--vecnormalize: is for a stable-baselines3 MODEL.zip, and "
+                         f"{option} is {name!r}")
     if looks is not None:
         return BorrowedLooks(make_controller(looks, assume_spec, option="--looks", backend=backend),
                              make_controller(name, assume_spec, option=option, backend=backend))
@@ -59,7 +65,7 @@ def make_controller(name: str, assume_spec: Spec | None = None, looks: str | Non
         return load_agent(zoo_path(name))
     if name.endswith(".zip"):
         from rfdan.envs.external import load_sb3
-        return load_sb3(name)
+        return load_sb3(name, vecnormalize)
     if ":" in name and not Path(name).exists():
         from rfdan.envs.external import load_callable
         return load_callable(name, option)

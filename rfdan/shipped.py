@@ -98,3 +98,9 @@ def parse_yaml(path: Path, error: type[RfdanError] = SpecError) -> Any:
         kind = ("duplicated key" if isinstance(exc, _DuplicateKey) else
                 "alias" if isinstance(exc, _Alias) else "YAML syntax error")
         raise error(f"{path}: {kind}{where}: {problem}") from None
+
+
+def parse_yaml_value(text: str) -> Any:
+    """One value written on the command line (``--set lr=1e-4``) as a file's would be read:
+    the same loader, so ``1e-4`` is a float here too. Raises ``yaml.YAMLError``."""
+    return yaml.load(text, Loader=_StrictLoader)  # noqa: S506 (safe loader)

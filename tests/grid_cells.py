@@ -19,9 +19,12 @@ def fails(root: str) -> dict:
     raise ValueError("this cell is broken")
 
 
-def killed_once(root: str, name: str, steps: int = 6, kill_at: int = 2) -> dict:
+def killed_once(root: str, name: str, steps: int = 6, kill_at: int = 2,
+                wait_for: str | None = None) -> dict:
     """Counts to ``steps`` with a checkpoint after each; on its first run its worker is
-    killed (SIGKILL) at step ``kill_at``; a later run resumes from the checkpoint."""
+    killed (SIGKILL) at step ``kill_at`` (once the file ``wait_for``, when given, exists:
+    a test orders the death after something the grid did); a later run resumes from the
+    checkpoint."""
     Path(root).mkdir(parents=True, exist_ok=True)
     checkpoint = Path(root) / f"{name}.checkpoint.json"
     state = json.loads(checkpoint.read_text()) if checkpoint.is_file() else {"step": 0, "runs": 0}
@@ -31,6 +34,9 @@ def killed_once(root: str, name: str, steps: int = 6, kill_at: int = 2) -> dict:
         state["step"] += 1
         checkpoint.write_text(json.dumps(state))
         if state["runs"] == 1 and state["step"] == kill_at:
+            deadline = time.monotonic() + 60
+            while wait_for and not Path(wait_for).exists() and time.monotonic() < deadline:
+                time.sleep(0.02)
             os.kill(os.getpid(), signal.SIGKILL)
         time.sleep(0.05)
     return {"name": name, "runs": state["runs"], "resumed_at": resumed_at}

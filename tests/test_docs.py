@@ -49,7 +49,9 @@ def test_the_licence_and_citation_match_the_package():
     assert setup["metadata"]["license"] == "MIT"
     assert (root / "LICENSE").read_text().startswith("MIT License")
     cff = yaml.safe_load((root / "CITATION.cff").read_text())
-    assert (cff["license"], cff["version"]) == ("MIT", setup["metadata"]["version"])
+    import rfdan
+    assert setup["metadata"]["version"] == "attr: rfdan.__version__"  # written once
+    assert (cff["license"], cff["version"]) == ("MIT", rfdan.__version__)
     paper = cff["preferred-citation"]
     assert [a["family-names"] for a in paper["authors"]] == ["Burns", "Sundaresan", "Sequeira",
                                                              "Sadhu"]

@@ -20,11 +20,13 @@ from rfdan.cli.options import (
     progress_bar,
     renamed,
     spec_option,
+    vecnormalize_option,
 )
 from rfdan.control.evaluate import evaluate
 from rfdan.control.show import show_episode
 from rfdan.dan.config import AGENTS, DEVICES, ENGINES, Q_TARGETS, REWARDS, resolve_train_config
 from rfdan.errors import RfdanError
+from rfdan.log import logger
 from rfdan.registry import make_controller
 from rfdan.world.sources import cover_of, load_source
 from rfdan.world.spec_file import load_spec
@@ -48,16 +50,18 @@ from rfdan.world.spec_file import load_spec
 @click.option("--looks", "looks_name", default=None,
               help="the controller whose looks are used (a diagnostic: it looks, --controller "
                    "predicts) [default: --controller's own]")
+@vecnormalize_option
 @force_option("--json")
 def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, episodes: int,
                  seed: int, block: int, late_from: int | None, json_path: Path | None,
-                 looks_name: str | None, force: bool) -> None:
+                 looks_name: str | None, vecnormalize: str | None, force: bool) -> None:
     """Evaluate a controller on fresh episodes of a spec and print the IoU table."""
     if json_path is not None:
         claim_file(json_path, "--json", force)  # before the evaluation, not after it
     spec = load_source(spec_ref)
     assumed = load_spec(assume_ref) if assume_ref else cover_of(spec)
-    controller = make_controller(controller_name, assumed, looks=looks_name)
+    controller = make_controller(controller_name, assumed, looks=looks_name,
+                                 vecnormalize=vecnormalize)
     label = controller_name if looks_name is None else controller.name
     with progress_bar(episodes, "evaluating") as update:
         result = evaluate(controller, spec, episodes=episodes, seed=seed, block=block,
@@ -98,15 +102,23 @@ def eval_command(controller_name: str, spec_ref: str, assume_ref: str | None, ep
 @click.option("--tensorboard", is_flag=True,
               help="also write losses, epsilon, validation IoU and env-steps/s to "
                    "OUT/tensorboard/ (extra [tb]; view with: tensorboard --logdir runs)")
+@click.option("--set", "settings", multiple=True, metavar="KEY=VALUE",
+              help="change one setting of the config, checked as in a config file "
+                   "(repeatable: --set lr=0.002 --set net.channels=8)")
 def train_command(spec_ref: str, agent: str | None, config_ref: str | None, reward: str | None,
                   q_targets: str | None, engine: str | None, budget: str,
                   episodes: int | None, seed: int | None, threads: int | None,
-                  device: str | None, out: Path | None, resume: bool, tensorboard: bool) -> None:
+                  device: str | None, out: Path | None, resume: bool, tensorboard: bool,
+                  settings: tuple[str, ...]) -> None:
     """Train a DAN agent; writes config, metrics, timing and checkpoints to --out."""
     from rfdan.dan.train import train  # torch loads only for the commands that need it
 
+    if resume and settings:
+        raise RfdanError("--set: a resumed run keeps the config it saved (to change one, "
+                         "train a new run)")
     config = resolve_train_config(config_ref, agent, reward, budget, episodes, seed, threads,
-                                  device, q_targets=q_targets, engine=engine)
+                                  device, q_targets=q_targets, engine=engine,
+                                  settings=settings)
     spec = load_source(spec_ref)
     if resume and out is None:
         raise RfdanError("--resume: needs --out, the run directory to continue")
@@ -130,10 +142,10 @@ def train_command(spec_ref: str, agent: str | None, config_ref: str | None, rewa
                     f"{'Q' if 'loss_q' in row else 'M'} warm-up on the expert's looks")
             update(done, f"{what}, {rate}")
             if "eval_cumulative_iou" in row and not sys.stderr.isatty():
-                click.echo(f"episodes {row['episodes']}: eval cumulative IoU "
-                           f"{row['eval_cumulative_iou']}, block IoU late "
-                           f"{row['eval_block_iou_late']} ({row['wall_s']:.0f} s, {rate})",
-                           err=True)
+                # through logging, so that -q silences it (rfdan/log.py)
+                logger("train")(f"episodes {row['episodes']}: eval cumulative IoU "
+                                f"{row['eval_cumulative_iou']}, block IoU late "
+                                f"{row['eval_block_iou_late']} ({row['wall_s']:.0f} s, {rate})")
         summary = train(spec, config, out, resume=resume, progress=show,
                         extend_to=episodes if resume else None, expect=expect,
                         threads=threads if resume else None,
@@ -173,16 +185,18 @@ def plot_command(runs: tuple[Path, ...], out: Path, reference: str, force: bool)
 @click.option("--out", "png", type=click.Path(dir_okay=False, path_type=Path),
               help="also draw the episode as an image, FILE.png (needs matplotlib)")
 @renamed("--png", "--out")
+@vecnormalize_option
 @force_option("--out")
 def show_command(controller_name: str, spec_ref: str, assume_ref: str | None, seed: int,
-                 png: Path | None, force: bool) -> None:
+                 png: Path | None, vecnormalize: str | None, force: bool) -> None:
     """Draw one episode: signals, sampled bands, predictions and errors over time."""
     if png is not None:
         if png.suffix.lower() != ".png":
             raise RfdanError(f"--out: {png}: the file name must end in .png (the image is a PNG)")
         claim_file(png, "--out", force)
     spec = load_spec(spec_ref)
-    controller = make_controller(controller_name, load_spec(assume_ref) if assume_ref else spec)
+    controller = make_controller(controller_name, load_spec(assume_ref) if assume_ref else spec,
+                                 vecnormalize=vecnormalize)
     click.echo(show_episode(controller, spec, seed, png))
     if png is not None:
         click.echo(f"wrote {png}")
@@ -236,11 +250,13 @@ def zoo_command() -> None:
               help="episode i is the environment's reset(seed=SEED + i)")
 @click.option("--root", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="datasets folder [default: Minari's: MINARI_DATASETS_PATH or ~/.minari/datasets]")
+@vecnormalize_option
 def record_command(dataset_id: str, controller_name: str, spec_ref: str, episodes: int,
-                   seed: int, root: Path | None) -> None:
+                   seed: int, root: Path | None, vecnormalize: str | None) -> None:
     """Record a controller's episodes as a Minari dataset DATASET_ID (e.g. rfdan/A-expert-v0)."""
     from rfdan.envs.minari_datasets import record_dataset
     source = load_source(spec_ref)
-    path = record_dataset(make_controller(controller_name, cover_of(source)), source, spec_ref,
+    path = record_dataset(make_controller(controller_name, cover_of(source),
+                                          vecnormalize=vecnormalize), source, spec_ref,
                           dataset_id, episodes=episodes, seed=seed, root=root)
     click.echo(f"recorded {episodes} episodes of {controller_name} in {spec_ref} as {path}")

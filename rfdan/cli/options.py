@@ -14,6 +14,7 @@ every command (``tests/cli/test_vocabulary.py`` walks them all).
 - ``--out``: where results go.
 - ``--config``: a training config (file or shipped preset, listed).
 - ``--force``: replace a named output file rfdan did not write (:func:`force_option`).
+- ``--vecnormalize``: an SB3 model's VecNormalize statistics (:func:`vecnormalize_option`).
 
 Old spellings users may have in scripts (``--from``, ``--png``) give one line naming the
 new one (:func:`renamed`).
@@ -102,6 +103,15 @@ def force_option(option: str) -> Callable:
     return click.option("--force", is_flag=True,
                         help=f"replace {option}'s file even if rfdan did not write it (a "
                              "link there is replaced, never followed)")
+
+
+def vecnormalize_option(command: Callable) -> Callable:
+    """``--vecnormalize``: an SB3 model's VecNormalize statistics (``rfdan/envs/external.py``)."""
+    return click.option("--vecnormalize", "vecnormalize", default=None,
+                        type=click.Path(dir_okay=False),
+                        help="the VecNormalize statistics a MODEL.zip was trained with "
+                             "[default: vecnormalize.pkl beside it, or in rl-zoo3's "
+                             "RUN/ENV/ folder]")(command)
 
 
 def renamed(old: str, new: str) -> Callable:

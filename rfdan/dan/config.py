@@ -18,7 +18,7 @@ from rfdan.dan.agents import AGENT_TABLE, agent_of
 from rfdan.dan.agents import AGENTS as AGENTS  # re-exported: the CLI's --agent choices
 from rfdan.dan.curriculum import Curriculum
 from rfdan.errors import ConfigError, brief
-from rfdan.shipped import CONFIG_DIR, parse_yaml, shipped_names
+from rfdan.shipped import CONFIG_DIR, parse_yaml, parse_yaml_value, shipped_names
 
 REWARDS = ("db_iou", "in_iou")
 DEVICES = ("auto", "cpu", "cuda")
@@ -247,19 +247,64 @@ def load_config(ref: str | Path | None = None, agent: str | None = None) -> Trai
     return config_from_dict(data, str(path))
 
 
+def parse_settings(settings: tuple[str, ...] | list[str],
+                   option: str = "--set") -> dict[str, Any]:
+    """``KEY=VALUE`` settings (``lr=0.002``, ``net.channels=8``) as a config's changes:
+    each VALUE read as YAML reads a value (``0.002`` a float, ``true`` a bool, ``taken`` a
+    string), so it is checked exactly as the same key in a file (:func:`config_from_dict`).
+    A key set twice is ambiguous, and refused."""
+    import yaml
+    changes: dict[str, Any] = {}
+    for setting in settings:
+        key, equals, text = setting.partition("=")
+        key = key.strip()
+        if not equals or not key:
+            raise ConfigError(f"{option}: {setting!r}: must be KEY=VALUE (for example lr=0.002 "
+                              "or net.channels=8)")
+        try:
+            value = parse_yaml_value(text) if text.strip() else None
+        except yaml.YAMLError:
+            raise ConfigError(f"{option}: {key}: {text!r} is not a value") from None
+        if value is None or isinstance(value, (dict, list)):
+            raise ConfigError(f"{option}: {key}: needs one value (a number, true/false or a "
+                              f"name), got {text!r}")
+        name = key[4:] if key.startswith("net.") else key
+        if key.startswith("net.") and name not in NET_KEYS:
+            raise ConfigError(f"{option}: {key}: unknown key (net's keys: {', '.join(NET_KEYS)})")
+        if key in changes or (name in NET_KEYS and name in changes):
+            raise ConfigError(f"{option}: {key}: set twice; keep one")
+        changes[name] = value
+    return changes
+
+
 def resolve_train_config(ref: str | Path | None, agent: str | None, reward: str | None,
                          budget: str = "default", episodes: int | None = None,
                          seed: int | None = None, threads: int | None = None,
                          device: str | None = None, *, q_targets: str | None = None,
-                         engine: str | None = None) -> TrainConfig:
-    """A config with the CLI's overrides applied (``None`` leaves a setting alone)."""
+                         engine: str | None = None,
+                         settings: tuple[str, ...] | list[str] = ()) -> TrainConfig:
+    """A config with the CLI's overrides applied (``None`` leaves a setting alone):
+    ``settings`` (``--set KEY=VALUE``) first, then the named options; a key given both
+    ways is ambiguous, and refused."""
     config = load_config(ref, agent)
+    overrides = parse_settings(settings)
+    named = {"agent": agent, "reward": reward, "episodes": episodes, "seed": seed,
+             "threads": threads, "device": device, "q_targets": q_targets, "engine": engine}
+    both = [key for key, value in named.items() if value is not None and key in overrides]
+    if both:
+        raise ConfigError(f"--set: {both[0]}: also given as --{both[0].replace('_', '-')}; "
+                          "keep one")
+    if overrides:
+        try:
+            config = config.replace(**overrides)
+        except ConfigError as exc:  # "<overrides>: lr: ..." -> "--set: lr: ..."
+            raise ConfigError(str(exc).replace("<overrides>", "--set", 1)) from None
     changes: dict[str, Any] = {}
     if agent is not None:
         changes["agent"] = agent
     if reward is not None:
         changes["reward"] = reward
-    if budget == "long":
+    if budget == "long" and "episodes" not in overrides:
         changes["episodes"] = config.long_episodes
     if episodes is not None:
         if episodes < 1:

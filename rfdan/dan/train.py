@@ -208,6 +208,16 @@ def _check_resume(expect: dict[str, Any], config: TrainConfig, spec_data: dict, 
                              "another --out)")
 
 
+def _debug_config(learner: DANLearner) -> None:
+    """What ``-v`` adds: the settings the run uses that are not the defaults, and where."""
+    import logging
+    defaults, used = TrainConfig().to_dict(), learner.config.to_dict()
+    changed = {k: v for k, v in used.items() if defaults.get(k) != v}
+    logging.getLogger("rfdan.dan").debug(
+        f"config (beside the defaults): {changed}; "
+        f"{sum(p.numel() for p in learner.net.parameters())} parameters on {learner.device}")
+
+
 def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = False,
           progress: Callable[[int, dict[str, Any]], None] | None = None,
           extend_to: int | None = None, expect: dict[str, Any] | None = None,
@@ -266,6 +276,7 @@ def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = Fal
             learner = DANLearner(spec, config)
             run.write_run_files(config.to_dict(), learner.net.config.to_dict(), spec)
             run.save(learner, config.to_dict())  # iteration 0: resumable from the start
+        _debug_config(learner)
         board = TensorBoardLog(run.out) if tensorboard else None
         try:
             return _loop(learner, run, progress, board)

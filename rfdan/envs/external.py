@@ -14,11 +14,19 @@ scored in the environment with ``report="persistent"``.
 ``rfdan.envs.external:stalest_window``. A model is asked through SB3's
 ``predict(obs, state, episode_start)`` (:class:`PredictPolicy`), so a recurrent policy
 (sb3-contrib's ``RecurrentPPO``) carries its state through each episode, as it did in training.
+
+A model trained on ``VecNormalize``'d observations is asked on observations normalised by the
+statistics saved with it (:func:`find_vecnormalize`): a file given by ``--vecnormalize``, else
+``vecnormalize.pkl`` beside the model or in rl-zoo3's layout (``RUN/ENV.zip`` with
+``RUN/ENV/vecnormalize.pkl``). A model rl-zoo3 trained with ``normalize`` (its
+``config.yml`` says so) and no statistics found is refused in one line, never scored on raw
+observations.
 """
 from __future__ import annotations
 
 import importlib
 import json
+import pickle
 import zipfile
 from collections.abc import Callable
 from pathlib import Path
@@ -179,9 +187,97 @@ def sb3_algorithm(path: Path) -> tuple[str, str]:
     return "stable_baselines3", parts[1].upper()
 
 
-def load_sb3(path: str | Path) -> PolicyController:
+class NormalizedPolicy:
+    """A policy asked on observations normalised as in training (SB3's ``VecNormalize``
+    statistics, frozen: evaluation never updates them)."""
+
+    def __init__(self, policy: PredictPolicy, normalize: Any):
+        self.policy, self.normalize = policy, normalize
+
+    def reset(self) -> None:
+        self.policy.reset()
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self.policy(self.normalize.normalize_obs(obs))
+
+
+def _trained_normalised(folder: Path) -> Path | None:
+    """rl-zoo3's ``config.yml`` in ``folder`` when it says the run normalised (``normalize``
+    true, or a dict / string of VecNormalize's settings); ``None`` otherwise."""
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    # rl-zoo3 dumps an OrderedDict: a list of [key, value] pairs under a Python tag
+    Loader.add_constructor("tag:yaml.org,2002:python/object/apply:collections.OrderedDict",
+                           lambda loader, node: dict(loader.construct_sequence(node.value[0],
+                                                                               deep=True)))
+    config = folder / "config.yml"
+    try:
+        data = yaml.load(config.read_text(), Loader=Loader)
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, TypeError, ValueError, AttributeError,
+            IndexError):
+        return None
+    normalize = data.get("normalize", False) if isinstance(data, dict) else False
+    return config if normalize not in (False, None, "False", "false") else None
+
+
+def find_vecnormalize(model: Path, given: Path | None = None) -> Path | None:
+    """The ``VecNormalize`` statistics of ``model``: ``given`` (``--vecnormalize``), else
+    ``vecnormalize.pkl`` beside it, in ``STEM/`` beside it (rl-zoo3's final model), or in the
+    one folder beside it that has one (rl-zoo3's ``best_model.zip``). ``None`` when there
+    are none, unless rl-zoo3's config says the model was trained normalised: refused."""
+    if given is not None:
+        if not given.is_file():
+            raise RfdanError(f"--vecnormalize: {given}: no such file")
+        return given
+    folder = model.parent
+    for candidate in (folder / "vecnormalize.pkl", folder / model.stem / "vecnormalize.pkl"):
+        if candidate.is_file():
+            return candidate
+    found = sorted(folder.glob("*/vecnormalize.pkl"))
+    if len(found) > 1:
+        raise RfdanError(f"--controller: {model}: several VecNormalize files beside it "
+                         f"({found[0]}, {found[1]}); name one with --vecnormalize")
+    if found:
+        return found[0]
+    for config in [folder / model.stem, *sorted(p.parent for p in folder.glob("*/config.yml"))]:
+        said = _trained_normalised(config)
+        if said is not None:
+            raise RfdanError(f"--controller: {model} was trained on normalised observations "
+                             f"({said} says normalize) but no vecnormalize.pkl was found; "
+                             "name it with --vecnormalize")
+    return None
+
+
+def load_vecnormalize(path: Path, shape: tuple[int, ...]) -> Any:
+    """SB3's ``VecNormalize`` statistics from ``path`` (a pickle, as SB3 saves them: load only
+    files you trust, as SB3's own ``VecNormalize.load``), frozen for evaluation."""
+    from stable_baselines3.common.vec_env import VecNormalize
+    try:
+        with open(path, "rb") as file:
+            normalize = pickle.load(file)
+    except (OSError, pickle.UnpicklingError, EOFError, AttributeError, ImportError,
+            ValueError, TypeError) as exc:
+        raise RfdanError(f"--vecnormalize: {path}: not a VecNormalize file "
+                         f"({type(exc).__name__})") from None
+    if not isinstance(normalize, VecNormalize):
+        raise RfdanError(f"--vecnormalize: {path}: holds a {type(normalize).__name__}, not "
+                         "SB3's VecNormalize")
+    stats: Any = normalize.obs_rms  # a RunningMeanStd (a dict of them for Dict spaces)
+    saved = tuple(np.shape(getattr(stats, "mean", ())))
+    if normalize.norm_obs and saved != tuple(shape):
+        raise RfdanError(f"--vecnormalize: {path}: statistics of observations of shape "
+                         f"{saved}, the model takes {tuple(shape)}")
+    normalize.training, normalize.norm_reward = False, False
+    return normalize
+
+
+def load_sb3(path: str | Path, vecnormalize: str | Path | None = None) -> PolicyController:
     """A stable-baselines3 or sb3-contrib model file as a controller (deterministic
-    actions, CPU; a recurrent policy's state carried through each episode)."""
+    actions, CPU; a recurrent policy's state carried through each episode; observations
+    normalised as in training when VecNormalize statistics are found)."""
     path = Path(path)
     if not path.is_file():
         raise RfdanError(f"--controller: {path}: no such model file")
@@ -193,6 +289,10 @@ def load_sb3(path: str | Path) -> PolicyController:
                          "pip install -c constraints.txt -e '.[sb3]'") from None
     if not hasattr(library, algorithm):
         raise RfdanError(f"--controller: {path}: {package} has no {algorithm}")
+    stats = find_vecnormalize(path, None if vecnormalize is None else Path(vecnormalize))
     model = getattr(library, algorithm).load(path, device="cpu")
-    return PolicyController(PredictPolicy(model), name=path.name,
-                            observation_shape=model.observation_space.shape)
+    shape = model.observation_space.shape
+    policy: Policy = PredictPolicy(model)
+    if stats is not None:
+        policy = NormalizedPolicy(PredictPolicy(model), load_vecnormalize(stats, shape))
+    return PolicyController(policy, name=path.name, observation_shape=shape)

@@ -32,7 +32,7 @@ import os
 import shutil
 import tempfile
 import warnings
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -43,6 +43,7 @@ from rfdan.control.controllers import Controller
 from rfdan.control.rollout import rollout
 from rfdan.envs.spectrum_monitor import SpectrumMonitor, SpectrumMonitorEnv
 from rfdan.errors import RfdanError
+from rfdan.log import logger
 from rfdan.world.episode_set import EpisodeSet
 from rfdan.world.observation import StepEncoder
 from rfdan.world.sim import EpisodeBatch
@@ -182,10 +183,14 @@ def write_dataset(dataset_id: str, buffers: list, env_kwargs: dict[str, Any],
 
 
 def record_dataset(controller: Controller, source: Source, spec_ref: str, dataset_id: str,
-                   episodes: int = 100, seed: int = 0, root: str | Path | None = None) -> Path:
+                   episodes: int = 100, seed: int = 0, root: str | Path | None = None,
+                   log: Callable[[str], None] | None = None) -> Path:
     """``controller`` playing ``episodes`` episodes of ``source`` into a Minari dataset;
-    episode ``i`` is ``env.reset(seed=seed + i)``'s (an episode set: its episodes in order)."""
+    episode ``i`` is ``env.reset(seed=seed + i)``'s (an episode set: its episodes in order).
+    ``log`` gets a line at each tenth of the episodes (default: rfdan's log)."""
+    log = log or logger("envs")
     _minari()  # the extra, before any work
+    check_dataset_id(dataset_id, dataset_root(root))  # a taken id before the episodes
     rng = np.random.default_rng(seed)  # the controller's own draws (random, epsilon)
     if isinstance(source, EpisodeSet):
         if episodes > source.n:
@@ -200,6 +205,8 @@ def record_dataset(controller: Controller, source: Source, spec_ref: str, datase
     for i, (batch, episode_seed) in enumerate(batches):
         looks = rollout(controller, batch, rng).actions[0]
         buffers.append(episode_buffer(batch, looks, episode_seed, i))
+        if (i + 1) % max(1, episodes // 10) == 0 or i + 1 == episodes:
+            log(f"recorded {i + 1}/{episodes} episodes of {controller.name}")
     spec = cover_of(source)
     metadata = {"spec": spec_ref, "world": spec.to_dict(), "controller": controller.name,
                 "rewards": REWARD, "episodes_seed": seed,
@@ -220,6 +227,7 @@ def export_dataset(store: EpisodeStore, collection: str, dataset_id: str,
     """A store collection as a Minari dataset: partial episodes as they were, full-state
     ones played by ``controller`` in ``geometry``'s shape (a spec)."""
     _minari()
+    check_dataset_id(dataset_id, dataset_root(root))  # a taken id before the episodes
     stored = list(store.episodes(collection))
     if not stored:
         raise RfdanError(f"{store.path}: no collection {collection!r} to export")

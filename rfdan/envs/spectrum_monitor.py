@@ -53,6 +53,13 @@ All randomness comes from ``reset(seed=...)``: the episodes are drawn with the
 environment's ``np_random``. The vector environment keeps one such generator per
 sub-environment, seeded as ``SyncVectorEnv`` seeds its copies (``seed + i``), so it gives
 exactly what ``num_envs`` single environments give, but steps them as one batch.
+
+## Version History
+- v0: the first version (rfdan 0.1.0 and 0.2.0, ``CHANGELOG.md``).
+
+The ``-vN`` is bumped when the same seed and actions would give an agent different
+observations, rewards, spaces or episode lengths; a new argument whose default keeps every
+old episode as it was does not bump it.
 """
 from __future__ import annotations
 

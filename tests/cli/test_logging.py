@@ -72,3 +72,18 @@ def test_q_and_v_set_the_level_for_this_process_and_its_workers(run_cli, flags, 
     assert r.code == 0, r.err
     assert logging.getLogger("rfdan").level == level
     assert os.environ["RFDAN_LOG_LEVEL"] == logging.getLevelName(level)
+
+
+def test_train_validation_lines_follow_q_and_v_adds_the_config(run_cli, tmp_path):
+    tiny = ("--set", "episodes=8", "--set", "batch_episodes=4", "--set", "learn_batch=4",
+            "--set", "eval_every=1", "--set", "eval_episodes=2", "--set", "net.channels=4")
+    r = run_cli("train", "--spec", "A", *tiny, "--out", tmp_path / "a")
+    assert r.code == 0, r.err
+    assert "episodes 4: eval cumulative IoU" in r.err and "config (beside" not in r.err
+    r = run_cli("-q", "train", "--spec", "A", *tiny, "--out", tmp_path / "b")
+    assert r.code == 0 and r.err == "", r.err
+    assert r.out.startswith("trained 8 episodes")
+    r = run_cli("-v", "train", "--spec", "A", *tiny, "--out", tmp_path / "c")
+    assert r.code == 0, r.err
+    assert "config (beside the defaults): {'episodes': 8, 'batch_episodes': 4" in r.err
+    assert "'net': {'channels': 4," in r.err

@@ -268,3 +268,40 @@ def test_learns_a_tiny_spec(tmp_path, q_targets):
     # 0.599 / 0.763, all 0.672 / 0.733 / 0.682, against scan's 0.324, 12-16 s a seed
     # (commit b9a1e24's chunks, all: 0.506 / 0.777 / 0.695)
     assert np.median(scores) > scan.cumulative_iou + 0.2, (scores, scan.cumulative_iou)
+
+
+def test_set_changes_one_setting_checked_as_in_a_file():
+    from rfdan.dan.config import resolve_train_config
+    config = resolve_train_config(None, None, None, settings=(
+        "lr=1e-4", "net.channels=8", "soft_reward=false", "q_targets=all", "layers=1"))
+    assert (config.lr, config.net.channels, config.net.layers, config.soft_reward,
+            config.q_targets) == (1e-4, 8, 1, False, "all")
+    assert resolve_train_config(None, None, None).lr == 0.005  # untouched without --set
+    # --set episodes wins over --budget long, as --episodes does
+    assert resolve_train_config(None, None, None, "long", settings=("episodes=64",)).episodes == 64
+    for settings, message in (
+            (("lr=2",), "--set: lr: must be in (0, 1], got 2.0"),
+            (("lr=fast",), "--set: lr: must be float, got 'fast'"),
+            (("colour=red",), "--set: colour: unknown key"),
+            (("net.colour=1",), "--set: net.colour: unknown key"),
+            (("lr",), "--set: 'lr': must be KEY=VALUE"),
+            (("=3",), "--set: '=3': must be KEY=VALUE"),
+            (("lr=",), "--set: lr: needs one value"),
+            (("lr=[1, 2]",), "--set: lr: needs one value"),
+            (("lr=[1",), "--set: lr: '[1' is not a value"),
+            (("lr=0.1", "lr=0.2"), "--set: lr: set twice"),
+            (("channels=4", "net.channels=8"), "--set: net.channels: set twice"),
+            (("net.kernel_size=4",), "--set: net.kernel_size: must be odd")):
+        with pytest.raises(ConfigError, match=re.escape(message)):
+            resolve_train_config(None, None, None, settings=settings)
+    with pytest.raises(ConfigError, match=re.escape("--set: seed: also given as --seed")):
+        resolve_train_config(None, None, None, seed=3, settings=("seed=4",))
+
+
+def test_train_set_on_the_command_line(tmp_path, run_cli):
+    result = run_cli("train", "--spec", "A", "--set", "lr=2", "--out", tmp_path / "r")
+    assert result.code == 2 and result.err.count("\n") == 1
+    assert "rfdan train: error: --set: lr: must be in (0, 1], got 2.0" in result.err
+    assert not (tmp_path / "r").exists()
+    result = run_cli("train", "--spec", "A", "--set", "lr=0.1", "--resume", "--out", tmp_path)
+    assert result.code == 2 and "--set: a resumed run keeps the config it saved" in result.err

@@ -119,11 +119,19 @@ def test_local_workers_compile_numba_when_the_main_module_imported_it(tmp_path):
 @pytest.mark.slow
 def test_local_pool_survives_a_killed_worker_and_resumes_its_cell(tmp_path):
     lines: list[str] = []
-    # Killed at step 5 (~0.2 s in), so that "stopped", interrupted at once, has reported
-    # before the pool breaks (else its result is lost with the pool, a race).
-    cells = [Cell("killed", grid_cells.killed_once, {"name": "killed", "kill_at": 5}),
+    requeued = tmp_path / "stopped-requeued"
+
+    def log(line: str) -> None:
+        lines.append(line)
+        if "stopped again" in line:
+            requeued.touch()
+
+    # "killed" dies only once the grid has taken back "stopped" (else the pool could break
+    # first and lose its result, and "stopped" would run again as lost, not interrupted).
+    cells = [Cell("killed", grid_cells.killed_once,
+                  {"name": "killed", "kill_at": 5, "wait_for": str(requeued)}),
              Cell("stopped", grid_cells.interrupted_once, {"name": "stopped"}), *squares(3, 0.2)]
-    with Grid(jobs=2, log=lines.append) as grid:
+    with Grid(jobs=2, log=log) as grid:
         results = grid.run(tmp_path / "first", cells)
         assert set(results) == {"killed", "stopped", "square-0", "square-1", "square-2"}
         assert results["stopped"]["resumed_from"] == "half"
