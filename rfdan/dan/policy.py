@@ -9,10 +9,12 @@ so Q reads it as it is; the network is recurrent (a ConvLSTM or an LSTM), and it
 travels in ``state`` as SB3's recurrent policies' does: returned by one call, passed to the
 next, reset where ``episode_start`` is true.
 
-The environment reports the persistent state; the DAN's M is not used here (its report
-is scored by ``rfdan eval``, which also scores M). So a policy scores on the environment
-what ``rfdan eval`` scores for the same looks with the persistent report, and its looks are
-the looks ``rfdan eval --controller`` makes (test ``tests/dan/test_policy.py``).
+By default the policy returns looks, for the environment's persistent report: it scores
+on the environment what ``rfdan eval`` scores for the same looks with the persistent
+report, and its looks are the looks ``rfdan eval --controller`` makes. With ``report=True``
+it returns the flat action of ``report="agent"``, the next look and M's report of the step
+just seen, so the environment's reward is the IoU of the DAN's own report: what ``rfdan
+eval`` scores the agent by (tests ``tests/dan/test_policy.py``).
 """
 from __future__ import annotations
 
@@ -25,6 +27,7 @@ import torch
 from rfdan.dan.checkpoint import load_network
 from rfdan.dan.networks import DANNetwork
 from rfdan.errors import RfdanError
+from rfdan.world import metrics
 from rfdan.world.observation import CHANNELS, StepEncoder
 
 
@@ -39,10 +42,11 @@ def _where(start: torch.Tensor, fresh: Any, old: Any) -> Any:
 
 class DANPolicy:
     """Q's greedy look from the environment's observations ``(n, 4 [+ C], F)`` (or one
-    ``(4 [+ C], F)``), one network step per call, the recurrent state carried in ``state``."""
+    ``(4 [+ C], F)``), one network step per call, the recurrent state carried in ``state``;
+    with ``report``, the flat action ``[look, report of each band]`` (M's, as codes)."""
 
-    def __init__(self, net: DANNetwork, name: str = "dan"):
-        self.net, self.name = net.eval(), name
+    def __init__(self, net: DANNetwork, name: str = "dan", report: bool = False):
+        self.net, self.name, self.report = net.eval(), name, report
         self.config = net.config
         self.device = next(net.parameters()).device
         self.encoder: StepEncoder | None = None  # only for agents that read on/off ages
@@ -89,10 +93,19 @@ class DANPolicy:
             x = torch.from_numpy(self._inputs(obs, start)).to(self.device)
             out, state = self.net.step(x, state)
         looks = out.q.argmax(1).cpu().numpy().astype(np.int64)          # (n,)
+        if self.report:  # M's report of the step just seen, as rfdan eval thresholds it
+            p_on = torch.sigmoid(out.m).cpu().numpy()                     # (n, F)
+            codes = (metrics.predicted_codes(p_on, out.c.cpu().numpy()) if out.c is not None
+                     else (p_on >= metrics.THRESHOLD))
+            flat = np.concatenate([looks[:, None], codes.astype(np.int64)], axis=1)
+            return (flat[0] if single else flat), state                   # (n, 1 + F)
         return (looks[0] if single else looks), state
 
 
-def load_dan_policy(path: str | Path, name: str | None = None) -> DANPolicy:
-    """A ``model.pt`` (``rfdan train``'s) as a policy, on the CPU."""
+def load_dan_policy(path: str | Path, name: str | None = None,
+                    report: bool = False) -> DANPolicy:
+    """A ``model.pt`` (``rfdan train``'s) as a policy, on the CPU (``report``: it returns
+    ``report="agent"``'s flat action, M's report with each look)."""
     net, data = load_network(path)
-    return DANPolicy(net, name=name or f"{data['train_config'].get('agent', 'dan')} ({path})")
+    return DANPolicy(net, name=name or f"{data['train_config'].get('agent', 'dan')} ({path})",
+                     report=report)

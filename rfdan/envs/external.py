@@ -39,12 +39,20 @@ from rfdan.errors import RfdanError, brief
 from rfdan.world.observation import StepEncoder, channels
 from rfdan.world.spec import Geometry
 
-Policy = Callable[[np.ndarray], np.ndarray]  # observations (n, 4 [+ C], F) -> looks (n,)
+Policy = Callable[[np.ndarray], np.ndarray]  # observations (n, 4 [+ C], F) -> looks (n,),
+#                                               or flat actions (n, 1 + F): look, then report
 
 
 class PolicyController(Controller):
-    """Looks where ``policy`` says, from the environment's observations; reports the
-    persistent state. ``policy`` is called once per step with every episode's observation."""
+    """Looks where ``policy`` says, from the environment's observations. ``policy`` is
+    called with every episode's observation at once and returns either looks ``(n,)`` (the
+    controller then reports the persistent state, as the environment's default report) or
+    flat actions ``(n, 1 + F)`` of ``report="agent"``: the look, then its report of the step
+    just seen, which the controller reports, so an agent is scored on its own report.
+
+    A looking policy is called once per step; a reporting one once more per episode, as the
+    environment calls it: at the blank step (its report ignored) and after each step (the
+    next look and that step's report; after the last step only the report is used)."""
 
     def __init__(self, policy: Policy, name: str = "policy",
                  observation_shape: tuple[int, ...] | None = None):
@@ -63,17 +71,40 @@ class PolicyController(Controller):
         self.persistent = PersistentState(n, geometry.bands, geometry.n_classes)
         self.obs = self.encoder.blank_features()  # (n, 4 [+ C], F)
         self.scores: np.ndarray | None = None
+        self.reports: bool | None = None          # known at the first call
+        self.next_looks: np.ndarray | None = None  # a reporting policy's look for the next step
+        self.codes: np.ndarray | None = None      # its last report, class codes (n, F)
 
-    def act(self, t: int) -> np.ndarray:
+    def _ask(self) -> np.ndarray:
+        """The policy's actions for the current observations, checked: looks (n,) or flat
+        actions (n, 1 + F) of whole numbers in their ranges."""
         try:
-            looks = np.asarray(self.policy(self.obs)).reshape(-1)
+            actions = np.asarray(self.policy(self.obs))
         except Exception as exc:  # the user's code, not rfdan's: say where, in one line
             raise RfdanError(f"--controller: {self.name} raised {user_error(exc)}") from None
-        if looks.shape != (self.n,) or not np.issubdtype(looks.dtype, np.integer) or \
-                looks.min() < 0 or looks.max() >= self.geometry.n_actions:
-            raise RfdanError(f"--controller: {self.name} must return {self.n} integer looks in "
-                             f"0..{self.geometry.n_actions - 1}, got {brief(looks[:8])}")
-        return looks.astype(np.int64)
+        g, n = self.geometry, self.n
+        flat = actions.ndim == 2 and actions.shape == (n, 1 + g.bands)
+        if self.reports is None:
+            self.reports = flat
+        top = g.n_classes if g.n_classes else 1
+        looks = actions[:, 0] if flat else actions.reshape(-1)
+        if flat != self.reports or looks.shape != (n,) or \
+                not np.issubdtype(actions.dtype, np.integer) or looks.min() < 0 or \
+                looks.max() >= g.n_actions or (flat and (actions[:, 1:].min() < 0 or
+                                                         actions[:, 1:].max() > top)):
+            raise RfdanError(f"--controller: {self.name} must return {n} integer looks in "
+                             f"0..{g.n_actions - 1}, or {n} flat actions of {1 + g.bands} "
+                             f"(a look, then each band's report in 0..{top}), got "
+                             f"{brief(actions[:8])}")
+        return actions.astype(np.int64)
+
+    def act(self, t: int) -> np.ndarray:
+        if self.next_looks is not None:  # a reporting policy chose it with its last report
+            return self.next_looks
+        actions = self._ask()            # the first step, or every step of a looking policy
+        if self.reports:                 # the blank step's report is not scored (the env's rule)
+            return actions[:, 0]
+        return actions
 
     def observe_reports(self, t: int, sampled: np.ndarray, scores: np.ndarray) -> None:
         self.scores = scores
@@ -82,10 +113,21 @@ class PolicyController(Controller):
     def observe(self, t: int, actions: np.ndarray, sampled: np.ndarray,
                 observed: np.ndarray) -> np.ndarray:
         self.obs = self.encoder.features(sampled, observed, self.scores)
-        return self.persistent.update(sampled, observed)
+        persistent = self.persistent.update(sampled, observed)
+        if not self.reports:
+            return persistent
+        answer = self._ask()             # the next look, and the report of step t
+        self.next_looks, self.codes = answer[:, 0], answer[:, 1:]
+        return (self.codes > 0).astype(np.float32)
 
     def class_probabilities(self) -> np.ndarray | None:
-        return self.persistent.class_probabilities() if self.geometry.n_classes else None
+        if not self.geometry.n_classes:
+            return None
+        if not self.reports or self.codes is None:
+            return self.persistent.class_probabilities()
+        # The reported class, certain (where the report says "none" the class is unused).
+        classes = self.geometry.n_classes
+        return np.eye(classes, dtype=np.float32)[np.maximum(self.codes - 1, 0)]  # (n, F, C)
 
 
 class PredictPolicy:

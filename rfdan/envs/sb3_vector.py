@@ -40,10 +40,12 @@ class SpectrumMonitorSB3VecEnv(VecEnv):
     ``VecEnv`` API, stepped as one numpy batch (the arguments are the environment's)."""
 
     def __init__(self, n_envs: int, spec: str | Source = "A", reward: str = "in_iou",
-                 block: int = 5, report: str = "persistent", backend: str = "numba"):
+                 block: int = 5, report: str = "persistent", backend: str = "numba",
+                 report_action: str = "flat"):
         # The Gymnasium vector env holds the engine and one generator per copy; this class
         # only changes the API around it (same-step autoreset, a list of info dicts).
-        self.batch = SpectrumMonitorVectorEnv(n_envs, spec, reward, block, report, backend)
+        self.batch = SpectrumMonitorVectorEnv(n_envs, spec, reward, block, report, backend,
+                                              report_action)
         self.render_mode = None
         super().__init__(self.batch.num_envs, self.batch.single_observation_space,
                          self.batch.single_action_space)
@@ -108,7 +110,8 @@ def sb3_vec_env(spec: str | Source = "A", n_envs: int = 8, seed: int | None = No
                 **env_kwargs: Any) -> SpectrumMonitorSB3VecEnv:
     """SB3's ``make_vec_env(SpectrumMonitorEnv, n_envs, seed)`` on the batched engine: the
     copies are seeded ``seed + i`` at the first ``reset``, as ``make_vec_env`` seeds them.
-    ``env_kwargs``: the environment's ``reward``, ``block``, ``report``, ``backend``."""
+    ``env_kwargs``: the environment's ``reward``, ``block``, ``report``, ``backend``,
+    ``report_action``."""
     if seed is not None and (not isinstance(seed, (int, np.integer)) or isinstance(seed, bool)):
         raise RfdanError(f"seed: must be a whole number or None, got {brief(seed)}")
     if not isinstance(n_envs, (int, np.integer)) or isinstance(n_envs, bool) or n_envs < 1:

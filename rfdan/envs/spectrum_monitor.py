@@ -15,9 +15,12 @@ step, for ``steps`` steps; signals come and go in the bands as the spec says
 
 ## Action Space
 ``Discrete(bands - receiver_bands + 1)``: the lowest band of the window to look at. With
-``report="agent"``, a ``Dict`` of ``look`` (that) and ``report``: the agent's report of
-*the step it has just seen*, ``MultiBinary(bands)`` (``MultiDiscrete([C + 1] * bands)``,
-class codes, in the multi-class world).
+``report="agent"``, the look and the agent's report of *the step it has just seen*, one
+flat ``MultiDiscrete([bands - receiver_bands + 1] + [2] * bands)`` (``[C + 1] * bands``,
+class codes, in the multi-class world): ``action[0]`` the look, ``action[1:]`` each band's
+report. SB3's PPO, A2C and sb3-contrib's RecurrentPPO train on it unmodified. With
+``report_action="dict"`` the same action is a ``Dict`` of ``look`` and ``report``
+(``MultiBinary(bands)``, or ``MultiDiscrete([C + 1] * bands)``).
 
 ## Observation Space
 ``Box(0, 1, (4 + C, bands), float32)``, the per-band input the DANs see
@@ -45,7 +48,8 @@ step's report is ignored and its reward is 0. Nothing truncates.
 ## Arguments
 ``spec`` (a shipped name, a spec or pool file, or a ``Spec``/``SpecPool``), ``reward``
 (``in_iou``, ``db_iou``), ``block`` (``db_iou``'s block, 5), ``report`` (``persistent``,
-``agent``), ``render_mode`` (``ansi``, ``rgb_array``), ``backend`` (the simulator's ``numba`` kernels or
+``agent``), ``report_action`` (``flat``, ``dict``: the agent's report as part of one
+``MultiDiscrete`` or as a ``Dict``), ``render_mode`` (``ansi``, ``rgb_array``), ``backend`` (the simulator's ``numba`` kernels or
 their ``numpy`` twins). ``info`` holds ``step`` (the step reported), ``truth`` and
 ``report`` (``(bands,)`` uint8; class codes in the multi-class world).
 
@@ -55,9 +59,11 @@ sub-environment, seeded as ``SyncVectorEnv`` seeds its copies (``seed + i``), so
 exactly what ``num_envs`` single environments give, but steps them as one batch.
 
 ## Version History
-- v0: the first version (rfdan 0.1.0 and 0.2.0, ``CHANGELOG.md``).
+- v0 (rfdan 0.2.0, ``CHANGELOG.md``): the first version of a release. Before it (the
+  untagged 0.1.0) ``report="agent"`` took only the ``Dict`` action, now
+  ``report_action="dict"``; every other episode is as it was.
 
-The ``-vN`` is bumped when the same seed and actions would give an agent different
+From 0.2.0 on, the ``-vN`` is bumped when the same seed and actions would give an agent different
 observations, rewards, spaces or episode lengths; a new argument whose default keeps every
 old episode as it was does not bump it.
 """
@@ -91,6 +97,7 @@ from rfdan.world.window import window_table
 ENV_ID = "rfdan/SpectrumMonitor-v0"
 REWARDS = ("in_iou", "db_iou")
 REPORTS = ("persistent", "agent")
+REPORT_ACTIONS = ("flat", "dict")  # report="agent": one MultiDiscrete, or a Dict
 
 
 def load_env_source(spec: str | Path | dict | Source) -> Source:
@@ -137,16 +144,20 @@ class SpectrumMonitor:
     """
 
     def __init__(self, source: Source, reward: str = "in_iou", block: int = 5,
-                 report: str = "persistent"):
+                 report: str = "persistent", report_action: str = "flat"):
         if reward not in REWARDS:
             raise RfdanError(f"reward: must be one of {', '.join(REWARDS)}, got {brief(reward)}")
         if report not in REPORTS:
             raise RfdanError(f"report: must be one of {', '.join(REPORTS)}, got {brief(report)}")
+        if report_action not in REPORT_ACTIONS:
+            raise RfdanError(f"report_action: must be one of {', '.join(REPORT_ACTIONS)}, got "
+                             f"{brief(report_action)}")
         if not isinstance(block, (int, np.integer)) or isinstance(block, bool) or block < 1:
             raise RfdanError(f"block: must be a whole number of steps, at least 1, got {brief(block)}")
         self.spec = cover_of(source)
         self.state: np.ndarray | None = None  # set by start
         self.reward, self.block, self.report = reward, int(block), report
+        self.report_action = report_action
         self.classes = self.spec.n_classes
         self.windows = window_table(self.spec.bands, self.spec.receiver_bands)
         if self.classes:
@@ -164,9 +175,35 @@ class SpectrumMonitor:
         look = spaces.Discrete(self.spec.n_actions)
         if self.report == "persistent":
             return observation, look
+        if self.report_action == "flat":  # [look, report of band 0, ..., of band F-1]
+            codes = self.classes + 1 if self.classes else 2
+            return observation, spaces.MultiDiscrete([self.spec.n_actions] + [codes] * bands)
         report = (spaces.MultiDiscrete([self.classes + 1] * bands) if self.classes
                   else spaces.MultiBinary(bands))
         return observation, spaces.Dict({"look": look, "report": report})
+
+    def split_actions(self, actions: Any, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """``n`` episodes' actions of ``report="agent"`` as looks ``(n,)`` and reports
+        ``(n, bands)``: a flat action's first entry and the rest, or a Dict's two keys
+        (their values are checked by :meth:`step`)."""
+        bands = self.spec.bands
+        if self.report_action == "dict":
+            if not isinstance(actions, Mapping) or set(actions) != {"look", "report"}:
+                raise RfdanError(f"action: with report='agent' and report_action='dict' an "
+                                 f"action is a dict of look and report, got {brief(actions)}")
+            looks, reports = np.asarray(actions["look"]), np.asarray(actions["report"])
+            if looks.size != n or reports.size != n * bands:
+                raise RfdanError(f"action: report must be {bands} integers per episode and "
+                                 f"look one, got shapes {looks.shape} and {reports.shape}")
+            return looks.reshape(n), reports.reshape(n, bands)
+        flat = None if isinstance(actions, Mapping) else np.asarray(actions)
+        if flat is None or flat.shape not in ((1 + bands,), (n, 1 + bands)) or \
+                (flat.ndim == 1 and n != 1):
+            raise RfdanError(f"action: with report='agent' an action is {1 + bands} whole "
+                             f"numbers, the look then each band's report (or pass "
+                             f"report_action='dict'), got {brief(actions)}")
+        flat = flat.reshape(n, 1 + bands)
+        return flat[:, 0], flat[:, 1:]
 
     def start(self, state: np.ndarray, detections: np.ndarray,
               classes: np.ndarray | None = None, reports: np.ndarray | None = None) -> np.ndarray:
@@ -278,18 +315,19 @@ class SpectrumMonitorEnv(gym.Env):
 
     def __init__(self, spec: str | Source = "A", reward: str = "in_iou", block: int = 5,
                  report: str = "persistent", render_mode: str | None = None,
-                 backend: str = "numba"):
+                 backend: str = "numba", report_action: str = "flat"):
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise RfdanError(f"render_mode: must be ansi, rgb_array or None, got {brief(render_mode)}")
         self.source = load_env_source(spec)
         self.backend = check_backend(backend)
-        self.engine = SpectrumMonitor(self.source, reward, block, report)
+        self.engine = SpectrumMonitor(self.source, reward, block, report, report_action)
         self.observation_space, self.action_space = self.engine.spaces()
         self.render_mode = render_mode
         self._last: dict[str, np.ndarray] = {}
         self.spec = EnvSpec(ENV_ID, entry_point="rfdan.envs.spectrum_monitor:SpectrumMonitorEnv",
                             kwargs=dict(spec=spec, reward=reward, block=block, report=report,
-                                        render_mode=render_mode, backend=backend))
+                                        render_mode=render_mode, backend=backend,
+                                        report_action=report_action))
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -300,10 +338,7 @@ class SpectrumMonitorEnv(gym.Env):
 
     def step(self, action):
         if self.engine.report == "agent":
-            if not isinstance(action, Mapping) or set(action) != {"look", "report"}:
-                raise RfdanError(f"action: with report='agent' an action is a dict of look "
-                                 f"and report, got {brief(action)}")
-            looks, reports = np.array([action["look"]]), np.asarray(action["report"])[None]
+            looks, reports = self.engine.split_actions(action, 1)
         else:
             looks, reports = np.array([action]), None
         obs, reward, done, info = self.engine.step(looks, reports)
@@ -350,13 +385,14 @@ class SpectrumMonitorVectorEnv(VectorEnv):
     spec = _spec_property()
 
     def __init__(self, num_envs: int, spec: str | Source = "A", reward: str = "in_iou",
-                 block: int = 5, report: str = "persistent", backend: str = "numba"):
+                 block: int = 5, report: str = "persistent", backend: str = "numba",
+                 report_action: str = "flat"):
         if not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise RfdanError(f"num_envs: must be at least 1, got {brief(num_envs)}")
         self.num_envs = int(num_envs)
         self.source = load_env_source(spec)
         self.backend = check_backend(backend)
-        self.engine = SpectrumMonitor(self.source, reward, block, report)
+        self.engine = SpectrumMonitor(self.source, reward, block, report, report_action)
         self.single_observation_space, self.single_action_space = self.engine.spaces()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -365,7 +401,7 @@ class SpectrumMonitorVectorEnv(VectorEnv):
         self.spec = EnvSpec(ENV_ID, vector_entry_point=(
             "rfdan.envs.spectrum_monitor:SpectrumMonitorVectorEnv"), kwargs=dict(
             num_envs=num_envs, spec=spec, reward=reward, block=block, report=report,
-            backend=backend))
+            backend=backend, report_action=report_action))
 
 
     def reset(self, *, seed: int | list[int | None] | None = None,
@@ -395,10 +431,7 @@ class SpectrumMonitorVectorEnv(VectorEnv):
             obs = self.start_episodes()
             return obs, np.zeros(n), np.zeros(n, bool), np.zeros(n, bool), {}
         if self.engine.report == "agent":
-            if not isinstance(actions, Mapping) or set(actions) != {"look", "report"}:
-                raise RfdanError(f"action: with report='agent' the actions are a dict of look "
-                                 f"and report, got {brief(actions)}")
-            looks, reports = actions["look"], actions["report"]
+            looks, reports = self.engine.split_actions(actions, n)
         else:
             looks, reports = actions, None
         obs, reward, done, info = self.engine.step(np.asarray(looks), reports)

@@ -16,6 +16,9 @@ they play ``rfdan/SpectrumMonitor-v0`` where an SB3 model would::
         start = False
 
 The policy is :class:`rfdan.dan.policy.DANPolicy` (its recurrent state travels in ``state``).
+``load_policy(name, report=True)`` plays ``report="agent"``: each action is the look and the
+agent's own report (M's) of the step just seen, so the environment's reward is the IoU of
+the report the agent makes, the metric ``rfdan eval`` scores it by.
 """
 from __future__ import annotations
 
@@ -23,9 +26,10 @@ from rfdan.dan.policy import DANPolicy, load_dan_policy
 from rfdan.dan.zoo import PREFIX, entry, zoo_path
 
 
-def load_policy(name: str) -> DANPolicy:
-    """The zoo agent ``name`` (``A-predictive`` or ``zoo:A-predictive``) as a policy, on the CPU."""
-    return load_dan_policy(zoo_path(name), name=PREFIX + entry(name).name)
+def load_policy(name: str, report: bool = False) -> DANPolicy:
+    """The zoo agent ``name`` (``A-predictive`` or ``zoo:A-predictive``) as a policy, on the
+    CPU; ``report``: it returns ``report="agent"``'s flat action (look and its report)."""
+    return load_dan_policy(zoo_path(name), name=PREFIX + entry(name).name, report=report)
 
 
 __all__ = ["DANPolicy", "load_policy"]

@@ -69,7 +69,8 @@ def test_a_model_of_nan_weights_is_refused_where_it_is_loaded(run_cli, tmp_path)
 def test_the_agent_report_action_is_checked_at_every_step():
     import gymnasium
     import rfdan.envs  # noqa: F401  (registers the env)
-    env = gymnasium.make("rfdan/SpectrumMonitor-v0", report="agent").unwrapped
+    env = gymnasium.make("rfdan/SpectrumMonitor-v0", report="agent",
+                         report_action="dict").unwrapped
     env.reset(seed=0)
     bands = env.observation_space.shape[-1]
     with pytest.raises(RfdanError, match="a dict of look and report"):
@@ -79,6 +80,20 @@ def test_the_agent_report_action_is_checked_at_every_step():
     with pytest.raises(RfdanError, match="report must be"):
         env.step({"look": 0, "report": np.zeros(bands + 1, np.int64)})
     env.step({"look": 0, "report": np.zeros(bands, np.int64)})
+    # The flat action (the default): the look, then each band's report.
+    env = gymnasium.make("rfdan/SpectrumMonitor-v0", report="agent").unwrapped
+    env.reset(seed=0)
+    with pytest.raises(RfdanError, match=f"an action is {bands + 1} whole numbers"):
+        env.step({"look": 0, "report": np.zeros(bands, np.int64)})
+    with pytest.raises(RfdanError, match=f"an action is {bands + 1} whole numbers"):
+        env.step(np.zeros(bands, np.int64))
+    with pytest.raises(RfdanError, match="looks must be whole numbers"):
+        env.step(np.full(bands + 1, 0.5))
+    with pytest.raises(RfdanError, match="report must be"):
+        env.step(np.r_[0, np.full(bands, 2)])  # 2 is no binary report
+    with pytest.raises(RfdanError, match="report_action: must be one of flat, dict"):
+        gymnasium.make("rfdan/SpectrumMonitor-v0", report="agent", report_action="tuple")
+    env.step(np.zeros(bands + 1, np.int64))
 
 
 def test_plot_of_an_empty_metrics_csv_is_one_line(run_cli, tmp_path):

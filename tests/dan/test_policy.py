@@ -14,7 +14,7 @@ from rfdan.control.rollout import rollout  # noqa: E402
 from rfdan.dan.agent import DANController  # noqa: E402
 from rfdan.dan.networks import NetConfig, build_network  # noqa: E402
 from rfdan.dan.policy import DANPolicy  # noqa: E402
-from rfdan.envs.external import PolicyController  # noqa: E402
+from rfdan.envs.external import PolicyController, PredictPolicy  # noqa: E402
 from rfdan.envs.spectrum_monitor import SpectrumMonitor  # noqa: E402
 from rfdan.errors import RfdanError  # noqa: E402
 from rfdan.world.sim import sample_episodes  # noqa: E402
@@ -44,6 +44,47 @@ def same_as_rfdan_eval(policy, net, spec, n=6, seed=4):
     np.testing.assert_array_equal(looks, reference.actions)
     np.testing.assert_allclose(rewards, score(batch, reference, block=5)["instant"],
                                rtol=0, atol=1e-12)
+
+
+def play_reporting(policy, spec, batch):
+    """The policy on the engine with report="agent" (flat actions): looks (n, T) and the
+    rewards of steps 0..T-1 (n, T), each paid one call after its step."""
+    engine = SpectrumMonitor(spec, report="agent")
+    obs = engine.start(batch.state, batch.detections, batch.classes, batch.reports)
+    state, start, looks, rewards = None, np.ones(len(obs), bool), [], []
+    for k in range(spec.steps + 1):
+        action, state = policy.predict(obs, state, episode_start=start)
+        obs, reward, done, _ = engine.step(action[:, 0], action[:, 1:])
+        looks.append(action[:, 0]), rewards.append(reward)
+        start = np.zeros(len(obs), bool)
+    assert done and not np.any(rewards[0])  # the blank step's report is not scored
+    return np.stack(looks[:-1], 1), np.stack(rewards[1:], 1)
+
+
+@pytest.mark.parametrize("spec_name", ["A", "multiclass"])
+def test_a_reporting_policy_is_rewarded_by_the_metric_rfdan_eval_scores_its_agent_by(spec_name):
+    # One metric: with report="agent" the env pays the IoU of the DAN's own report (M's),
+    # step for step what rfdan eval scores the DAN controller by; and the same policy as
+    # an outside controller is that controller, look for look and report for report.
+    spec = load_spec(spec_name)
+    if spec_name == "A":
+        policy = load_policy("zoo:A-predictive", report=True)
+        net = policy.net
+    else:
+        torch.manual_seed(0)
+        net = build_network(NetConfig(bands=spec.bands, receiver_bands=spec.receiver_bands,
+                                      channels=6, classes=spec.n_classes))
+        policy = DANPolicy(net, report=True)
+    batch = sample_episodes(spec, 6, np.random.default_rng(4))
+    reference = rollout(DANController(net), batch, np.random.default_rng(0))
+    looks, rewards = play_reporting(policy, spec, batch)
+    np.testing.assert_array_equal(looks, reference.actions)
+    np.testing.assert_allclose(rewards, score(batch, reference, block=5)["instant"],
+                               rtol=0, atol=1e-6)
+    outside = rollout(PolicyController(PredictPolicy(policy)), batch, np.random.default_rng(0))
+    np.testing.assert_array_equal(outside.actions, reference.actions)
+    np.testing.assert_allclose(score(batch, outside, block=5)["instant"],
+                               score(batch, reference, block=5)["instant"], rtol=0, atol=1e-6)
 
 
 def test_a_zoo_agent_looks_where_rfdan_eval_looks_and_scores_the_same():
