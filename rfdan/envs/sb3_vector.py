@@ -41,12 +41,12 @@ class SpectrumMonitorSB3VecEnv(VecEnv):
 
     def __init__(self, n_envs: int, spec: str | Source = "A", reward: str = "in_iou",
                  block: int = 5, report: str = "persistent", backend: str = "numba",
-                 report_action: str = "flat"):
+                 report_action: str = "flat", render_mode: str | None = None):
         # The Gymnasium vector env holds the engine and one generator per copy; this class
         # only changes the API around it (same-step autoreset, a list of info dicts).
         self.batch = SpectrumMonitorVectorEnv(n_envs, spec, reward, block, report, backend,
-                                              report_action)
-        self.render_mode = None
+                                              report_action, render_mode)
+        self.render_mode = render_mode  # rgb_array: SB3's render() tiles get_images()
         super().__init__(self.batch.num_envs, self.batch.single_observation_space,
                          self.batch.single_action_space)
         self.actions: Any = None
@@ -85,7 +85,7 @@ class SpectrumMonitorSB3VecEnv(VecEnv):
     # The copies share one object, so an attribute is the same for every copy.
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
         if attr_name == "render_mode":
-            return [None] * len(self._targets(indices))
+            return [self.render_mode] * len(self._targets(indices))
         if not hasattr(self.batch, attr_name):
             raise AttributeError(f"{type(self).__name__}: the copies have no attribute {attr_name!r}")
         return [getattr(self.batch, attr_name)] * len(self._targets(indices))
@@ -103,7 +103,8 @@ class SpectrumMonitorSB3VecEnv(VecEnv):
         return [False] * len(self._targets(indices))  # no Gymnasium wrapper: use VecMonitor
 
     def get_images(self) -> Sequence[np.ndarray | None]:
-        return [None] * self.num_envs
+        frames = self.batch.render()  # rfdan/envs/render.py's frames, or None
+        return list(frames) if frames is not None else [None] * self.num_envs
 
 
 def sb3_vec_env(spec: str | Source = "A", n_envs: int = 8, seed: int | None = None,
@@ -111,7 +112,7 @@ def sb3_vec_env(spec: str | Source = "A", n_envs: int = 8, seed: int | None = No
     """SB3's ``make_vec_env(SpectrumMonitorEnv, n_envs, seed)`` on the batched engine: the
     copies are seeded ``seed + i`` at the first ``reset``, as ``make_vec_env`` seeds them.
     ``env_kwargs``: the environment's ``reward``, ``block``, ``report``, ``backend``,
-    ``report_action``."""
+    ``report_action``, ``render_mode`` (``rgb_array``: SB3's ``VecVideoRecorder`` records it)."""
     if seed is not None and (not isinstance(seed, (int, np.integer)) or isinstance(seed, bool)):
         raise RfdanError(f"seed: must be a whole number or None, got {brief(seed)}")
     if not isinstance(n_envs, (int, np.integer)) or isinstance(n_envs, bool) or n_envs < 1:

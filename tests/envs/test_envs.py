@@ -40,11 +40,26 @@ def test_renders():
     assert env.render().startswith("step   0  truth ")
     env = gym.make(ENV_ID, spec="A", render_mode="rgb_array")
     env.reset(seed=0)
-    _, _, _, _, info = env.step(3)
+    blank = env.render()
+    assert blank.shape == (256, 512, 3) and (blank[:, :160] == 0).all()  # nothing yet
+    truths, looks = [], []
+    for t in range(25):
+        look = t % 17
+        _, _, _, _, info = env.step(look)
+        truths.append(info["truth"]), looks.append(look)
     image = env.render()
-    assert image.shape == (24, 160, 3) and image.dtype == np.uint8
-    assert (image[16:, 24:32] == (60, 60, 255)).all()  # the window looked at, band 3
-    np.testing.assert_array_equal(image[0, ::8, 0] == 255, info["truth"] > 0)
+    assert image.shape == (256, 512, 3) and image.dtype == np.uint8  # 20 bands: 3 x 160 + 2 x 16
+    # The bottom row is the last step, row 32 - k the k-th last: the last 25 steps are drawn
+    # (at least the last 20, as promised), each under its own truth and look.
+    for k in range(1, 26):
+        row = image[256 - 8 * k + 4]                      # the middle of the k-th last row
+        truth, look = truths[-k], looks[-k]
+        np.testing.assert_array_equal(row[4:160:8, 0] == 255, truth > 0)
+        seen = row[160 + 16 + 4: 320 + 16:8]              # the looks panel
+        np.testing.assert_array_equal((seen != 0).any(axis=1), env.unwrapped.engine.windows[look])
+    above = image[:256 - 8 * 25]                          # no steps yet above them
+    assert (above[:, :160] == 0).all() and (above[:, 176:336] == 0).all() and \
+        (above[:, 352:] == 0).all()
 
 
 def tiny_spec(**extra):

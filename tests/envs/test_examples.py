@@ -34,3 +34,18 @@ def test_the_cleanrl_style_dqn_runs_on_the_vector_env():
     assert "trained for 4,000 steps" in out
     assert [line.split()[0] for line in out.splitlines() if "cumulative IoU" in line] == [
         "cleanrl", "stalest"]
+
+
+def test_the_video_example_records_a_zoo_agent(tmp_path):
+    """examples/record_video.py: a zoo agent's episode as an mp4 (the video extra)."""
+    pytest.importorskip("moviepy")
+    import subprocess
+    import sys
+    from pathlib import Path
+    script = Path(__file__).parents[2] / "examples" / "record_video.py"
+    out = subprocess.run([sys.executable, str(script), "--report", "--out", str(tmp_path / "v")],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "A-predictive on A, seed 0: episode reward" in out.stdout
+    video, = (tmp_path / "v").glob("A-predictive-A-episode-0.mp4")
+    assert video.stat().st_size > 1000
