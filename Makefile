@@ -30,7 +30,7 @@ test-all: check $(STAMP)
 
 # The type checker and the linter, on the package (settings in pyproject.toml).
 check: $(STAMP)
-	$(BIN)/python -m ruff check rfdan docs/make_results.py
+	$(BIN)/python -m ruff check rfdan docs/make_results.py docs/make_leaderboard.py
 	$(BIN)/python -m mypy
 
 bench: $(STAMP)

@@ -2,6 +2,7 @@
 relative link of docs/ and the README points at a file that exists."""
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -57,3 +58,30 @@ def test_the_licence_and_citation_match_the_package():
                                                              "Sadhu"]
     readme = " ".join((root / "README.md").read_text().split())
     assert paper["title"] in readme
+
+
+def test_the_leaderboard_is_what_its_files_say_and_every_row_is_scored_alike():
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, str(root / "docs" / "make_leaderboard.py"), "--check"],
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    sys.path.insert(0, str(root / "docs"))
+    try:
+        import make_leaderboard
+    finally:
+        sys.path.pop(0)
+    entries = make_leaderboard.load_entries()
+    for row in entries["rows"]:
+        for i, controller in enumerate(row["controllers"]):
+            result = json.loads(make_leaderboard.result_path(row, i).read_text())
+            # one metric: the same episodes for every controller, the one the row names
+            assert (result["controller"], result["spec"], result["episodes"], result["seed"]) == \
+                (controller, entries["spec"], entries["episodes"], entries["seed"]), row["name"]
+            assert result["written_by"] == "rfdan"
+    learned = [r for r in entries["rows"] if not r["kind"].startswith("hand-coded")
+               and not r["name"].startswith("zoo:")]
+    assert learned and all(len(r["controllers"]) >= 3 for r in learned)  # three seeds each
+    page = (root / "docs" / "leaderboard.md").read_text()
+    changed = dict(entries, rows=[dict(r) for r in entries["rows"]])
+    changed["rows"][0]["name"] = "renamed"
+    assert make_leaderboard.render(changed) != page  # the page follows its files
