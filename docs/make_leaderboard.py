@@ -4,7 +4,7 @@ Not a paper concept: one score for every agent, rfdan's and outside ones. The ro
 ``docs/leaderboard/entries.yaml``; each controller of a row (one per seed) is scored by
 ``rfdan eval``'s function on the same episodes (spec, episodes and seed of the file), the
 cumulative IoU of the report it makes, and its result is kept as
-``docs/leaderboard/scores/ROW-seedI.json`` (``rfdan eval --json``'s file). The page is
+``docs/leaderboard/scores/ID-seedI.json`` (``rfdan eval --json``'s file). The page is
 rendered from those files alone.
 
     python docs/make_leaderboard.py --score     # score the rows whose result files are missing
