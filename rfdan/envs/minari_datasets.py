@@ -147,10 +147,30 @@ def _staged(root: Path) -> Iterator[Path]:
         shutil.rmtree(stage, ignore_errors=True)
 
 
+def reference_scores(batches: list[tuple[Any, int | None]], spec: Any,
+                     seed: int) -> tuple[float, float]:
+    """Minari's reference scores for a dataset of ``batches`` (one episode each): the mean
+    return, on the environment's reward, of the random controller's looks and of the
+    expert's on the same episodes, so ``minari.get_normalized_score`` gives 0 for random
+    and 1 for the expert (on the persistent report's reward the expert looks no better than
+    a sweep: its strength is its own report, which this reward does not score)."""
+    from rfdan.control.controllers import RandomController
+    from rfdan.control.expert import ExpertController
+    means = []
+    for controller in (RandomController(), ExpertController(spec)):
+        rng = np.random.default_rng(seed)
+        returns = [sum(episode_buffer(batch, rollout(controller, batch, rng).actions[0],
+                                      None, 0).rewards) for batch, _ in batches]
+        means.append(float(np.mean(returns)))
+    return means[0], means[1]
+
+
 def write_dataset(dataset_id: str, buffers: list, env_kwargs: dict[str, Any],
                   metadata: dict[str, Any], algorithm: str, description: str,
-                  root: str | Path | None = None) -> Path:
-    """``buffers`` as the Minari dataset ``dataset_id`` under ``root``, staged and renamed."""
+                  root: str | Path | None = None,
+                  scores: tuple[float, float] | None = None) -> Path:
+    """``buffers`` as the Minari dataset ``dataset_id`` under ``root``, staged and renamed;
+    ``scores``: Minari's reference (min, max) scores (:func:`reference_scores`)."""
     minari = _minari()
     root = dataset_root(root)
     check_dataset_id(dataset_id, root)
@@ -161,9 +181,13 @@ def write_dataset(dataset_id: str, buffers: list, env_kwargs: dict[str, Any],
     with _staged(root) as stage:
         with warnings.catch_warnings():  # Minari asks for a contact and a code link: none here
             warnings.filterwarnings("ignore", message=".*(author_email|code_permalink).*")
+            import rfdan
+            references = {} if scores is None else {"ref_min_score": scores[0],
+                                                    "ref_max_score": scores[1]}
             dataset = minari.create_dataset_from_buffers(
                 dataset_id, buffers, env=spec, eval_env=spec, algorithm_name=algorithm,
-                author="rfdan", description=description)
+                author="rfdan", description=description,
+                requirements=[f"rfdan=={rfdan.__version__}"], **references)
         dataset.storage.update_metadata({f"rfdan_{k}": (v if isinstance(v, str) else json.dumps(v))
                                          for k, v in metadata.items()})
         target = root / dataset_id
@@ -218,7 +242,7 @@ def record_dataset(controller: Controller, source: Source, spec_ref: str, datase
     remade = spec_ref if not isinstance(source, EpisodeSet) else spec.to_dict()
     return write_dataset(dataset_id, buffers, {"spec": remade}, metadata, controller.name,
                          f"rfdan: {controller.name} looking in {spec_ref}, {episodes} episodes",
-                         root)
+                         root, reference_scores(batches, spec, seed))
 
 
 def export_dataset(store: EpisodeStore, collection: str, dataset_id: str,

@@ -65,6 +65,16 @@ def test_same_seed_same_dataset_and_an_existing_id_is_refused(root):
         record_dataset(make_controller("scan", source), source, "A", "rfdan/r-v0", episodes=1)
     with pytest.raises(RfdanError, match="not a Minari dataset id"):
         record_dataset(make_controller("scan", source), source, "A", "no version", episodes=1)
+    # Reference scores: random's and the expert's mean return on the same episodes, so
+    # Minari's normalised score is 0 for random's own episodes (recorded by random, seed 3).
+    dataset = minari.load_dataset("rfdan/r-v0")
+    returns = np.array([e.rewards.sum() for e in dataset.iterate_episodes()])
+    np.testing.assert_allclose(minari.get_normalized_score(dataset, returns.mean()[None]), [0.0],
+                               atol=1e-9)
+    meta = dataset.storage.metadata
+    assert meta["ref_max_score"] != meta["ref_min_score"]
+    import rfdan
+    assert meta["requirements"] == [f"rfdan=={rfdan.__version__}"]
     # nothing half-written left behind: the two datasets, and no staging folder
     assert sorted(p.name for p in (root / "rfdan").iterdir() if p.is_dir()) == ["r-v0", "r-v1"]
     assert not [p for p in root.iterdir() if p.name.startswith(".rfdan-minari-")]
