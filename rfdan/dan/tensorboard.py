@@ -10,6 +10,10 @@ every rfdan curve uses):
 - ``validation/cumulative_iou`` and ``validation/block_iou_late``: at each validation;
 - ``speed/env_steps_per_s``: the iteration's environment steps per second.
 
+Once, at the start (and again after a resume), the run's config goes in as text (tag
+``config``: every setting, as ``config.yaml`` holds it), so a run seen in TensorBoard says
+how it was made.
+
 Files go to ``RUN/tensorboard/`` (``tensorboard --logdir runs`` shows every run beside
 the others). They hold wall-clock times, so unlike ``metrics.csv`` they differ between
 two runs of the same seed. torch's ``SummaryWriter`` needs the ``tb`` extra
@@ -42,10 +46,15 @@ def check_tensorboard() -> None:
 class TensorBoardLog:
     """Scalars of each iteration's metrics and timing rows, to ``RUN/tensorboard/``."""
 
-    def __init__(self, run_dir: str | Path):
+    def __init__(self, run_dir: str | Path, config: dict[str, Any] | None = None,
+                 episodes: int = 0):
         check_tensorboard()
         from torch.utils.tensorboard import SummaryWriter
         self.writer = SummaryWriter(log_dir=str(Path(run_dir) / "tensorboard"))
+        if config is not None:  # the run's settings, one "key: value" line each
+            import yaml
+            text = yaml.safe_dump(config, sort_keys=False)
+            self.writer.add_text("config", "    " + text.replace("\n", "\n    "), episodes)
 
     def add(self, episodes: int, *rows: dict[str, Any]) -> None:
         """The rows' known columns at ``episodes``; a column in two rows is written once."""

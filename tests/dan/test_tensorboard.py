@@ -42,6 +42,13 @@ def test_a_run_writes_the_numbers_of_its_csvs_to_tensorboard(run_cli, tmp_path):
                  if m["eval_cumulative_iou"]]
     assert validated and [(s, pytest.approx(v)) for s, v in scalars["validation/cumulative_iou"]] \
         == validated
+    # The run's config, as text: every setting as config.yaml holds it.
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+    events = EventAccumulator(str(out / "tensorboard")).Reload()
+    text = events.Tensors("config/text_summary")[0].tensor_proto.string_val[0].decode()
+    import yaml
+    saved = yaml.safe_load((out / "config.yaml").read_text())["train"]
+    assert yaml.safe_load(text.replace("\n    ", "\n").strip()) == saved
 
 
 def write_config(tmp_path):
