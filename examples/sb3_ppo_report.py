@@ -22,12 +22,34 @@ from pathlib import Path
 
 import torch
 from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecMonitor
 
 from rfdan.control.evaluate import evaluate
 from rfdan.envs import sb3_vec_env
+from rfdan.envs.external import PolicyController
 from rfdan.registry import make_controller
 from rfdan.world.sources import cover_of, load_source
+
+
+class LearningCurve(BaseCallback):
+    """At the start and every ``every`` steps, the cumulative IoU of the agent's own report
+    on the same fresh episodes (``rfdan eval``'s seed 0: a stream no training copy draws
+    from). Asking the model deterministically draws nothing from its generators."""
+
+    def __init__(self, source, every: int, episodes: int):
+        super().__init__()
+        self.source, self.every, self.episodes = source, every, episodes
+        self.next_mark, self.start = 0, time.perf_counter()
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.next_mark:
+            self.next_mark += self.every
+            policy = PolicyController(lambda obs: self.model.predict(obs, deterministic=True)[0])
+            iou = evaluate(policy, self.source, episodes=self.episodes, seed=0).cumulative_iou
+            print(f"{self.num_timesteps:>10,} steps {time.perf_counter() - self.start:>6.0f} s"
+                  f"   cumulative IoU of its report {iou:.3f}", flush=True)
+        return True
 
 
 def main() -> None:
@@ -38,6 +60,8 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("runs/sb3-ppo-report-A.zip"))
     parser.add_argument("--episodes", type=int, default=100, help="evaluation episodes")
+    parser.add_argument("--eval-every", type=int, default=0,
+                        help="print the learning curve every this many steps (0: no curve)")
     args = parser.parse_args()
     torch.set_num_threads(1)  # one busy core: more threads only contend (docs/dan.md)
 
@@ -49,8 +73,9 @@ def main() -> None:
                 policy_kwargs={"net_arch": [128, 128]}, seed=args.seed, device="cpu",
                 verbose=0)
     source = load_source(args.spec)
+    curve = LearningCurve(source, args.eval_every, args.episodes) if args.eval_every else None
     start = time.perf_counter()
-    model.learn(total_timesteps=args.timesteps)
+    model.learn(total_timesteps=args.timesteps, callback=curve)
     seconds = time.perf_counter() - start
     args.out.parent.mkdir(parents=True, exist_ok=True)
     model.save(args.out)

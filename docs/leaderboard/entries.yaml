@@ -88,5 +88,6 @@ notes:
     kernels or the packages since then; the environment and the scoring are unchanged (scan
     and random score to every digit as before)."
   - "SB3 PPO looking and reporting at 200,000 steps reports worse than the persistent state
-    (its score is below random's, which reports the persistent state): at this budget it has
-    not learned to report. Its learning curve was not measured; no verdict on PPO."
+    (below random, which reports the persistent state), but it learns: its learning curve
+    (docs/gym.md) rises in every seed, from 0.094 / 0.106 / 0.092 at the start to the final
+    0.136 / 0.161 / 0.180, and had not flattened. No verdict on what PPO reaches."
