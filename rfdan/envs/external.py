@@ -79,7 +79,7 @@ class PolicyController(Controller):
         """The policy's actions for the current observations, checked: looks (n,) or flat
         actions (n, 1 + F) of whole numbers in their ranges."""
         try:
-            actions = np.asarray(self.policy(self.obs))
+            actions = np.atleast_1d(np.asarray(self.policy(self.obs)))  # a scalar: one look
         except Exception as exc:  # the user's code, not rfdan's: say where, in one line
             raise RfdanError(f"--controller: {self.name} raised {user_error(exc)}") from None
         g, n = self.geometry, self.n

@@ -75,6 +75,9 @@ def test_a_reporting_callable_is_scored_on_its_report_and_checked():
     everything = PolicyController(lambda obs: np.concatenate(  # report every band on
         [np.zeros((len(obs), 1), np.int64), np.ones((len(obs), 20), np.int64)], axis=1))
     assert 0 < evaluate(everything, spec, episodes=4, seed=0).cumulative_iou < 0.5
+    scalar = PolicyController(lambda obs: 3)  # one number for 2 episodes: one line, no traceback
+    with pytest.raises(RfdanError, match="must return 2 integer looks"):
+        evaluate(scalar, spec, episodes=2, seed=0)
     bad = PolicyController(lambda obs: np.full((len(obs), 21), 2))  # 2 is no binary report
     with pytest.raises(RfdanError, match=r"flat actions of 21 \(a look, then each band's "
                                          r"report in 0..1\)"):
