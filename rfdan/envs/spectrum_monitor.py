@@ -145,7 +145,7 @@ class SpectrumMonitorEnv(gym.Env):
         self.observation_space, self.action_space = self.engine.spaces()
         self.render_mode = render_mode
         self._last: dict[str, np.ndarray] = {}
-        self._history = EpisodeHistory(1, self.engine.spec.steps, self.engine.spec.bands)
+        self._history = history_for(self.render_mode, 1, self.engine)
         self.spec = EnvSpec(ENV_ID, entry_point="rfdan.envs.spectrum_monitor:SpectrumMonitorEnv",
                             kwargs=dict(spec=spec, reward=reward, block=block, report=report,
                                         render_mode=render_mode, backend=backend,
@@ -156,7 +156,7 @@ class SpectrumMonitorEnv(gym.Env):
         batch = sample_source(self.source, 1, self.np_random, backend=self.backend)
         obs = self.engine.start(batch.state, batch.detections, batch.classes, batch.reports)
         self._last = {}
-        self._history = EpisodeHistory(1, self.engine.spec.steps, self.engine.spec.bands)
+        self._history = history_for(self.render_mode, 1, self.engine)
         return obs[0].copy(), {}
 
     def step(self, action):
@@ -175,6 +175,7 @@ class SpectrumMonitorEnv(gym.Env):
         class code where on, ``.`` off) and the look. ``rgb_array``: the last 32 steps as
         three panels, truth, looks and report, time down (``rfdan/envs/render.py``)."""
         if self.render_mode == "rgb_array":
+            assert self._history is not None  # kept in rgb_array mode
             return frame(self._history)
         if self.render_mode != "ansi":
             return None
@@ -213,8 +214,7 @@ class SpectrumMonitorVectorEnv(VectorEnv):
         self._generators: list[np.random.Generator | None] = [None] * self.num_envs
         self._ended = False
         self.render_mode = render_mode
-        self._history = EpisodeHistory(self.num_envs, self.engine.spec.steps,
-                                       self.engine.spec.bands)
+        self._history = history_for(self.render_mode, self.num_envs, self.engine)
         self.spec = EnvSpec(ENV_ID, vector_entry_point=(
             "rfdan.envs.spectrum_monitor:SpectrumMonitorVectorEnv"), kwargs=dict(
             num_envs=num_envs, spec=spec, reward=reward, block=block, report=report,
@@ -240,8 +240,7 @@ class SpectrumMonitorVectorEnv(VectorEnv):
                        np.concatenate([getattr(p, key) for p in parts]))
                  for key in ("state", "detections", "classes", "reports")}
         self._ended = False
-        self._history = EpisodeHistory(self.num_envs, self.engine.spec.steps,
-                                       self.engine.spec.bands)
+        self._history = history_for(self.render_mode, self.num_envs, self.engine)
         return self.engine.start(**stack).copy()  # type: ignore[arg-type]  # state, detections: never None
 
     def step(self, actions):
@@ -268,13 +267,24 @@ class SpectrumMonitorVectorEnv(VectorEnv):
         vector envs render."""
         if self.render_mode != "rgb_array":
             return None
+        assert self._history is not None  # kept in rgb_array mode
         return tuple(frame(self._history, i) for i in range(self.num_envs))
 
 
-def remember(history: EpisodeHistory, engine: SpectrumMonitor, looks: np.ndarray,
+def history_for(render_mode: str | None, n: int, engine: SpectrumMonitor) -> EpisodeHistory | None:
+    """What the ``rgb_array`` frames draw, kept only when they will be drawn (stepping
+    without rendering pays nothing for it)."""
+    if render_mode != "rgb_array":
+        return None
+    return EpisodeHistory(n, engine.spec.steps, engine.spec.bands)
+
+
+def remember(history: EpisodeHistory | None, engine: SpectrumMonitor, looks: np.ndarray,
              info: dict[str, np.ndarray]) -> None:
     """Record a call in ``history``: the bands looked at in the step it observed (none
     for the last call of ``report="agent"``) and the step it reported, if any."""
+    if history is None:
+        return
     observed = engine.k - 1  # call k observes step k (looks already checked by the engine)
     if observed < engine.spec.steps:
         history.look(observed, engine.windows[looks.astype(np.int64)])
