@@ -4,7 +4,8 @@ for two configs side by side in one run.
 Run: .venv/bin/python benchmarks/learning_curve.py [--config convlstm] [--against CONFIG]
          [--engines step sequence] [--spec A] [--seeds 0 1 2] [--threads 2]
          [--episodes N] [--max-seconds S] [--episode-marks N ...] [--looks CONTROLLER]
-         [--jobs 2] [--out curves.json]
+         [--jobs 2] [--clock wall|cpu] [--stream test|validation] [--set KEY=VALUE ...]
+         [--out curves.json]
 
 ``--engines step sequence`` runs the one config once per training engine instead
 (``engine`` in ``rfdan/dan/config.py``): the step-by-step twin against the sequence engine,
@@ -30,6 +31,17 @@ processes instead, in the same order (the configs still take turns, so the two r
 by side are most often one of each and share the machine alike): each run is the same as
 alone, but its times are those of a busy machine. ``--out`` writes every curve as JSON.
 
+``--clock cpu`` measures training time as the process's CPU time (``time.process_time``)
+instead of wall time: with one torch thread and one numba thread a run's CPU time is what
+"N seconds of one thread" means, and it is less disturbed by other work on the machine
+(caches and memory bandwidth are still shared, so still run nothing heavy beside it).
+
+``--stream validation`` evaluates on each run's own validation episodes (the stream
+``rfdan train`` validates on, ``VALIDATION_TAG + seed``) instead of the test stream: for
+choosing settings, so that the test episodes judge the choice afterwards. ``--set KEY=VALUE``
+changes both configs alike (``rfdan train --set``), for example a larger ``episodes`` so that
+``--max-seconds`` is what stops a run.
+
 ``--looks expert`` (a diagnostic, like ``rfdan eval --looks``) evaluates each model's M on
 another controller's looks instead of its own Q's: with a config whose
 ``m_warmup_episodes`` covers the whole budget it measures how fast M alone learns to read
@@ -50,13 +62,14 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from rfdan.atomic import atomic_write_json  # noqa: E402
-from rfdan.dan.agent import DANController  # noqa: E402
 from rfdan.control.controllers import BorrowedLooks  # noqa: E402
-from rfdan.dan.config import resolve_train_config  # noqa: E402
 from rfdan.control.evaluate import evaluate  # noqa: E402
+from rfdan.dan.agent import DANController  # noqa: E402
+from rfdan.dan.config import resolve_train_config  # noqa: E402
 from rfdan.dan.learner import DANLearner  # noqa: E402
-from rfdan.world.sources import cover_of, load_source  # noqa: E402
 from rfdan.registry import make_controller  # noqa: E402
+from rfdan.world.sources import cover_of, load_source  # noqa: E402
+from rfdan.world.streams import VALIDATION_TAG  # noqa: E402
 
 LEVELS = (0.5, 0.62, 0.8)
 
@@ -64,9 +77,14 @@ LEVELS = (0.5, 0.62, 0.8)
 def curve(config_ref: str, source, seed: int, threads: int, episodes: int | None,
           max_seconds: float | None, marks: list[float], test_episodes: int,
           looks: str | None = None, engine: str | None = None,
-          episode_marks: list[int] = ()) -> list[dict]:
-    """Evaluation points of one training run: train_s, episodes, cumulative and late IoU."""
-    config = resolve_train_config(config_ref, None, None, "default", episodes, seed, threads)
+          episode_marks: list[int] = (), clock: str = "wall", stream: str = "test",
+          settings: tuple[str, ...] = ()) -> list[dict]:
+    """Evaluation points of one training run: train_s, episodes, gradient steps,
+    cumulative and late IoU."""
+    config = resolve_train_config(config_ref, None, None, "default", episodes, seed, threads,
+                                  settings=settings)
+    now = time.process_time if clock == "cpu" else time.perf_counter
+    eval_seed = VALIDATION_TAG + seed if stream == "validation" else 0
     if engine is not None:
         config = config.replace(engine=engine)
     label = Path(config_ref).stem + (f" [{engine}]" if engine else "")
@@ -80,16 +98,18 @@ def curve(config_ref: str, source, seed: int, threads: int, episodes: int | None
         controller = BorrowedLooks(make_controller(looks, cover_of(source)), controller)
 
     def point() -> None:
-        r = evaluate(controller, source, episodes=test_episodes, seed=0)
+        r = evaluate(controller, source, episodes=test_episodes, seed=eval_seed)
         points.append({"train_s": train_s, "episodes": learner.episodes,
+                       "updates": learner.updates,
                        "cum": r.cumulative_iou, "late": r.block_iou_late})
-        print(f"  {label:>14} seed {seed}: {train_s:>7.0f} s {learner.episodes:>7,} eps"
-              f"  cum {r.cumulative_iou:.3f}  late {r.block_iou_late:.3f}", flush=True)
+        print(f"  {label:>14} seed {seed}: {train_s:>7.0f} s {learner.episodes:>7,} eps "
+              f"{learner.updates:>6,} steps  cum {r.cumulative_iou:.3f}  late "
+              f"{r.block_iou_late:.3f}", flush=True)
 
     while learner.episodes < config.episodes:
-        start = time.perf_counter()
+        start = now()
         learner.iterate(learner.next_batch(config.episodes - learner.episodes))
-        train_s += time.perf_counter() - start
+        train_s += now() - start
         crossed = False
         while pending and train_s >= pending[0]:
             pending.pop(0)
@@ -160,6 +180,13 @@ def main() -> None:
     parser.add_argument("--test-episodes", type=int, default=100)
     parser.add_argument("--jobs", type=int, default=1,
                         help="runs at a time, each in its own process (default 1)")
+    parser.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                        help="training time as wall time (default) or the process's CPU time")
+    parser.add_argument("--stream", choices=("test", "validation"), default="test",
+                        help="evaluate on the test episodes (default) or each run's "
+                             "validation episodes (for choosing settings)")
+    parser.add_argument("--set", dest="settings", action="append", default=[],
+                        metavar="KEY=VALUE", help="a config change for both configs")
     parser.add_argument("--out", default=None, help="write every curve to this JSON file")
     parser.add_argument("--looks", default=None,
                         help="diagnostic: evaluate M on this controller's looks")
@@ -170,26 +197,32 @@ def main() -> None:
     else:
         configs = [(Path(c).stem, c, None)
                    for c in [args.config] + ([args.against] if args.against else [])]
+    stream = ("each run's validation episodes" if args.stream == "validation"
+              else "test episodes (rfdan eval seed 0)")
     print(f"spec {args.spec}, seeds {args.seeds}, {args.threads} torch threads, "
-          f"{args.test_episodes} test episodes (rfdan eval seed 0)"
+          f"{args.test_episodes} {stream}, {args.clock} clock"
           + (f", M on {args.looks}'s looks" if args.looks else ""))
     runs: dict[str, dict[int, list[dict]]] = {label: {} for label, _, _ in configs}
     order = [(seed, label, c, engine) for seed in args.seeds for label, c, engine in configs]
     rest = (args.threads, args.episodes, args.max_seconds, args.marks, args.test_episodes,
             args.looks)
+    more = (args.clock, args.stream, tuple(args.settings))
     if args.jobs == 1:
         for seed, label, c, engine in order:
-            runs[label][seed] = curve(c, source, seed, *rest, engine, args.episode_marks)
+            runs[label][seed] = curve(c, source, seed, *rest, engine, args.episode_marks,
+                                      *more)
     else:
         with ProcessPoolExecutor(args.jobs, mp_context=get_context("spawn")) as pool:
             futures = [(label, seed, pool.submit(curve_by_name, c, args.spec, seed, *rest,
-                                                 engine, args.episode_marks))
+                                                 engine, args.episode_marks, *more))
                        for seed, label, c, engine in order]
             for label, seed, future in futures:
                 runs[label][seed] = future.result()
     if args.out:
         atomic_write_json(Path(args.out), {"spec": args.spec, "threads": args.threads,
                                            "jobs": args.jobs, "seeds": args.seeds,
+                                           "clock": args.clock, "stream": args.stream,
+                                           "settings": args.settings,
                                            "test_episodes": args.test_episodes, "runs": runs})
     for label, _, _ in configs:
         summary(label, runs[label], args.marks, args.episode_marks)

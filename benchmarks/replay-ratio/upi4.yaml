@@ -1,0 +1,5 @@
+# ConvLSTM-DAN (configs/convlstm.yaml) with 4 gradient steps per iteration (issue 48's
+# replay-ratio candidates: docs/notebook/converged-dans.md).
+agent: convlstm
+reward: in_iou
+updates_per_iteration: 4
