@@ -14,6 +14,7 @@ from typing import Any
 from rfdan.atomic import read_text
 from rfdan.experiments.kept_target import KeptTarget
 from rfdan.experiments.report import fmt, markdown_table, mean_curve, summarise
+from rfdan.experiments.search_table import SEARCH_NOTE, search_figures, search_table
 from rfdan.grid.cells import Cell
 from rfdan.grid.kept import inside
 
@@ -99,8 +100,12 @@ def rows_table(rows: dict[str, dict[str, list[dict]]], columns: list[str]) -> tu
             cum = summarise([r["cumulative_iou"] for r in results])
             late = summarise([r["block_iou_late"] for r in results])
             data[label][column] = {"cumulative_iou": cum, "block_iou_late": late,
-                                   "block_iou_curve": mean_curve(results)}
+                                   "block_iou_curve": mean_curve(results),
+                                   "search": search_figures(results)}
             cells.append(f"{fmt(cum)} / {late['mean']:.3f}")
         lines.append(cells)
     header = ["controller"] + [f"{c}: cumulative IoU / late block IoU" for c in columns]
-    return markdown_table(header, lines), data
+    # How they search on the first column's episodes (the field, or the mix of Figure 7b).
+    search = (f"\n{SEARCH_NOTE} On the {columns[0]} episodes:\n\n"
+              + search_table({label: per_column[columns[0]] for label, per_column in rows.items()}))
+    return markdown_table(header, lines) + search, data

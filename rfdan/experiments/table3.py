@@ -35,6 +35,7 @@ from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
 from rfdan.experiments.kept_target import KeptTarget, progress_note
 from rfdan.experiments.report import InvocationClock, fmt, markdown_table, progress_marks, summarise
+from rfdan.experiments.search_table import SEARCH_NOTE, search_figures, search_table
 from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.grid import Grid
 from rfdan.grid.cells import Cell, cell_log
@@ -190,6 +191,7 @@ def write_table(root: Path, b: TableBudget, budget: str, results: dict, timing: 
             if "objectness_cumulative_iou" in values[0]:
                 entry["objectness_cumulative_iou"] = summarise(
                     [r["objectness_cumulative_iou"] for r in values])
+            entry["search"] = search_figures(values)
             if row in AGENTS:
                 entry["learning_curves"] = {s: read_curve(root / "runs" / cell_name(row, env, s))
                                             for s in b.seeds}
@@ -215,10 +217,23 @@ def write_table(root: Path, b: TableBudget, budget: str, results: dict, timing: 
             + "\nHow far from convergence: validation cumulative IoU (mean over seeds, "
               "episodes of the training spec apart from the test seed) at a quarter, half, "
               "three quarters and all of the budget:\n\n"
-            + markdown_table(["agent", "Q rule", *ENVIRONMENTS], progress_rows))
+            + markdown_table(["agent", "Q rule", *ENVIRONMENTS], progress_rows)
+            + "\n" + search_section({(row, env): [results[row, env, s] for s in b.seeds]
+                                     for row in [*AGENTS, *BASELINES] for env in WORLDS}))
     atomic_write_text(root / "table.md", text)
     atomic_write_json(root / "results.json", everything)
     return root / "table.md"
+
+
+def search_section(results: Mapping[tuple[str, str], list[dict[str, Any]]]) -> str:
+    """How the rows search, one table a world (``search_table.py``), from each (row, world)'s
+    finished results (a row with none is left out)."""
+    text = SEARCH_NOTE + "\n"
+    for label, env in zip(("Stationary", "Non-stationary", "Multi-class"), WORLDS):
+        rows = {row: found for (row, world), found in results.items() if world == env and found}
+        if rows:
+            text += f"\n{label}:\n\n" + search_table(rows)
+    return text
 
 
 # -- its one table, and where it is drawn from kept cells ---------------------------------
@@ -257,6 +272,7 @@ def kept_section(keep: Path, budget_name: str) -> tuple[str, str, KeptTarget]:
                                          for env_names in row.values() for n in env_names])
     rows: dict[str, dict[str, Any]] = {}
     notes: dict[tuple[str, str], str] = {}
+    finished: dict[tuple[str, str], list[dict[str, Any]]] = {}
     for row, by_env in names_of.items():
         rows[row] = {}
         for env in WORLDS:
@@ -264,13 +280,15 @@ def kept_section(keep: Path, budget_name: str) -> tuple[str, str, KeptTarget]:
             if values:
                 rows[row][env] = {"cumulative_iou": summarise(values)}
             notes[row, env] = progress_note(target, by_env[env])
+            finished[row, env] = [target.results[n] for n in by_env[env] if n in target.results]
     return "Table 3", ("## Table 3: cumulative IoU per environment\n\n"
                        f"{budget.episodes:,} training episodes a 20-band cell, "
                        f"{budget.multiclass_episodes:,} a multi-class cell; "
                        f"{budget.test_episodes} test episodes a seed; mean ± sd over seeds. "
                        f"Multi: a detection counts only with the right class. The paper's "
                        f"figures stand beside both Q rules' rows.\n\n"
-                       + results_table({"rows": rows, "paper": PAPER}, notes)), target
+                       + results_table({"rows": rows, "paper": PAPER}, notes)
+                       + "\n" + search_section(finished)), target
 
 
 def run_artefact(request: RunRequest) -> list[Path]:
