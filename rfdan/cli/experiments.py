@@ -19,6 +19,7 @@ from rfdan.cli.options import (
     force_option,
     grid_options,
     make_grid,
+    settings_option,
 )
 
 
@@ -36,17 +37,20 @@ def _table_numbers() -> list[str]:
               help="table 4 only: run only these rows (1-6, G; comma-separated) and the "
               "stages they need; the table lists those rows [default: all]")
 @grid_options
+@settings_option
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="results folder [default: results/tableNUMBER-BUDGET]")
 def table_command(number: str, budget: str, rows: str | None, backend: str,
                   address: str | None, jobs: int | None, wait_for_workers: float, threads: int,
-                  keep: Path | None, out: Path | None) -> None:
+                  keep: Path | None, settings: tuple[str, ...], out: Path | None) -> None:
     """Reproduce a table of the paper (2: dense vs ConvLSTM DANs; 3: four DAN
     configurations x three environments; 4: field state estimation; 4-settings: how
     table 4's settings are chosen on a simulated world that is not the field). Resumable."""
     from rfdan.experiments import paper
     from rfdan.experiments.artefact import RunRequest
+    from rfdan.experiments.budgets import grid_settings
     from rfdan.log import logger
+    changes = grid_settings(settings)
     artefact = next((a for a in paper.ARTEFACTS if a.table == number), None)
     if artefact is None:
         raise click.BadParameter(f"{number!r} is not one of {', '.join(map(repr, _table_numbers()))}.",
@@ -56,7 +60,8 @@ def table_command(number: str, budget: str, rows: str | None, backend: str,
         raise click.UsageError(f"--rows: only table {' and '.join(owners)} has rows to choose")
     picked = None if rows is None else tuple(r.strip() for r in rows.split(",") if r.strip())
     with make_grid(backend, address, jobs, threads, wait_for_workers, keep) as grid:
-        paths = artefact.run(RunRequest(budget, out, grid, logger("experiments"), rows=picked))
+        paths = artefact.run(RunRequest(budget, out, grid, logger("experiments"), rows=picked,
+                                        settings=changes))
     click.echo(paths[0].read_text())
 
 
@@ -70,12 +75,15 @@ def table_command(number: str, budget: str, rows: str | None, backend: str,
                    "on a machine of one core]")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path),
               default=Path("results/demo"), show_default=True, help="results folder")
-def demo_command(episodes: int | None, config_ref: str, threads: int | None, out: Path) -> None:
+@settings_option
+def demo_command(episodes: int | None, config_ref: str, threads: int | None, out: Path,
+                 settings: tuple[str, ...]) -> None:
     """Train a ConvLSTM-DAN on A and test it beside random, scan and expert (Figure 6a)."""
+    from rfdan.experiments.budgets import grid_settings
     from rfdan.experiments.demo import EPISODES, run_demo
     from rfdan.limits import max_threads
     path = run_demo(out, episodes or EPISODES, threads or min(2, max_threads()),
-                    config_ref=config_ref)
+                    config_ref=config_ref, settings=grid_settings(settings))
     click.echo(path.read_text())
 
 
@@ -84,23 +92,26 @@ def demo_command(episodes: int | None, config_ref: str, threads: int | None, out
 @budget_option(EXPERIMENT_BUDGETS, help=BUDGET_HELP)
 @feedback_agent_options
 @grid_options
+@settings_option
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="results folder [default: results/reproduce-BUDGET]")
 def reproduce_command(targets: tuple[str, ...], budget: str, agent: str, q_targets: str,
                       backend: str, address: str | None, jobs: int | None,
                       wait_for_workers: float, threads: int, keep: Path | None,
-                      out: Path | None) -> None:
+                      settings: tuple[str, ...], out: Path | None) -> None:
     """The paper's tables and figures in one report (report.md, results.json, PNGs).
 
     TARGET: table2, table3, table4, fig6, fig7, fig8 (rfdan/experiments/paper.py lists
     them). Every cell runs through one grid runner, on this machine or a Dask cluster; resumable.
     --agent and --q-targets choose the DAN of Figures 7-8 (the other targets name theirs).
     """
+    from rfdan.experiments.budgets import grid_settings
     from rfdan.experiments.reproduce import check_request, reproduce
     targets = tuple(check_request(list(targets), budget))
+    changes = grid_settings(settings)
     with make_grid(backend, address, jobs, threads, wait_for_workers, keep) as grid:
         path = reproduce(list(targets) or ["all"], budget, out, grid, agent=agent,
-                         q_targets=q_targets)
+                         q_targets=q_targets, settings=changes)
     click.echo(str(path))
 
 

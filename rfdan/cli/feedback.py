@@ -17,6 +17,7 @@ from rfdan.cli.options import (
     grid_options,
     make_grid,
     renamed,
+    settings_option,
     spec_option,
 )
 from rfdan.feedback.estimate import deploy_and_estimate
@@ -89,17 +90,20 @@ def feedback_retrain_command(parent: Path, pool_items: tuple[str, ...],
 @budget_option(EXPERIMENT_BUDGETS)
 @feedback_agent_options
 @click.option("--seed", default=0, show_default=True, type=SEED, help="the loop's seed")
+@settings_option
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path),
               default=Path("results/bootstrap-loop"), show_default=True,
               help="the loop's results folder")
 def feedback_bootstrap_command(lab_ref: str, field_refs: tuple[str, ...],
                                more_fields: tuple[str, ...], start: Path | None, budget: str,
-                               agent: str, q_targets: str, seed: int, out: Path) -> None:
+                               agent: str, q_targets: str, seed: int,
+                               settings: tuple[str, ...], out: Path) -> None:
     """The whole loop for each field in turn: deploy, estimate, pool, retrain, redeploy."""
+    from rfdan.experiments.budgets import grid_settings
     from rfdan.experiments.figure7_8 import run_bootstrap
     path = run_bootstrap(lab_ref, [*field_refs, *more_fields], out, budget, agent,
                          None if start is None else str(start), seed,
-                         q_targets=q_targets)
+                         q_targets=q_targets, settings=grid_settings(settings))
     click.echo(path.read_text())
 
 
@@ -108,21 +112,24 @@ def feedback_bootstrap_command(lab_ref: str, field_refs: tuple[str, ...],
 @budget_option(EXPERIMENT_BUDGETS)
 @feedback_agent_options
 @grid_options
+@settings_option
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               help="workspace [default: results/feedback-BUDGET]")
 def feedback_experiment_command(names: tuple[str, ...], budget: str, agent: str,
                                 q_targets: str, backend: str,
                                 address: str | None, jobs: int | None,
                                 wait_for_workers: float, threads: int, keep: Path | None,
-                                out: Path | None) -> None:
+                                settings: tuple[str, ...], out: Path | None) -> None:
     """The paper's experiments: estimate (Fig. 7a), retrain (Fig. 7b), bootstrap (Fig. 8), all.
 
     Resumable: run it again after an interruption and finished steps are kept.
     """
+    from rfdan.experiments.budgets import grid_settings
     from rfdan.experiments.figure7_8 import run_feedback_experiments
+    changes = grid_settings(settings)
     with make_grid(backend, address, jobs, threads, wait_for_workers, keep) as grid:
         paths = run_feedback_experiments(list(names), budget,
                                          out or Path(f"results/feedback-{budget}"), agent, grid,
-                                         q_targets=q_targets)
+                                         q_targets=q_targets, settings=changes)
     for path in paths:
         click.echo(path.read_text())

@@ -160,6 +160,17 @@ def make_grid(backend: str, address: str | None, jobs: int | None, threads: int,
                 wait_for_workers=wait_for_workers, keep=None if keep is None else str(keep))
 
 
+def settings_option(command: Callable) -> Callable:
+    """``--set KEY=VALUE`` of the grid commands: a trainer setting of every cell they train
+    (``rfdan/experiments/budgets.py``'s ``grid_settings`` checks it)."""
+    return click.option(
+        "--set", "settings", multiple=True, metavar="KEY=VALUE",
+        help="change one trainer setting in every cell, checked as in a config file; the "
+             "last word over the budget's own overrides, named in the tables' headers "
+             "(repeatable: --set updates_per_iteration=2 --set lr=0.0025; not the keys the "
+             "experiment sets: agent, reward, q_targets, episodes, seed, threads, ...)")(command)
+
+
 def feedback_agent_options(command: Callable) -> Callable:
     """``--agent`` and ``--q-targets`` of the Figures 7-8 experiments; the defaults are
     the paper's (``PAPER_AGENT``, ``PAPER_Q_TARGETS`` in rfdan/experiments/figure7_8.py)."""

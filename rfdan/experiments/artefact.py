@@ -32,6 +32,7 @@ class RunRequest:
     q_targets: str = "taken"    # ... and its Q rule
     rows: tuple[str, ...] | None = None  # Table 4's rows (option "rows")
     together: tuple[str, ...] = ()  # the artefacts of this one's group that also run now
+    settings: tuple[tuple[str, Any], ...] = ()  # --set: trainer overrides of every cell
 
 
 Runner = Callable[[RunRequest], list[Path]]        # -> the table.md files it wrote

@@ -8,13 +8,15 @@ workspace, so that a workspace made under other numbers is refused, never silent
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from rfdan.atomic import atomic_write_json, claim_folder, read_json
-from rfdan.errors import RfdanError
+from rfdan.dan.config import TrainConfig, parse_settings
+from rfdan.errors import ConfigError, RfdanError
 from rfdan.grid import Grid
 
 BUDGET_NAMES = ("quick", "default", "long")  # every experiment command has these three
@@ -35,11 +37,47 @@ def overrides_text(config: tuple[tuple[str, Any], ...]) -> str:
     return ", ".join(f"{key} {value}" for key, value in config) or "none"
 
 
-def pick_budget(budgets: dict[str, Any], name: str) -> Any:
-    """A named budget of an experiment command; an unknown name is a one-line error."""
+Settings = tuple[tuple[str, Any], ...]  # trainer overrides, (key, value) in order
+
+# What an experiment sets itself, cell by cell (its rows, budget, seeds, fine-tuning): a
+# grid command's --set may not change it.
+OWNED_KEYS = ("agent", "reward", "q_targets", "episodes", "long_episodes", "seed", "stream",
+              "parent", "threads", "supervision")
+
+
+def grid_settings(settings: tuple[str, ...] | list[str]) -> Settings:
+    """A grid command's ``--set KEY=VALUE`` settings, checked as ``rfdan train --set``
+    checks them (each value as the same key in a config file) and refusing the keys an
+    experiment sets itself (:data:`OWNED_KEYS`)."""
+    changes = parse_settings(settings)
+    for key in changes:
+        if key in OWNED_KEYS:
+            raise ConfigError(f"--set: {key}: set by the experiment itself, cell by cell (its "
+                              f"rows, budget and seeds); --set takes the trainer's other keys")
+    try:
+        TrainConfig().replace(**changes)
+    except ConfigError as exc:  # "<overrides>: lr: ..." -> "--set: lr: ..."
+        raise ConfigError(str(exc).replace("<overrides>", "--set", 1)) from None
+    return tuple(changes.items())
+
+
+def with_settings(budget: Any, settings: Settings) -> Any:
+    """``budget`` with ``settings`` appended to each of its trainer overrides (``config``,
+    ``multiclass_config``): the last word on those keys in every cell it trains, named in
+    its tables' headers and in its workspace's claim."""
+    if not settings:
+        return budget
+    return dataclasses.replace(budget, **{
+        f.name: tuple(getattr(budget, f.name)) + tuple(settings)
+        for f in dataclasses.fields(budget) if f.name == "config" or f.name.endswith("_config")})
+
+
+def pick_budget(budgets: dict[str, Any], name: str, settings: Settings = ()) -> Any:
+    """A named budget of an experiment command, with ``settings`` (``--set``) applied; an
+    unknown name is a one-line error."""
     if name not in budgets:
         raise RfdanError(f"--budget: unknown budget {name!r} (choose from {', '.join(budgets)})")
-    return budgets[name]
+    return with_settings(budgets[name], settings)
 
 
 def budget_settings(budget: Any) -> dict[str, Any]:
@@ -63,11 +101,11 @@ def claim_workspace(root: Path, settings: dict[str, Any]) -> None:
 
 def open_experiment(budgets: dict[str, Any], name: str, out: str | Path | None,
                     default_out: str, grid: Grid | None, log: Callable[[str], None],
-                    **claim: Any) -> tuple[Any, Grid, Path]:
-    """What every table and figure runner does first: the named budget (an unknown name is
-    one line), the grid (one job in this process unless given), the results folder, and
-    the workspace's claim on the budget's numbers and ``claim``."""
-    budget = pick_budget(budgets, name)
+                    settings: Settings = (), **claim: Any) -> tuple[Any, Grid, Path]:
+    """What every table and figure runner does first: the named budget with ``settings``
+    (an unknown name is one line), the grid (one job in this process unless given), the
+    results folder, and the workspace's claim on the budget's numbers and ``claim``."""
+    budget = pick_budget(budgets, name, settings)
     grid = grid or Grid(jobs=1, log=log)
     root = Path(out or default_out)
     claim_workspace(root, {"budget": name, **claim, **budget_settings(budget)})

@@ -30,7 +30,7 @@ from typing import Any
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.errors import RfdanError
-from rfdan.experiments.budgets import claim_workspace
+from rfdan.experiments.budgets import Settings, claim_workspace
 from rfdan.experiments.report import markdown_table, plot_curves
 from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.log import logger
@@ -49,14 +49,14 @@ TEST_EPISODES = 100
 
 def run_demo(out: str | Path = "results/demo", episodes: int = EPISODES, threads: int = 2,
              test_episodes: int = TEST_EPISODES, log: Callable[[str], None] = LOG,
-             config_ref: str = CONFIG) -> Path:
-    """Train the DAN (``config_ref``: a shipped preset or a config file), test it beside
-    the baselines, write ``table.md``, ``results.json`` and ``figure6a.png`` under
-    ``out``; returns the path of ``table.md``."""
+             config_ref: str = CONFIG, settings: Settings = ()) -> Path:
+    """Train the DAN (``config_ref``: a shipped preset or a config file, with
+    ``settings``, ``--set``'s overrides), test it beside the baselines, write ``table.md``,
+    ``results.json`` and ``figure6a.png`` under ``out``; returns the path of ``table.md``."""
     from rfdan.dan.agent import load_agent
     from rfdan.registry import make_controller
     root = Path(out)
-    config = load_config(config_ref).replace(episodes=episodes, seed=0)
+    config = load_config(config_ref).replace(**dict(settings), episodes=episodes, seed=0)
     if config.agent != "convlstm":
         raise RfdanError(f"--config: {config_ref}: the demo trains a ConvLSTM-DAN "
                          f"(agent: convlstm), this config's agent is {config.agent}")

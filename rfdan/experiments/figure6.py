@@ -22,7 +22,7 @@ from typing import Any
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.experiments.artefact import Artefact, RunRequest
-from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment, overrides_text
+from rfdan.experiments.budgets import SHORT_BUDGET, Settings, open_experiment, overrides_text
 from rfdan.experiments.report import InvocationClock, fmt, markdown_table, mean_curve, plot_curves, summarise
 from rfdan.experiments.workspace import Workspace, read_curve
 from rfdan.grid import Grid
@@ -83,10 +83,10 @@ def baseline_cell(root: str, name: str, seed: int, episodes: int) -> dict[str, A
 
 
 def run_figure6(budget: str = "default", out: str | Path | None = None,
-                grid: Grid | None = None, log: Callable[[str], None] = LOG) -> Path:
+                grid: Grid | None = None, log: Callable[[str], None] = LOG, settings: Settings = ()) -> Path:
     """Train, test and plot every cell through ``grid``; returns the path of ``table.md``."""
     b, grid, root = open_experiment(BUDGETS, budget, out, f"results/figure6-{budget}", grid,
-                                    log, figure=6)
+                                    log, figure=6, settings=settings)
     cells = [Cell(f"{DAN}-seed{seed}", dan_cell, dict(seed=seed, budget=b, threads=grid.threads))
              for seed in b.seeds]
     cells += [Cell(f"{name}-seed{seed}", baseline_cell,
@@ -161,7 +161,7 @@ def results_table(r: Mapping[str, Any]) -> str:
 
 
 def run_artefact(request: RunRequest) -> list[Path]:
-    return [run_figure6(request.budget, request.out, request.grid, request.log)]
+    return [run_figure6(request.budget, request.out, request.grid, request.log, settings=request.settings)]
 
 
 ARTEFACT = Artefact(

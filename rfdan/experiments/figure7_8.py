@@ -41,6 +41,7 @@ from rfdan.experiments import figure7_8_report as report
 from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import (
     SHORT_BUDGET,
+    Settings,
     budget_settings,
     claim_workspace,
     overrides_text,
@@ -328,10 +329,12 @@ def bootstrap_table(ctx: Context, per_seed: list[dict[str, Any]]) -> Path:
 
 def run_bootstrap(lab_ref: str, field_refs: list[str], out: str | Path, budget: str = "default",
                   agent: str = PAPER_AGENT, start: str | None = None, seed: int = 0,
-                  log: Callable[[str], None] = LOG, q_targets: str = PAPER_Q_TARGETS) -> Path:
+                  log: Callable[[str], None] = LOG, q_targets: str = PAPER_Q_TARGETS,
+                  settings: Settings = ()) -> Path:
     """The bootstrap loop for any lab and fields (``rfdan feedback bootstrap``): train on
-    the lab (or start from ``start``), then per field deploy, estimate, pool, retrain."""
-    b = pick_budget(BUDGETS, budget)
+    the lab (or start from ``start``), then per field deploy, estimate, pool, retrain.
+    ``settings``: ``--set``'s trainer overrides (``budgets.grid_settings``)."""
+    b = pick_budget(BUDGETS, budget, settings)
     lab, fields = load_spec(lab_ref), [load_spec(f) for f in field_refs]
     tests = [lab, *fields]
     ws = Workspace(out, (0 if start else 1) + 2 * len(fields) + 2 * len(tests), log)
@@ -383,10 +386,12 @@ def grid_cells(b: FeedbackBudget, names: list[str], agent: str, q_targets: str,
 def run_feedback_experiments(names: list[str], budget: str = "default", out: str | Path =
                              "results/feedback", agent: str = PAPER_AGENT,
                              grid: Grid | None = None, log: Callable[[str], None] = LOG,
-                             q_targets: str = PAPER_Q_TARGETS) -> list[Path]:
+                             q_targets: str = PAPER_Q_TARGETS,
+                             settings: Settings = ()) -> list[Path]:
     """Run the named experiments (or ``all``) in one shared, resumable workspace: the lab
-    models first (one cell per seed), then one cell per experiment and seed."""
-    b = pick_budget(BUDGETS, budget)
+    models first (one cell per seed), then one cell per experiment and seed. ``settings``:
+    ``--set``'s trainer overrides of every cell (``budgets.grid_settings``)."""
+    b = pick_budget(BUDGETS, budget, settings)
     grid = grid or Grid(jobs=1, log=log)
     names = list(EXPERIMENTS) if names == ["all"] else names
     for name in names:
@@ -423,7 +428,7 @@ def run_artefacts(request: RunRequest) -> list[Path]:
     names = [n for t in ("fig8", "fig7") if t in request.together for n in EXPERIMENTS_OF[t]]
     paths = run_feedback_experiments(names, request.budget, request.out or "results/feedback",
                                      request.agent, request.grid, request.log,
-                                     q_targets=request.q_targets)
+                                     q_targets=request.q_targets, settings=request.settings)
     return sorted(paths, key=lambda path: EXPERIMENTS.index(path.parent.name))
 
 

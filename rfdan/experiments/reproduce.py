@@ -20,7 +20,7 @@ from rfdan.atomic import atomic_write_json, atomic_write_text, claim_folder, rea
 from rfdan.errors import RfdanError
 from rfdan.experiments import paper
 from rfdan.experiments.artefact import Artefact, RunRequest
-from rfdan.experiments.budgets import BUDGET_NAMES
+from rfdan.experiments.budgets import BUDGET_NAMES, Settings
 from rfdan.grid import Grid
 from rfdan.grid.kept import keep_tables
 from rfdan.log import logger
@@ -71,10 +71,11 @@ def check_request(names: list[str], budget: str) -> list[str]:
 
 def reproduce(names: list[str], budget: str = "default", out: str | Path | None = None,
               grid: Grid | None = None, log: Callable[[str], None] = LOG,
-              agent: str = "predictive", q_targets: str = "taken") -> Path:
+              agent: str = "predictive", q_targets: str = "taken",
+              settings: Settings = ()) -> Path:
     """Run the targets ``names`` (or ``["all"]``) and write the report; returns
     ``report.md``'s path. ``agent`` and ``q_targets`` are Figures 7-8's (default: the
-    paper's, section 4.3)."""
+    paper's, section 4.3); ``settings`` (``--set``) override the trainer in every cell."""
     names = check_request(names, budget)
     grid = grid or Grid(log=log)
     chosen = _artefacts(names)  # the list's order
@@ -98,7 +99,8 @@ def reproduce(names: list[str], budget: str = "default", out: str | Path | None 
         log(f"reproduce: {label} ({budget} budget)")
         ran_before = len(grid.ran)
         request = RunRequest(budget, out / artefact.folders[0].split("/")[0], grid, log,
-                             agent=agent, q_targets=q_targets, together=together or (artefact.name,))
+                             agent=agent, q_targets=q_targets, together=together or (artefact.name,),
+                             settings=settings)
         tables = artefact.run(request)
         times[label] = time.perf_counter() - began
         if grid.keep is not None:  # the finished tables travel with the kept cells
@@ -117,13 +119,16 @@ def reproduce(names: list[str], budget: str = "default", out: str | Path | None 
             everything[table.parent.relative_to(out).as_posix()] = read_json(
                 table.parent / "results.json", "a target's results file")
     where = f"dask at {grid.address}" if grid.address else f"{grid.backend}, {grid.jobs} jobs"
-    head = (f"# rfdan reproduce: {', '.join(names)} ({budget} budget)\n\n"
+    changed = ("; trainer settings of every cell (--set): "
+               + ", ".join(f"{k} {v}" for k, v in settings)) if settings else ""
+    head = (f"# rfdan reproduce: {', '.join(names)} ({budget} budget{changed})\n\n"
             f"Grid backend {where}, {grid.threads} thread(s) per cell. Wall time of this "
             f"invocation: {time.perf_counter() - start:.0f} s ("
             + ", ".join(f"{t} {s:.0f} s" for t, s in times.items())
             + "; cells finished by an earlier invocation are read back, not rerun).\n")
     atomic_write_text(out / "report.md", "\n".join([head, *sections]))
     atomic_write_json(out / "results.json", {"budget": budget, "targets": names,
+                                             "settings": [list(kv) for kv in settings],
                                              "seconds": times, "results": everything})
     log(f"wrote {out / 'report.md'}")
     return out / "report.md"

@@ -23,7 +23,7 @@ from typing import Any
 from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.experiments.artefact import Artefact, RunRequest
-from rfdan.experiments.budgets import open_experiment, overrides_text
+from rfdan.experiments.budgets import Settings, open_experiment, overrides_text
 from rfdan.experiments.kept_target import KeptTarget, progress_note
 from rfdan.experiments.report import (
     InvocationClock,
@@ -89,10 +89,10 @@ def grid_cells(b: TableBudget, threads: int) -> list[Cell]:
 
 
 def run_table2(budget: str = "default", out: str | Path | None = None,
-               grid: Grid | None = None, log: Callable[[str], None] = LOG) -> Path:
+               grid: Grid | None = None, log: Callable[[str], None] = LOG, settings: Settings = ()) -> Path:
     """Train, test and tabulate every cell through ``grid``; returns the path of ``table.md``."""
     b, grid, root = open_experiment(BUDGETS, budget, out, f"results/table2-{budget}", grid,
-                                    log, table=2)
+                                    log, table=2, settings=settings)
     cells = grid_cells(b, grid.threads)
     clock = InvocationClock(grid)
     log(f"Table 2 ({budget} budget) in {root}")
@@ -173,7 +173,7 @@ def kept_section(keep: Path, budget_name: str) -> tuple[str, str, KeptTarget]:
 
 
 def run_artefact(request: RunRequest) -> list[Path]:
-    return [run_table2(request.budget, request.out, request.grid, request.log)]
+    return [run_table2(request.budget, request.out, request.grid, request.log, settings=request.settings)]
 
 
 ARTEFACT = Artefact(

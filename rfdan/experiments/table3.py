@@ -32,7 +32,7 @@ from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.dan.agents import agent_of
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.experiments.artefact import Artefact, RunRequest
-from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
+from rfdan.experiments.budgets import SHORT_BUDGET, Settings, open_experiment
 from rfdan.experiments.kept_target import KeptTarget, progress_note
 from rfdan.experiments.report import InvocationClock, fmt, markdown_table, progress_marks, summarise
 from rfdan.experiments.search_table import SEARCH_NOTE, search_figures, search_table
@@ -160,10 +160,10 @@ def grid_cells(b: TableBudget, threads: int) -> list[Cell]:
 
 
 def run_table3(budget: str = "default", out: str | Path | None = None,
-               grid: Grid | None = None, log: Callable[[str], None] = LOG) -> Path:
+               grid: Grid | None = None, log: Callable[[str], None] = LOG, settings: Settings = ()) -> Path:
     """Train, test and tabulate every cell through ``grid``; returns the path of ``table.md``."""
     b, grid, root = open_experiment(BUDGETS, budget, out, f"results/table3-{budget}", grid,
-                                    log, table=3)
+                                    log, table=3, settings=settings)
     clock = InvocationClock(grid)
     log(f"Table 3 ({budget} budget) in {root}")
     done = grid.run(root, grid_cells(b, grid.threads))
@@ -292,7 +292,7 @@ def kept_section(keep: Path, budget_name: str) -> tuple[str, str, KeptTarget]:
 
 
 def run_artefact(request: RunRequest) -> list[Path]:
-    return [run_table3(request.budget, request.out, request.grid, request.log)]
+    return [run_table3(request.budget, request.out, request.grid, request.log, settings=request.settings)]
 
 
 ARTEFACT = Artefact(

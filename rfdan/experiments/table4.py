@@ -47,7 +47,7 @@ import numpy as np
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.errors import RfdanError
 from rfdan.experiments.artefact import Artefact, RunRequest
-from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
+from rfdan.experiments.budgets import SHORT_BUDGET, Settings, open_experiment
 from rfdan.experiments.report import InvocationClock
 from rfdan.experiments.table4_report import EXTRA, LAST, PAPER, ROWS, SLUG, results_table, write_table
 from rfdan.experiments.workspace import Workspace
@@ -309,7 +309,7 @@ def last_steps_readings(result: dict[str, Any]) -> dict[str, float]:
 
 # -- the table ----------------------------------------------------------------------------
 def run_table4(budget: str = "default", out: str | Path | None = None, grid: Grid | None = None,
-               log: Callable[[str], None] = LOG, rows: tuple[str, ...] | None = None) -> Path:
+               log: Callable[[str], None] = LOG, rows: tuple[str, ...] | None = None, settings: Settings = ()) -> Path:
     """Every stage through ``grid``, then the table; returns the path of ``table.md``.
 
     ``rows`` (numbers ``"1"``..``"6"`` or ``"G"``; default all) runs only those rows and the
@@ -318,7 +318,7 @@ def run_table4(budget: str = "default", out: str | Path | None = None, grid: Gri
     if grid is not None and grid.keep is not None:
         raise RfdanError(KEEP_REFUSED)
     b, grid, root = open_experiment(BUDGETS, budget, out, f"results/table4-{budget}", grid,
-                                    log, table=4)
+                                    log, table=4, settings=settings)
     clock = InvocationClock(grid)
     log(f"Table 4 ({budget} budget) in {root}")
     t = grid.threads
@@ -361,7 +361,7 @@ def pick_rows(keys: tuple[str, ...] | None) -> list[str]:
 
 
 def run_artefact(request: RunRequest) -> list[Path]:
-    return [run_table4(request.budget, request.out, request.grid, request.log, rows=request.rows)]
+    return [run_table4(request.budget, request.out, request.grid, request.log, settings=request.settings, rows=request.rows)]
 
 
 ARTEFACT = Artefact(

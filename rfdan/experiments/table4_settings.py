@@ -36,7 +36,7 @@ from rfdan.atomic import atomic_write_json, atomic_write_text
 from rfdan.errors import RfdanError
 from rfdan.experiments import table4
 from rfdan.experiments.artefact import Artefact, RunRequest
-from rfdan.experiments.budgets import SHORT_BUDGET, open_experiment
+from rfdan.experiments.budgets import SHORT_BUDGET, Settings, open_experiment
 from rfdan.experiments.report import InvocationClock, fmt, markdown_table, seed_values, summarise
 from rfdan.experiments.table4 import KEEP_REFUSED, look_names
 from rfdan.experiments.workspace import Workspace
@@ -160,12 +160,12 @@ def lr_cell(root: str, lr: float, seed: int, spec: Spec, budget: SettingsBudget,
 
 # -- the report ---------------------------------------------------------------------------
 def run_table4_settings(budget: str = "default", out: str | Path | None = None,
-                        grid: Grid | None = None, log: Callable[[str], None] = LOG) -> Path:
+                        grid: Grid | None = None, log: Callable[[str], None] = LOG, settings: Settings = ()) -> Path:
     """The candidates on S, the choices by the stated rules; returns ``settings.md``."""
     if grid is not None and grid.keep is not None:
         raise RfdanError(KEEP_REFUSED)
     b, grid, root = open_experiment(BUDGETS, budget, out, f"results/table4-settings-{budget}",
-                                    grid, log, table="4-settings")
+                                    grid, log, table="4-settings", settings=settings)
     clock = InvocationClock(grid)
     spec, t = selection_spec(), grid.threads
     log(f"Table 4's settings ({budget} budget) on the selection world in {root}")
@@ -288,7 +288,7 @@ def results_table(r: Mapping[str, Any]) -> str:
 
 
 def run_artefact(request: RunRequest) -> list[Path]:
-    return [run_table4_settings(request.budget, request.out, request.grid, request.log)]
+    return [run_table4_settings(request.budget, request.out, request.grid, request.log, settings=request.settings)]
 
 
 # rfdan's own: how Table 4's settings are chosen on a world that is not the field.
