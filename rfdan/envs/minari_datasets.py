@@ -277,6 +277,8 @@ def export_dataset(store: EpisodeStore, collection: str, dataset_id: str,
                     "env_spec": "the field's geometry with a placeholder world (one pair): "
                                 "the field's own world is unknown",
                     "provenance": [e.provenance for e in stored[:1]]}
+        logger("envs")(f"writing {len(buffers):,} partial episodes of {collection} as the "
+                       f"Minari dataset {dataset_id}")
         return write_dataset(dataset_id, buffers, {"spec": shape.to_dict()}, metadata, "field looks",
                              f"rfdan: partial field episodes of {collection} (no truth, NaN rewards)",
                              root)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import io
 import json
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -19,14 +20,23 @@ import numpy as np
 
 from rfdan.atomic import WRITTEN_BY, atomic_write_bytes
 from rfdan.errors import RfdanError, brief
+from rfdan.log import logger
 from rfdan.world.store import FORMAT, KINDS, EpisodeStore
 
+PROGRESS_EVERY = 1000  # episodes between progress lines (a store of field records is large)
 
-def export_npz(store: EpisodeStore, path: str | Path, collection: str | None = None) -> int:
-    """Every episode (of one collection) to an ``.npz``, written atomically; returns the count."""
+
+def export_npz(store: EpisodeStore, path: str | Path, collection: str | None = None,
+               log: Callable[[str], None] | None = None) -> int:
+    """Every episode (of one collection) to an ``.npz``, written atomically; returns the
+    count. ``log`` (default: rfdan's ``world`` logger; ``-q`` silences it) gets a line every
+    ``PROGRESS_EVERY`` episodes read and one before compressing."""
+    log = log or logger("world")
     arrays: dict[str, np.ndarray] = {}
     index = []
     for i, e in enumerate(store.episodes(collection)):
+        if i and i % PROGRESS_EVERY == 0:
+            log(f"read {i:,} episodes of {store.path}")
         index.append({"id": e.id, "collection": e.collection, "kind": e.kind,
                       "provenance": e.provenance, "steps": e.steps, "bands": e.bands})
         for name in ("actions", "observed", "state", "probability"):
@@ -36,6 +46,7 @@ def export_npz(store: EpisodeStore, path: str | Path, collection: str | None = N
     if not index:
         raise RfdanError(f"{store.path}: nothing to export"
                          + (f" in collection {collection!r}" if collection else ""))
+    log(f"compressing {len(index):,} episodes into {path}")
     buffer = io.BytesIO()
     # rfdan's signature first: its member name leads the file (atomic.written_by_rfdan)
     np.savez_compressed(buffer, written_by_rfdan=np.array(WRITTEN_BY),

@@ -308,3 +308,14 @@ def test_writers_that_make_the_same_new_store_at_once_all_succeed(tmp_path):
     assert [w.wait() for w in writers] == [0, 0, 0, 0]
     with EpisodeStore(path) as store:
         assert store.count() == 4 * 3 * 10
+
+
+def test_export_reports_its_progress(tmp_path, monkeypatch):
+    from rfdan.world import store_export
+    monkeypatch.setattr(store_export, "PROGRESS_EVERY", 4)
+    lines: list[str] = []
+    with EpisodeStore(tmp_path / "a.sqlite", create=True) as a:
+        fill(a, np.random.default_rng(1))
+        assert export_npz(a, tmp_path / "all.npz", log=lines.append) == 10
+    assert [line.split(" of ")[0] for line in lines] == [
+        "read 4 episodes", "read 8 episodes", f"compressing 10 episodes into {tmp_path / 'all.npz'}"]
