@@ -94,20 +94,29 @@ def check_dataset_id(dataset_id: str, root: Path) -> None:
 def episode_buffer(batch: EpisodeBatch, looks: np.ndarray, seed: int | None,
                    index: int) -> Any:
     """One episode of a one-episode ``batch`` played with ``looks`` (steps,), as the
-    environment gives it: the observations, and the rewards of its persistent report."""
+    environment gives it: the observations, the rewards of its persistent report, and its
+    infos (``step``, ``truth``, ``report``). Minari keeps one info row per observation, the
+    reset's first; the environment's reset reports nothing, so that row holds step -1 and
+    zeros."""
     from minari.data_collector import EpisodeBuffer
     engine = SpectrumMonitor(batch.spec)
     observations = [engine.start(batch.state, batch.detections, batch.classes, batch.reports)[0].copy()]
+    bands = batch.spec.bands
+    infos: dict[str, list] = {"step": [np.int64(-1)], "truth": [np.zeros(bands, np.uint8)],
+                              "report": [np.zeros(bands, np.uint8)]}
     rewards = []
     for look in looks:
-        obs, reward, _, _ = engine.step(np.array([look]))
+        obs, reward, _, info = engine.step(np.array([look]))
         observations.append(obs[0].copy())
         rewards.append(float(reward[0]))
+        for key in infos:
+            infos[key].append(np.asarray(info[key][0], infos[key][0].dtype))
     steps = len(looks)
     return EpisodeBuffer(id=index, seed=seed, observations=observations,
                          actions=[int(a) for a in looks], rewards=rewards,
                          terminations=[t == steps - 1 for t in range(steps)],
-                         truncations=[False] * steps)
+                         truncations=[False] * steps,
+                         infos={key: np.stack(rows) for key, rows in infos.items()})
 
 
 def partial_buffer(actions: np.ndarray, observed: np.ndarray, bands: int, index: int) -> Any:

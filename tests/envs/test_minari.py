@@ -19,15 +19,18 @@ def root(tmp_path, monkeypatch):
 
 
 def replay(dataset, episode, seed):
-    """The episode's looks on the env remade from the dataset: its observations, rewards."""
+    """The episode's looks on the env remade from the dataset: its observations, rewards
+    and infos."""
     env = dataset.recover_environment()
     obs, _ = env.reset(seed=seed)
-    observations, rewards = [obs], []
+    observations, rewards, infos = [obs], [], {"truth": [], "report": []}
     for look in episode.actions:
-        obs, reward, terminated, truncated, _ = env.step(int(look))
+        obs, reward, terminated, truncated, info = env.step(int(look))
         observations.append(obs), rewards.append(reward)
+        for key in infos:
+            infos[key].append(info[key])
     assert terminated and not truncated
-    return np.stack(observations), np.array(rewards)
+    return np.stack(observations), np.array(rewards), {k: np.stack(v) for k, v in infos.items()}
 
 
 @pytest.mark.parametrize("name,spec", [("expert", "A"), ("scan", "multiclass"),
@@ -45,8 +48,13 @@ def test_a_recorded_dataset_loads_with_minari_and_replays_on_the_env(root, name,
     seeds = [m["seed"] for m in dataset.storage.get_episode_metadata(range(3))]
     assert seeds == [7, 8, 9]
     for episode, seed in zip(dataset.iterate_episodes(), seeds):
-        observations, rewards = replay(dataset, episode, seed)
+        observations, rewards, infos = replay(dataset, episode, seed)
         np.testing.assert_array_equal(episode.observations, observations)
+        # the infos kept: one row per observation, the reset's (nothing reported) first
+        assert episode.infos["step"].tolist() == [-1, *range(source.steps)]
+        for key in ("truth", "report"):
+            np.testing.assert_array_equal(episode.infos[key][1:], infos[key])
+            assert not episode.infos[key][0].any()
         np.testing.assert_allclose(episode.rewards, rewards, rtol=0, atol=1e-12)
         assert episode.terminations[-1] and not episode.terminations[:-1].any()
         assert not episode.truncations.any()
