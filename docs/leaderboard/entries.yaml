@@ -59,6 +59,15 @@ rows:
     report: its own (M)
     controllers: [zoo:A-infomax]
     made_by: "rfdan train --spec A --config infomax --q-targets all --engine step --episodes 40000 --seed 0"
+  - name: "Predictive-DAN, the paper's DQN (Figures 7-8's lab models)"
+    id: fig78-lab-predictive
+    kind: rfdan DAN, the paper's taken-action Q rule, 40,000 episodes
+    report: its own (M)
+    controllers:
+      - docs/reproduce-long/cells/feedback/runs/lab-A-seed0/best.pt
+      - docs/reproduce-long/cells/feedback/runs/lab-A-seed1/best.pt
+      - docs/reproduce-long/cells/feedback/runs/lab-A-seed2/best.pt
+    made_by: "rfdan reproduce fig7 fig8 --budget long --keep docs/reproduce-long"
   - name: SB3 DQN
     id: sb3-dqn
     kind: outside agent, 1,000,000 steps
@@ -80,8 +89,10 @@ rows:
 notes:
   - "Not on the board: sb3-contrib's RecurrentPPO (its example takes about 1,300 s a seed at
     1,000,000 steps; docs/gym.md gives its three seeds, 0.380 ± 0.008, measured on an earlier
-    host and commit, not rescored here), and the zoo's agents of the stationary,
-    non-stationary and multi-class worlds (other specs)."
+    host and commit, not rescored here), the zoo's agents of the stationary,
+    non-stationary and multi-class worlds (other specs), and InfoMax-DAN on A with three
+    seeds (only the zoo's one seed was trained on A; the three-seed Predictive-DAN row is
+    the long grid's Figures 7-8 lab models, kept in docs/reproduce-long)."
   - "SB3 DQN, rerun on 2026-12-25 (this host: AVX2, no AVX-512), gave 0.373 / 0.363 / 0.389
     where docs/gym.md's runs (2026-12-14 and 12-20, run twice there with the same figures)
     gave 0.390 / 0.399 / 0.410. The cause is not established: the host's floating-point
