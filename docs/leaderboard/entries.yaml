@@ -89,7 +89,8 @@ rows:
 notes:
   - "Not on the board: sb3-contrib's RecurrentPPO (its example takes about 1,300 s a seed at
     1,000,000 steps; docs/gym.md gives its three seeds, 0.380 ± 0.008, measured on an earlier
-    host and commit, not rescored here), the zoo's agents of the stationary,
+    host and commit, not rescored here; on 2026-12-25 two seeds side by side had not
+    finished after 53 min of CPU each on this AVX2 host and were stopped), the zoo's agents of the stationary,
     non-stationary and multi-class worlds (other specs), and InfoMax-DAN on A with three
     seeds (only the zoo's one seed was trained on A; the three-seed Predictive-DAN row is
     the long grid's Figures 7-8 lab models, kept in docs/reproduce-long)."
