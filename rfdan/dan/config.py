@@ -277,6 +277,16 @@ def parse_settings(settings: tuple[str, ...] | list[str],
     return changes
 
 
+def apply_settings(config: TrainConfig, changes: dict[str, Any],
+                  option: str = "--set") -> TrainConfig:
+    """``config`` with ``changes`` (:func:`parse_settings`'s), checked as a config file is;
+    a refusal names ``option`` where a file's would name the file."""
+    try:
+        return config.replace(**changes)
+    except ConfigError as exc:  # "<overrides>: lr: ..." -> "--set: lr: ..."
+        raise ConfigError(str(exc).replace("<overrides>", option, 1)) from None
+
+
 def resolve_train_config(ref: str | Path | None, agent: str | None, reward: str | None,
                          budget: str = "default", episodes: int | None = None,
                          seed: int | None = None, threads: int | None = None,
@@ -295,10 +305,7 @@ def resolve_train_config(ref: str | Path | None, agent: str | None, reward: str 
         raise ConfigError(f"--set: {both[0]}: also given as --{both[0].replace('_', '-')}; "
                           "keep one")
     if overrides:
-        try:
-            config = config.replace(**overrides)
-        except ConfigError as exc:  # "<overrides>: lr: ..." -> "--set: lr: ..."
-            raise ConfigError(str(exc).replace("<overrides>", "--set", 1)) from None
+        config = apply_settings(config, overrides)
     changes: dict[str, Any] = {}
     if agent is not None:
         changes["agent"] = agent

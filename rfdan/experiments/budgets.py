@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from rfdan.atomic import atomic_write_json, claim_folder, read_json
-from rfdan.dan.config import TrainConfig, parse_settings
+from rfdan.dan.config import TrainConfig, apply_settings, parse_settings
 from rfdan.errors import ConfigError, RfdanError
 from rfdan.grid import Grid
 
@@ -54,10 +54,7 @@ def grid_settings(settings: tuple[str, ...] | list[str]) -> Settings:
         if key in OWNED_KEYS:
             raise ConfigError(f"--set: {key}: set by the experiment itself, cell by cell (its "
                               f"rows, budget and seeds); --set takes the trainer's other keys")
-    try:
-        TrainConfig().replace(**changes)
-    except ConfigError as exc:  # "<overrides>: lr: ..." -> "--set: lr: ..."
-        raise ConfigError(str(exc).replace("<overrides>", "--set", 1)) from None
+    apply_settings(TrainConfig(), changes)  # checked as a config file's keys are
     return tuple(changes.items())
 
 

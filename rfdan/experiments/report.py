@@ -7,7 +7,7 @@ the caller says so).
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -47,7 +47,7 @@ def summarise(values: list[float]) -> dict[str, Any]:
             "n": len(a), "values": [float(v) for v in a]}
 
 
-def mean_curve(results: list[dict[str, Any]], key: str = "block_iou") -> list[float]:
+def mean_curve(results: Sequence[Mapping[str, Any]], key: str = "block_iou") -> list[float]:
     return [float(x) for x in np.mean([r[key] for r in results], axis=0)]
 
 

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from rfdan.experiments.report import markdown_table
+from rfdan.experiments.report import markdown_table, mean_curve
 
 EARLY_STEPS = 20    # steps 0..19: the start of an episode, before any search has ended
 EARLY_LEVEL = 0.6   # the block IoU whose first step is reported
@@ -42,8 +42,7 @@ def search_figures(results: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     searches = [r.get("search") or {} for r in results]
     by_signals = {str(n): _mean([s.get("by_signals", {}).get(str(n), {}).get("cumulative_iou")
                                  for s in searches]) for n in range(1, MOST_SIGNALS + 1)}
-    curve = ([float(x) for x in np.mean([r["block_iou"] for r in results], axis=0)]
-             if results and all("block_iou" in r for r in results) else [])
+    curve = mean_curve(results) if results and all("block_iou" in r for r in results) else []
     trough = int(np.argmin(curve)) if curve else 0  # before it: signals not yet started
     reached = next((t for t, v in enumerate(curve) if t >= trough and v >= EARLY_LEVEL), None)
     return {"band_coverage": _mean([r.get("band_coverage") for r in results]),
