@@ -179,9 +179,12 @@ def persistent_state(actions: np.ndarray, observed: np.ndarray, bands: int) -> n
     return out
 
 
-def elimination_state(actions: np.ndarray, observed: np.ndarray, geometry: Spec) -> np.ndarray:
-    """The elimination estimator's P(signal) under the broad search space, step by step."""
-    space = SearchSpace().as_spec(geometry.bands, geometry.steps, geometry.receiver_bands)
+def elimination_state(actions: np.ndarray, observed: np.ndarray, geometry: Spec,
+                      assumed: Spec | None = None) -> np.ndarray:
+    """The elimination estimator's P(signal) under the broad search space (or ``assumed``),
+    step by step: each step from the looks up to it, as a deployed controller knows it."""
+    space = assumed or SearchSpace().as_spec(geometry.bands, geometry.steps,
+                                             geometry.receiver_bands)
     n, steps = actions.shape
     belief = EliminationBelief(space, geometry.geometry, n, "numba")
     grid = look_grid(actions, observed, geometry.bands)
