@@ -32,7 +32,7 @@ def _table_numbers() -> list[str]:
 @click.argument("number", metavar="NUMBER")
 @budget_option(TABLE_BUDGETS, help="quick (a smoke test), default (the documented figures), "
                "long; table 4 also long-warmup (long with rfdan's M warm-up in rows 1 and 5); "
-               "4-settings quick, default and long-warmup")
+               "4-settings quick, default and long-warmup; 4-reconstruction quick and default")
 @click.option("--rows", default=None, metavar="1,6",
               help="table 4 only: run only these rows (1-6, G; comma-separated) and the "
               "stages they need; the table lists those rows [default: all]")
@@ -45,7 +45,9 @@ def table_command(number: str, budget: str, rows: str | None, backend: str,
                   keep: Path | None, settings: tuple[str, ...], out: Path | None) -> None:
     """Reproduce a table of the paper (2: dense vs ConvLSTM DANs; 3: four DAN
     configurations x three environments; 4: field state estimation; 4-settings: how
-    table 4's settings are chosen on a simulated world that is not the field). Resumable."""
+    table 4's settings are chosen on a simulated world that is not the field;
+    4-reconstruction: which reconstructor table 4 uses, chosen there and tested on three
+    seeds). Resumable."""
     from rfdan.experiments import paper
     from rfdan.experiments.artefact import RunRequest
     from rfdan.experiments.budgets import grid_settings

@@ -153,7 +153,8 @@ def reconstruct_train_command(architecture: str, iterations: int, channels: int,
 @click.option("--seed", default=0, show_default=True, type=SEED, help="the test episodes' seed")
 def reconstruct_score_command(model: Path, field_ref: str, looks: str, episodes: int,
                               seed: int) -> None:
-    """Score a reconstructor beside the persistent state and the elimination estimator."""
+    """Score a reconstructor beside the persistent state, the elimination estimator and
+    the hindsight reconstructor (which needs no training)."""
     from rfdan.fieldstate.train_reconstructor import score_against_baselines
     field = load_source(field_ref)
     controller = make_controller(looks, cover_of(field), option="looks")

@@ -191,7 +191,7 @@ def _loop(learner: DANLearner, run: RunDirectory,
         plot_runs([run.out], run.out / "curve.png",
                   title=f"{run.out.name}: {c.agent} on {getattr(learner.source, 'name', '')}")
     return {"out": str(run.out), "episodes": learner.episodes, "wall_s": run.wall_s,
-            "cpu_s": run.cpu_s, "device": learner.device.type,
+            "cpu_s": run.cpu_s, "device": learner.device.type, "gradient_steps": learner.updates,
             "eval_cumulative_iou": final[0], "eval_block_iou_late": final[1]}
 
 

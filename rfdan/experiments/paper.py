@@ -10,7 +10,15 @@ line here (``docs/extending.md``).
 """
 from __future__ import annotations
 
-from rfdan.experiments import figure6, figure7_8, table2, table3, table4, table4_settings
+from rfdan.experiments import (
+    figure6,
+    figure7_8,
+    reconstruction,
+    table2,
+    table3,
+    table4,
+    table4_settings,
+)
 from rfdan.experiments.artefact import Artefact
 
 ARTEFACTS: tuple[Artefact, ...] = (
@@ -18,6 +26,7 @@ ARTEFACTS: tuple[Artefact, ...] = (
     table3.ARTEFACT,
     table4.ARTEFACT,
     table4_settings.ARTEFACT,
+    reconstruction.ARTEFACT,
     figure6.ARTEFACT,
     figure7_8.FIGURE7,
     figure7_8.FIGURE8,

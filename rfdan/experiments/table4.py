@@ -7,12 +7,15 @@ section 3.3.2 / Figure 4, with rfdan's pieces:
 1. *Lab only*: Predictive-DAN trained on ``unique`` stored episodes of C1 (the paper's
    "1,000 unique episodes"; ``rfdan/world/episode_set.py``).
 2-4. The lab model is deployed in the field (100 episodes, its own looks); the partial
-   episodes go to the store (``rfdan/world/store.py``); the seed's reconstructor
-   (``rfdan/fieldstate/reconstructor.py``, trained offline on simulated C1 and search-space episodes
-   looked at by that lab model, scan and random in turn, never on the field: the issue's
-   "looks made the way field looks are made") turns each into a full state,
-   binarised at 0.5, also stored; the lab model is retrained on the first N = 25 / 50 /
-   100 reconstructed episodes, each set mixed with the first N stored lab episodes.
+   episodes go to the store (``rfdan/world/store.py``); the reconstructor turns each into
+   a full state, binarised at 0.5, also stored; the lab model is retrained on the first
+   N = 25 / 50 / 100 reconstructed episodes, each set mixed with the first N stored lab
+   episodes. The reconstructor (``RECONSTRUCTOR``, chosen on S by
+   ``rfdan/experiments/reconstruction.py``) is the hindsight elimination
+   (``rfdan/fieldstate/hindsight.py``: every step from every look, under the lab's search
+   space; no training). The learned one (``rfdan/fieldstate/reconstructor.py``, trained
+   offline on simulated C1 and search-space episodes looked at by the lab model, scan and
+   random in turn, never on the field) made the tables before 2026-12-25.
    Each cell that stores episodes writes a store of its own (``ROOT/stores/``); the client
    alone copies them into ``ROOT/episodes.sqlite`` between stages, which cells only read,
    so no two hosts ever write one SQLite file.
@@ -27,9 +30,9 @@ G. rfdan's extra row, the paper's step (iv): a generator (``rfdan/fieldstate/gen
    episodes (sampled binarisation); the lab model is retrained on them mixed with as many
    lab episodes.
 
-The reconstructor's architecture, length and looks and the default budget's learning
-rate were chosen on a simulated world that is not C2 (``table4_settings.py``), so rows
-2-4 rest on no field truth. Scan and the expert assuming C2 are references. Rows 1-5 and G use rfdan's all-action Q
+The reconstructor (``reconstruction.py``), the learned one's architecture, length and
+looks and the default budget's learning rate were chosen on a simulated world that is not
+C2 (``table4_settings.py``), so rows 2-4 rest on no field truth. Scan and the expert assuming C2 are references. Rows 1-5 and G use rfdan's all-action Q
 targets; row 6 the taken-action DQN (the table says so). The reconstruction table scores
 the reconstructor on the deployed episodes (the truth used for scoring only) beside the
 persistent state and the elimination estimator under the broad search space. Cells run
@@ -44,6 +47,7 @@ from typing import Any
 
 import numpy as np
 
+from rfdan.atomic import read_json
 from rfdan.dan.config import TrainConfig, load_config
 from rfdan.errors import RfdanError
 from rfdan.experiments.artefact import Artefact, RunRequest
@@ -52,7 +56,7 @@ from rfdan.experiments.report import InvocationClock
 from rfdan.experiments.table4_report import EXTRA, LAST, PAPER, ROWS, SLUG, results_table, write_table
 from rfdan.experiments.workspace import Workspace
 from rfdan.grid import Grid
-from rfdan.grid.cells import Cell, cell_log
+from rfdan.grid.cells import Cell, cell_log, record_output
 from rfdan.log import logger
 from rfdan.registry import make_controller, make_controllers
 from rfdan.world.episode_set import store_spec_episodes
@@ -66,7 +70,11 @@ LOG = logger("experiments")  # rfdan/log.py: a line at a time, through logging
 LAB, FIELD = "C1", "C2"
 # Chosen without C2's truth, on the selection world (rfdan/experiments/table4_settings.py):
 # the reconstructor, its iterations at the default budget, its looks, the short budget's lr.
-RECONSTRUCTOR, RECON_LOOKS, TABLE4_LR = "birnn", "lab+scan+random", 0.01
+LEARNED_RECONSTRUCTOR, RECON_LOOKS, TABLE4_LR = "birnn", "lab+scan+random", 0.01
+# The reconstructor the rows retrain on: the learned one above or the hindsight elimination
+# (rfdan/fieldstate/hindsight.py), chosen on S by rfdan/experiments/reconstruction.py.
+RECONSTRUCTOR = "hindsight"
+HINDSIGHT = {"hindsight": False, "hindsight+undiscovered": True}  # name -> its undiscovered term
 # The reconstructor's look sets by name; LAB stands for the seed's deployed lab model.
 LOOKS = {"scan+random": ("scan", "random"), "lab+scan+random": ("LAB", "scan", "random")}
 
@@ -76,9 +84,6 @@ def look_names(looks: str, lab_model: Path) -> tuple[str, ...]:
     return tuple(str(lab_model) if name == "LAB" else name for name in LOOKS[looks])
 
 
-KEEP_REFUSED = ("--keep: Table 4's cells write stores and reconstructors outside their "
-                "workspace steps, which kept cells do not carry (rfdan/grid/kept.py); "
-                "run it without --keep")
 
 
 @dataclass(frozen=True)
@@ -162,6 +167,7 @@ def data_cell(root: str, budget: Table4Budget) -> dict[str, Any]:
                                       ("field-C2", FIELD, budget.unique, 2),
                                       ("test-C2", FIELD, budget.test_episodes, TEST_SEED)):
         store_spec_episodes(path, collection, load_spec(spec), n, seed)
+    record_output(root, path)
     return {"store": path.relative_to(root).as_posix()}
 
 
@@ -172,7 +178,7 @@ def train_seed_reconstructor(root: str, seed: int, lab_model: Path, budget: Tabl
     (as the field's looks are made), scan and random (for variety); never the field."""
     from rfdan.fieldstate.reconstructor import ReconConfig
     from rfdan.fieldstate.train_reconstructor import train_reconstructor
-    recon = ReconConfig(architecture=RECONSTRUCTOR, iterations=budget.recon_iterations,
+    recon = ReconConfig(architecture=LEARNED_RECONSTRUCTOR, iterations=budget.recon_iterations,
                         seed=seed, train_specs=((LAB, 0.5), ("search-space", 0.5)),
                         threads=threads, looks=look_names(RECON_LOOKS, lab_model))
     return train_reconstructor(recon, Path(root) / f"reconstructor-seed{seed}",
@@ -190,6 +196,7 @@ def field_data_cell(root: str, seed: int, budget: Table4Budget, threads: int) ->
     """Deploy the lab model in the field; store, reconstruct, generate; score the reconstruction."""
     from rfdan.dan.agent import load_agent
     from rfdan.fieldstate.generator import GeneratorConfig, emit, load_generator, train_generator
+    from rfdan.fieldstate.hindsight import hindsight_state
     from rfdan.fieldstate.reconstructor import look_grid
     from rfdan.fieldstate.train_reconstructor import (
         elimination_state,
@@ -203,22 +210,27 @@ def field_data_cell(root: str, seed: int, budget: Table4Budget, threads: int) ->
     lab_model = Path(root) / "runs" / f"lab-C1-seed{seed}" / "best.pt"
     env_rng, look_rng, emit_rng = generators(DEPLOY_TAG + seed, 3)
     actions, observed, truth = looked_episodes(load_agent(lab_model), field, n, env_rng, look_rng)
-    recon_path = train_seed_reconstructor(root, seed, lab_model, budget, threads)
-    net, _ = load_reconstructor(recon_path)
-    p = reconstruct(net, actions, observed, field.bands)
+    if RECONSTRUCTOR in HINDSIGHT:  # no training: the search space is the lab's prior
+        p = hindsight_state(actions, observed, field, undiscovered=HINDSIGHT[RECONSTRUCTOR])
+        made_by = f"{RECONSTRUCTOR} elimination (search space)"
+    else:
+        recon_path = train_seed_reconstructor(root, seed, lab_model, budget, threads)
+        net, _ = load_reconstructor(recon_path)
+        p = reconstruct(net, actions, observed, field.bands)
+        made_by = f"{recon_path.parent.name}/{recon_path.name}"
+        record_output(root, recon_path)
     path = cell_store(root, f"field-data-seed{seed}")
     with EpisodeStore(path, create=True) as store:
         ids = store.add_partial(f"partial-C2-seed{seed}", actions, observed, field.bands,
                                 [{"controller": str(lab_model), "field": FIELD, "seed": seed,
                                   "episode": e} for e in range(n)])
         store.add_states(f"recon-C2-seed{seed}", "reconstructed", (p >= 0.5).astype(np.uint8),
-                         [{"partial": i,
-                           "reconstructor": f"{recon_path.parent.name}/{recon_path.name}",
-                           "threshold": 0.5} for i in ids], p)
+                         [{"partial": i, "reconstructor": made_by, "threshold": 0.5}
+                          for i in ids], p)
     gen_dir = Path(root) / f"generator-seed{seed}"
     states = (p >= 0.5).astype(np.uint8)
-    train_generator(states, GeneratorConfig(iterations=budget.generator_iterations, seed=seed,
-                                            threads=threads), gen_dir, cell_log)
+    record_output(root, train_generator(states, GeneratorConfig(
+        iterations=budget.generator_iterations, seed=seed, threads=threads), gen_dir, cell_log))
     primes = states[np.arange(budget.generated) % n]
     generated = emit(load_generator(gen_dir / "generator.pt"), primes, 10, field.steps, emit_rng)
     with EpisodeStore(path) as store:
@@ -231,6 +243,8 @@ def field_data_cell(root: str, seed: int, budget: Table4Budget, threads: int) ->
         np.savez_compressed(Path(root) / "example.npz", truth=truth[0], looked=looked[0],
                             detected=look_grid(actions[:1], observed[:1], field.bands)[0, 1],
                             reconstruction=p[0], generated=generated[0])
+        record_output(root, Path(root) / "example.npz")
+    record_output(root, path)  # the cell's store, last: it was reopened above
     return {"store": path.relative_to(root).as_posix(), "reconstruction": {
         f"reconstructor ({RECONSTRUCTOR})": score_reconstruction(p, truth, looked),
         "persistent state": score_reconstruction(persistent_state(actions, observed, field.bands),
@@ -262,8 +276,12 @@ def row_cell(root: str, row: str, seed: int, budget: Table4Budget, threads: int)
             n = budget.estimated[ROWS.index(row) - 1]
             source = _set(root, [f"recon-C2-seed{seed}", "lab-C1"], FIELD, n)
         model = ws.retrain(name, lab_model, source, budget.retrain_episodes, seed)
-    # What was tested, and the gradient steps that trained it (row 1: the lab model's own).
-    steps = read_checkpoint(Path(model).parent / "checkpoint.pt")["counters"][2]
+    # What was tested, and the gradient steps that trained it (row 1: the lab model's own):
+    # from the run's summary, which kept cells carry (a run before it held them only in
+    # its checkpoint, which they do not).
+    summary = read_json(Path(model).parent / "done.json", "a training run's summary")
+    steps = summary["gradient_steps"] if "gradient_steps" in summary else \
+        read_checkpoint(Path(model).parent / "checkpoint.pt")["counters"][2]
     return {**_test(ws, root, f"{name}-test", lambda: load_agent(model), row, budget, seed),
             "model": Path(model).resolve().relative_to(Path(root).resolve()).as_posix(),
             "gradient_steps": int(steps)}
@@ -315,8 +333,6 @@ def run_table4(budget: str = "default", out: str | Path | None = None, grid: Gri
     ``rows`` (numbers ``"1"``..``"6"`` or ``"G"``; default all) runs only those rows and the
     stages they need, and writes the table with those rows: a later run of more rows in the
     same folder reads back what is done."""
-    if grid is not None and grid.keep is not None:
-        raise RfdanError(KEEP_REFUSED)
     b, grid, root = open_experiment(BUDGETS, budget, out, f"results/table4-{budget}", grid,
                                     log, table=4, settings=settings)
     clock = InvocationClock(grid)
@@ -366,5 +382,5 @@ def run_artefact(request: RunRequest) -> list[Path]:
 
 ARTEFACT = Artefact(
     name="table4", title="Table 4", section="4.4", budgets=tuple(BUDGETS), run=run_artefact,
-    folders=("table4",), paper=PAPER, keepable=False, keep_refused=KEEP_REFUSED, table="4",
+    folders=("table4",), paper=PAPER, table="4",
     options=frozenset({"rows"}), render=results_table)

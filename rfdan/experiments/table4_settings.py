@@ -33,16 +33,15 @@ from typing import Any
 import numpy as np
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
-from rfdan.errors import RfdanError
 from rfdan.experiments import table4
 from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import SHORT_BUDGET, Settings, open_experiment
 from rfdan.experiments.report import InvocationClock, fmt, markdown_table, seed_values, summarise
-from rfdan.experiments.table4 import KEEP_REFUSED, look_names
+from rfdan.experiments.table4 import look_names
 from rfdan.experiments.workspace import Workspace
 from rfdan.feedback.estimate import SearchSpace
 from rfdan.grid import Grid
-from rfdan.grid.cells import Cell, cell_log
+from rfdan.grid.cells import Cell, cell_log, record_output
 from rfdan.log import logger
 from rfdan.world.spec import Spec
 from rfdan.world.spec_file import load_spec, spec_from_dict
@@ -57,7 +56,7 @@ def current_settings(budget: str = "default") -> dict[str, Any]:
     """Table 4's settings as they stand (``rfdan/experiments/table4.py``) at ``budget``;
     ``lr`` None where the budget takes the trainer's own."""
     b = table4.BUDGETS[budget]
-    return {"reconstructor": (table4.RECONSTRUCTOR, b.recon_iterations, table4.RECON_LOOKS),
+    return {"reconstructor": (table4.LEARNED_RECONSTRUCTOR, b.recon_iterations, table4.RECON_LOOKS),
             "lr": dict(b.config).get("lr")}
 
 
@@ -143,6 +142,7 @@ def recon_cell(root: str, architecture: str, iterations: int, looks: str, spec: 
                          threads=threads, looks=names)
     path = train_reconstructor(config, Path(root) / f"recon-{architecture}-{iterations}-{looks}",
                                lambda g: make_controllers(names, g, "looks"), cell_log)
+    record_output(root, path)  # kept with the cell (rfdan/grid/kept.py)
     return score_against_baselines(path, spec, load_agent(lab), budget.test_episodes, TEST_SEED)
 
 
@@ -162,8 +162,6 @@ def lr_cell(root: str, lr: float, seed: int, spec: Spec, budget: SettingsBudget,
 def run_table4_settings(budget: str = "default", out: str | Path | None = None,
                         grid: Grid | None = None, log: Callable[[str], None] = LOG, settings: Settings = ()) -> Path:
     """The candidates on S, the choices by the stated rules; returns ``settings.md``."""
-    if grid is not None and grid.keep is not None:
-        raise RfdanError(KEEP_REFUSED)
     b, grid, root = open_experiment(BUDGETS, budget, out, f"results/table4-settings-{budget}",
                                     grid, log, table="4-settings", settings=settings)
     clock = InvocationClock(grid)
@@ -294,5 +292,5 @@ def run_artefact(request: RunRequest) -> list[Path]:
 # rfdan's own: how Table 4's settings are chosen on a world that is not the field.
 ARTEFACT = Artefact(
     name="table4-settings", title="Table 4's settings", section="rfdan (for 4.4)",
-    budgets=tuple(BUDGETS), run=run_artefact, folders=("table4-settings",), keepable=False,
-    keep_refused=KEEP_REFUSED, table="4-settings", in_reproduce=False, render=results_table)
+    budgets=tuple(BUDGETS), run=run_artefact, folders=("table4-settings",),
+    table="4-settings", in_reproduce=False, render=results_table)

@@ -213,8 +213,10 @@ def score_reconstruction(p: np.ndarray, truth: np.ndarray, looked: np.ndarray) -
 
 def score_against_baselines(model: str | Path, field: Source, looks: Controller, episodes: int,
                             seed: int) -> dict[str, dict[str, float]]:
-    """The reconstructor of ``model`` beside the persistent state and the elimination
-    estimator, on ``episodes`` held-out episodes of ``field`` looked at by ``looks``."""
+    """The reconstructor of ``model`` beside the persistent state, the elimination
+    estimator and the hindsight reconstructor (``rfdan/fieldstate/hindsight.py``), on
+    ``episodes`` held-out episodes of ``field`` looked at by ``looks``."""
+    from rfdan.fieldstate.hindsight import hindsight_state
     net, _ = load_reconstructor(model)
     geometry = cover_of(field)
     env_rng, look_rng = generators(seed, 2)
@@ -223,5 +225,6 @@ def score_against_baselines(model: str | Path, field: Source, looks: Controller,
     looked = look_grid(actions, observed, geometry.bands)[:, 0]
     estimates = {"reconstructor": reconstruct(net, actions, observed, geometry.bands),
                  "persistent state": persistent_state(actions, observed, geometry.bands),
-                 "elimination (search space)": elimination_state(actions, observed, geometry)}
+                 "elimination (search space)": elimination_state(actions, observed, geometry),
+                 "hindsight (search space)": hindsight_state(actions, observed, geometry)}
     return {name: score_reconstruction(p, truth, looked) for name, p in estimates.items()}

@@ -19,8 +19,9 @@ reproduce``). What is copied:
 A grid started on a fresh clone with the same ``--keep DIR`` restores every kept cell into
 its root before it runs anything, so it reads them back and runs only what is missing. An
 unfinished cell resumes from its checkpoint where the machine still has it, and starts over
-where it does not. Cells that write outside workspace steps (Table 4's stores and
-reconstructors) are not covered: ``--keep`` refuses them in one line.
+where it does not. A cell that writes files outside workspace steps records them itself
+(``record_output``: Table 4's stores, reconstructors, generators and example episode), so
+they are kept with it.
 
 A keep folder is meant to be committed and shared, so a clone is all it takes to hand one
 to someone: nothing in it is trusted. Before a kept cell is restored, every path its

@@ -25,7 +25,8 @@ def test_the_list_names_each_artefact_once_in_the_papers_numbering():
     assert len(set(names)) == len(names)
     assert [a.name for a in paper.ARTEFACTS if a.in_reproduce] == [
         "table2", "table3", "table4", "fig6", "fig7", "fig8"]
-    assert [a.table for a in paper.ARTEFACTS if a.table] == ["2", "3", "4", "4-settings"]
+    assert [a.table for a in paper.ARTEFACTS if a.table] == ["2", "3", "4", "4-settings",
+                                                             "4-reconstruction"]
     for artefact in paper.ARTEFACTS:
         assert artefact.render is not None and artefact.budgets
         assert artefact.keepable or artefact.keep_refused
@@ -43,7 +44,7 @@ def test_a_toy_artefact_in_one_line_is_run_by_reproduce_and_table(with_toy, run_
     assert r.code == 0, r.err
     assert "| square root | 0.375 ± 0.177 | 0.50 |" in r.out
     r = run_cli("table", "10", "--jobs", "1", "--out", tmp_path / "never")
-    assert r.code == 2 and "'10' is not one of '2', '3', '4', '4-settings', '9'" in r.err
+    assert r.code == 2 and "'10' is not one of '2', '3', '4', '4-settings', '4-reconstruction', '9'" in r.err
 
 
 def test_a_toy_artefact_in_one_line_is_in_the_kept_report_and_the_results_page(with_toy,

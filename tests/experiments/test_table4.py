@@ -15,7 +15,7 @@ def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
     # Rows 1 and 6 alone first: only the stages they need, a table of those rows...
     r = run_cli("table", "4", "--budget", "quick", "--rows", "1,6", "--jobs", "1", "--out", out)
     assert r.code == 0, r.err
-    assert "| 6 Fine-tuned" in r.out and "| 4 Lab" not in r.out and "reconstructor (birnn)" not in r.out
+    assert "| 6 Fine-tuned" in r.out and "| 4 Lab" not in r.out and "reconstructor (hindsight)" not in r.out
     assert not (out / "reconstructor-seed0").exists() and not (out / "runs" / "est-25-seed0").exists()
     first = (out / "cells" / "partial-finetune-seed0.json").read_bytes()
     # ... then the whole table in the same folder reads them back, its cells on a Dask
@@ -25,7 +25,7 @@ def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
     assert (out / "cells" / "partial-finetune-seed0.json").read_bytes() == first
     for row in ("| 1 Lab spec only |", "| 4 Lab + 100 estimated field |",
                 "| 0.75 |", "| 6 Fine-tuned on partial field observations |", "taken-action DQN",
-                "| G Lab + generated field |", "| persistent state |", "| reconstructor (birnn) |"):
+                "| G Lab + generated field |", "| persistent state |", "| reconstructor (hindsight) |"):
         assert row in r.out, row
     with EpisodeStore(out / "episodes.sqlite") as store:
         counts = {(c["collection"], c["kind"]): c["episodes"] for c in store.collections()}
@@ -35,17 +35,14 @@ def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
                           ("gen-C2-seed0", "generated"): 16}
         recon = next(store.episodes("recon-C2-seed0"))
         assert recon.provenance["threshold"] == 0.5 and recon.probability is not None
-        assert recon.provenance["reconstructor"] == "reconstructor-seed0/reconstructor.pt"
+        assert recon.provenance["reconstructor"] == "hindsight elimination (search space)"
         assert store.episode(recon.provenance["partial"]).kind == "partial"
         generated = next(store.episodes("gen-C2-seed0"))
         assert store.episode(generated.provenance["primed_with"]).kind == "partial"
     assert sorted(p.name for p in (out / "stores").iterdir()) == ["data.sqlite",
                                                                  "field-data-seed0.sqlite"]
-    # The seed's reconstructor learned from its deployed lab model's looks, scan and random.
-    from rfdan.fieldstate.train_reconstructor import load_reconstructor
-    _, recon_config = load_reconstructor(out / "reconstructor-seed0" / "reconstructor.pt")
-    assert recon_config.looks[0].endswith("lab-C1-seed0/best.pt")
-    assert recon_config.looks[1:] == ("scan", "random")
+    # The hindsight reconstructor needs no training: no reconstructor was trained.
+    assert not (out / "reconstructor-seed0").exists()
     # Row 6 fine-tuned with the field's looks only, and its last weights were tested.
     config = (out / "runs" / "partial-finetune-seed0" / "config.yaml").read_text()
     assert "supervision: looked" in config and "q_targets: taken" in config
@@ -65,7 +62,7 @@ def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
         [steps["partial-finetune"]]
     assert "pooled IoU, last 33 steps" in r.out
     assert set(results["rows"]["reconstruction"]) == {
-        "reconstructor (birnn)", "persistent state", "elimination (search space)"}
+        "reconstructor (hindsight)", "persistent state", "elimination (search space)"}
     r = run_cli("table", "4", "--budget", "quick", "--jobs", "1", "--out", out)
     assert r.code == 0 and "cells to run" not in r.err
 
@@ -151,3 +148,24 @@ def test_cells_on_several_dask_workers_write_their_own_stores_and_the_client_mer
             pids = {results[c.name]["pid"] for c in cells}
             assert os.getpid() not in pids and len(pids) > 1  # several worker processes wrote
     assert len(contents["dask"]) == 80 and contents["dask"] == contents["serial"]
+
+
+@pytest.mark.slow
+def test_kept_table4_cells_restore_into_a_fresh_folder_and_run_nothing(run_cli, tmp_path):
+    # Every cell records what it writes outside workspace steps (stores, reconstructor,
+    # generator, the example episode), so a clone with the keep folder alone runs nothing.
+    keep, first, second = tmp_path / "keep", tmp_path / "a" / "t4", tmp_path / "b" / "t4"
+    r = run_cli("table", "4", "--budget", "quick", "--rows", "1,3,6", "--jobs", "1",
+                "--keep", keep, "--out", first)
+    assert r.code == 0, r.err
+    kept = {p.name for p in (keep / "cells" / "t4" / "stores").iterdir()}
+    assert kept == {"data.sqlite", "field-data-seed0.sqlite"}
+    r = run_cli("table", "4", "--budget", "quick", "--rows", "1,3,6", "--jobs", "1",
+                "--keep", keep, "--out", second)
+    assert r.code == 0, r.err
+    # Nothing was trained again: a run's checkpoint (its replay, never kept) is not there.
+    assert (second / "runs" / "lab-C1-seed0" / "best.pt").is_file()
+    assert not list(second.glob("runs/*/checkpoint.pt"))
+    assert (second / "stores" / "field-data-seed0.sqlite").is_file()
+    tables = [json.loads((out / "results.json").read_text())["rows"] for out in (first, second)]
+    assert tables[0] == tables[1]

@@ -50,15 +50,6 @@ def test_a_grid_finishes_on_a_second_clone_from_the_cells_the_first_kept(run_cli
     assert r.code == 0 and "cells to run" not in r.err
 
 
-def test_keep_refuses_table_4_in_one_line(run_cli, tmp_path):
-    r = run_cli("table", "4", "--budget", "quick", "--keep", tmp_path / "k", "--out", tmp_path / "t")
-    assert r.code == 2 and "--keep: Table 4's cells write stores" in r.err
-    r = run_cli("reproduce", "table4", "--budget", "quick", "--keep", tmp_path / "k",
-                "--out", tmp_path / "r")
-    assert r.code == 2 and "--keep: Table 4's cells" in r.err
-    assert not (tmp_path / "t").exists() and not (tmp_path / "k").exists()
-
-
 def test_a_finished_targets_tables_are_kept_in_the_keep_folder(tmp_path):
     from rfdan.grid.kept import keep_tables
     out, keep = tmp_path / "results", tmp_path / "docs"
