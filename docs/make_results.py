@@ -103,6 +103,9 @@ GENERATORS: dict[str, Block] = {
     "table4-settings-long": Block("table4-settings", "table4-settings-long-warmup/results.json",
                                   None, "rfdan table 4-settings --budget long-warmup --jobs 2 "
                                   "--threads 1"),
+    "table4-reconstruction": Block("table4-reconstruction",
+                                   "table4-reconstruction/results.json", None,
+                                   "rfdan table 4-reconstruction --budget default --jobs 2"),
     "table4-default": Block("table4", "table4-default/results.json", "table4",
                             "rfdan table 4 --budget default --jobs 2 --threads 1"),
     "table4-default-before": Block("table4", "reproduce-default/results.json", "table4",
