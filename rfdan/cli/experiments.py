@@ -34,7 +34,7 @@ def _table_numbers() -> list[str]:
                "long; table 4 also long-warmup (long with rfdan's M warm-up in rows 1 and 5); "
                "4-settings quick, default and long-warmup; 4-reconstruction quick and default")
 @click.option("--rows", default=None, metavar="1,6",
-              help="table 4 only: run only these rows (1-6, G; comma-separated) and the "
+              help="table 4 only: run only these rows (1-6, G, 1F, 5F; comma-separated) and the "
               "stages they need; the table lists those rows [default: all]")
 @grid_options
 @settings_option

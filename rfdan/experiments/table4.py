@@ -25,6 +25,8 @@ section 3.3.2 / Figure 4, with rfdan's pieces:
    only; the taken-action DQN, as those need no truth elsewhere; ``rfdan/dan/learner.py``),
    with at least as many gradient steps as row 4 (``finetune_config``); tested with its
    last weights, since choosing the best validated ones would read the field's truth.
+1F, 5F. rfdan's check of the reading of rows 1 and 5's "1,000 unique episodes" as a
+   training set's size: the same training on fresh episodes of C1 and C2, side by side.
 G. rfdan's extra row, the paper's step (iv): a generator (``rfdan/fieldstate/generator.py``) trained
    on the 100 reconstructed episodes, primed with each for 10 steps, emits ``generated``
    episodes (sampled binarisation); the lab model is retrained on them mixed with as many
@@ -53,7 +55,16 @@ from rfdan.errors import RfdanError
 from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import SHORT_BUDGET, Settings, open_experiment
 from rfdan.experiments.report import InvocationClock
-from rfdan.experiments.table4_report import EXTRA, LAST, PAPER, ROWS, SLUG, results_table, write_table
+from rfdan.experiments.table4_report import (
+    EXTRA,
+    FRESH,
+    LAST,
+    PAPER,
+    ROWS,
+    SLUG,
+    results_table,
+    write_table,
+)
 from rfdan.experiments.workspace import Workspace
 from rfdan.grid import Grid
 from rfdan.grid.cells import Cell, cell_log, record_output
@@ -264,6 +275,9 @@ def row_cell(root: str, row: str, seed: int, budget: Table4Budget, threads: int)
         model = lab_model
     elif row == ROWS[4]:
         model = ws.train(name, _set(root, ["field-C2"], FIELD), config(budget, seed, threads))
+    elif row in FRESH:  # rows 1 and 5 on fresh episodes of their spec, not 1,000 stored
+        spec = LAB if row == FRESH[0] else FIELD
+        model = ws.train(name, load_spec(spec), config(budget, seed, threads))
     elif row == ROWS[5]:
         tune = finetune_config(read_checkpoint(lab_model, "model")["train_config"], lab_model,
                                budget, seed, threads)
@@ -348,7 +362,7 @@ def run_table4(budget: str = "default", out: str | Path | None = None, grid: Gri
     # reconstructor (trained on its looks) and field records; then the rows that retrain.
     # Between stages the client alone writes the shared store (rfdan/world/store.py).
     merge_stores(root, [grid.run(root, [Cell("data", data_cell, dict(budget=b))])["data"]])
-    needs_lab = any(r != ROWS[4] for r in picked)
+    needs_lab = any(r not in (ROWS[4], *FRESH) for r in picked)
     grid.run(root, [*[Cell(f"lab-seed{s}", lab_cell, dict(seed=s, budget=b, threads=t))
                       for s in b.seeds if needs_lab], *row_cells.get(ROWS[4], []), *references])
     fields = {}
@@ -362,18 +376,18 @@ def run_table4(budget: str = "default", out: str | Path | None = None, grid: Gri
     return path
 
 
-ROW_KEYS = [*"123456", "G"]
+ROW_KEYS = [*"123456", "G", "1F", "5F"]
 
 
 def pick_rows(keys: tuple[str, ...] | None) -> list[str]:
     """Row names for ``rows`` keys, in the table's order; an unknown key is one line."""
     if keys is None:
-        return [*ROWS, EXTRA]
+        return [*ROWS, EXTRA, *FRESH]
     unknown = sorted(set(keys) - set(ROW_KEYS))
     if unknown or not keys:
         raise RfdanError(f"--rows: unknown row {unknown[0]!r} (choose from {', '.join(ROW_KEYS)})"
                          if unknown else "--rows: name at least one row")
-    return [row for key, row in zip(ROW_KEYS, [*ROWS, EXTRA]) if key in keys]
+    return [row for key, row in zip(ROW_KEYS, [*ROWS, EXTRA, *FRESH]) if key in keys]
 
 
 def run_artefact(request: RunRequest) -> list[Path]:

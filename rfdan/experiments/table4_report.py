@@ -25,8 +25,12 @@ PAPER = {"1 Lab spec only": 0.58, "2 Lab + 25 estimated field": 0.53,
          "5 Field spec, ground truth": 0.75, "6 Fine-tuned on partial field observations": 0.43}
 ROWS = list(PAPER)
 EXTRA = "G Lab + generated field"
-SLUG = dict(zip([*ROWS, EXTRA], ["lab-only", "est-25", "est-50", "est-100", "field-truth",
-                                 "partial-finetune", "generated"]))
+# rfdan's reading check of rows 1 and 5's "1,000 unique episodes" (issue 49): the same
+# training on fresh episodes of the spec, side by side.
+FRESH = ["1F Lab spec, fresh episodes", "5F Field spec, fresh episodes"]
+SLUG = dict(zip([*ROWS, EXTRA, *FRESH], ["lab-only", "est-25", "est-50", "est-100",
+                                         "field-truth", "partial-finetune", "generated",
+                                         "lab-fresh", "field-fresh"]))
 
 
 def write_table(root: Path, b: Any, budget: str, rows: list[str], done: dict,
@@ -59,7 +63,8 @@ def write_table(root: Path, b: Any, budget: str, rows: list[str], done: dict,
     seeds = ", ".join(map(str, b.seeds))
     text = (f"# Table 4: field state estimation (block IoU over the last {LAST} steps)\n\n"
             f"Budget {budget}: lab C1, field C2, Predictive-DAN; rows 1 and 5 train on "
-            f"{b.train_episodes} episodes drawn from {b.unique} stored episodes; rows 2-4 and G "
+            f"{b.train_episodes} episodes drawn from {b.unique} stored episodes (rows 1F "
+            f"and 5F, rfdan's: the same on {b.train_episodes} fresh episodes); rows 2-4 and G "
             f"retrain the lab model for {b.retrain_episodes} episodes, rows 2-4 on N = "
             f"{' / '.join(map(str, b.estimated))} reconstructed + N lab episodes (the paper's "
             f"25 / 50 / 100), row G on {b.generated} generated + {b.generated} lab episodes; "

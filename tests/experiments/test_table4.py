@@ -25,7 +25,8 @@ def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
     assert (out / "cells" / "partial-finetune-seed0.json").read_bytes() == first
     for row in ("| 1 Lab spec only |", "| 4 Lab + 100 estimated field |",
                 "| 0.75 |", "| 6 Fine-tuned on partial field observations |", "taken-action DQN",
-                "| G Lab + generated field |", "| persistent state |", "| reconstructor (hindsight) |"):
+                "| G Lab + generated field |", "| persistent state |", "| reconstructor (hindsight) |",
+                "| 1F Lab spec, fresh episodes |", "| 5F Field spec, fresh episodes |"):
         assert row in r.out, row
     with EpisodeStore(out / "episodes.sqlite") as store:
         counts = {(c["collection"], c["kind"]): c["episodes"] for c in store.collections()}
@@ -43,6 +44,9 @@ def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
                                                                  "field-data-seed0.sqlite"]
     # The hindsight reconstructor needs no training: no reconstructor was trained.
     assert not (out / "reconstructor-seed0").exists()
+    # Rows 1F and 5F train on fresh episodes of C1 and C2, not on the stored sets.
+    for slug, spec in (("lab-fresh", "C1"), ("field-fresh", "C2")):
+        assert f"name: {spec}" in (out / "runs" / f"{slug}-seed0" / "spec.yaml").read_text()
     # Row 6 fine-tuned with the field's looks only, and its last weights were tested.
     config = (out / "runs" / "partial-finetune-seed0" / "config.yaml").read_text()
     assert "supervision: looked" in config and "q_targets: taken" in config
@@ -116,9 +120,10 @@ def test_bad_rows_are_one_line(run_cli, tmp_path, args, message):
 
 
 def test_pick_rows_keeps_the_tables_order():
-    from rfdan.experiments.table4 import EXTRA, ROWS, pick_rows
+    from rfdan.experiments.table4 import EXTRA, FRESH, ROWS, pick_rows
     assert pick_rows(("G", "6", "1")) == [ROWS[0], ROWS[5], EXTRA]
-    assert pick_rows(None) == [*ROWS, EXTRA]
+    assert pick_rows(("5F", "5", "1F")) == [ROWS[4], *FRESH]
+    assert pick_rows(None) == [*ROWS, EXTRA, *FRESH]
 
 
 @pytest.mark.slow
