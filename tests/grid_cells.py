@@ -110,3 +110,13 @@ def makes_a_file(root: str, x: int, budget: dict | None = None) -> dict:
     path.write_text(str(x * x))
     record_output(root, path)
     return {"x": x, "cumulative_iou": x / 10}
+
+
+def trains_a_tiny_run(root: str, seed: int) -> dict:
+    """A workspace training run on TINY (what a grid's training cells do)."""
+    from rfdan.experiments.workspace import Workspace
+    from rfdan.world.spec_file import spec_from_dict
+    from tiny import TINY, quick
+    model = Workspace(root, 0).train(f"tiny-seed{seed}", spec_from_dict(TINY),
+                                     quick(episodes=32, seed=seed))
+    return {"model": str(model)}

@@ -42,7 +42,8 @@ def _table_numbers() -> list[str]:
               help="results folder [default: results/tableNUMBER-BUDGET]")
 def table_command(number: str, budget: str, rows: str | None, backend: str,
                   address: str | None, jobs: int | None, wait_for_workers: float, threads: int,
-                  keep: Path | None, settings: tuple[str, ...], out: Path | None) -> None:
+                  keep: Path | None, tensorboard: bool, settings: tuple[str, ...],
+                  out: Path | None) -> None:
     """Reproduce a table of the paper (2: dense vs ConvLSTM DANs; 3: four DAN
     configurations x three environments; 4: field state estimation; 4-settings: how
     table 4's settings are chosen on a simulated world that is not the field;
@@ -61,7 +62,8 @@ def table_command(number: str, budget: str, rows: str | None, backend: str,
         owners = [a.table for a in paper.ARTEFACTS if "rows" in a.options and a.table]
         raise click.UsageError(f"--rows: only table {' and '.join(owners)} has rows to choose")
     picked = None if rows is None else tuple(r.strip() for r in rows.split(",") if r.strip())
-    with make_grid(backend, address, jobs, threads, wait_for_workers, keep) as grid:
+    with make_grid(backend, address, jobs, threads, wait_for_workers, keep,
+                   tensorboard) as grid:
         paths = artefact.run(RunRequest(budget, out, grid, logger("experiments"), rows=picked,
                                         settings=changes))
     click.echo(paths[0].read_text())
@@ -77,15 +79,18 @@ def table_command(number: str, budget: str, rows: str | None, backend: str,
                    "on a machine of one core]")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path),
               default=Path("results/demo"), show_default=True, help="results folder")
+@click.option("--tensorboard", is_flag=True,
+              help="the DAN's run also writes OUT/runs/RUN/tensorboard/ (extra [tb])")
 @settings_option
 def demo_command(episodes: int | None, config_ref: str, threads: int | None, out: Path,
-                 settings: tuple[str, ...]) -> None:
+                 tensorboard: bool, settings: tuple[str, ...]) -> None:
     """Train a ConvLSTM-DAN on A and test it beside random, scan and expert (Figure 6a)."""
     from rfdan.experiments.budgets import grid_settings
     from rfdan.experiments.demo import EPISODES, run_demo
     from rfdan.limits import max_threads
     path = run_demo(out, episodes or EPISODES, threads or min(2, max_threads()),
-                    config_ref=config_ref, settings=grid_settings(settings))
+                    config_ref=config_ref, settings=grid_settings(settings),
+                    tensorboard=tensorboard)
     click.echo(path.read_text())
 
 
@@ -100,7 +105,7 @@ def demo_command(episodes: int | None, config_ref: str, threads: int | None, out
 def reproduce_command(targets: tuple[str, ...], budget: str, agent: str, q_targets: str,
                       backend: str, address: str | None, jobs: int | None,
                       wait_for_workers: float, threads: int, keep: Path | None,
-                      settings: tuple[str, ...], out: Path | None) -> None:
+                      tensorboard: bool, settings: tuple[str, ...], out: Path | None) -> None:
     """The paper's tables and figures in one report (report.md, results.json, PNGs).
 
     TARGET: table2, table3, table4, fig6, fig7, fig8 (rfdan/experiments/paper.py lists
@@ -111,7 +116,8 @@ def reproduce_command(targets: tuple[str, ...], budget: str, agent: str, q_targe
     from rfdan.experiments.reproduce import check_request, reproduce
     targets = tuple(check_request(list(targets), budget))
     changes = grid_settings(settings)
-    with make_grid(backend, address, jobs, threads, wait_for_workers, keep) as grid:
+    with make_grid(backend, address, jobs, threads, wait_for_workers, keep,
+                   tensorboard) as grid:
         path = reproduce(list(targets) or ["all"], budget, out, grid, agent=agent,
                          q_targets=q_targets, settings=changes)
     click.echo(str(path))

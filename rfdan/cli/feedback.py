@@ -119,7 +119,8 @@ def feedback_experiment_command(names: tuple[str, ...], budget: str, agent: str,
                                 q_targets: str, backend: str,
                                 address: str | None, jobs: int | None,
                                 wait_for_workers: float, threads: int, keep: Path | None,
-                                settings: tuple[str, ...], out: Path | None) -> None:
+                                tensorboard: bool, settings: tuple[str, ...],
+                                out: Path | None) -> None:
     """The paper's experiments: estimate (Fig. 7a), retrain (Fig. 7b), bootstrap (Fig. 8), all.
 
     Resumable: run it again after an interruption and finished steps are kept.
@@ -127,7 +128,8 @@ def feedback_experiment_command(names: tuple[str, ...], budget: str, agent: str,
     from rfdan.experiments.budgets import grid_settings
     from rfdan.experiments.figure7_8 import run_feedback_experiments
     changes = grid_settings(settings)
-    with make_grid(backend, address, jobs, threads, wait_for_workers, keep) as grid:
+    with make_grid(backend, address, jobs, threads, wait_for_workers, keep,
+                   tensorboard) as grid:
         paths = run_feedback_experiments(list(names), budget,
                                          out or Path(f"results/feedback-{budget}"), agent, grid,
                                          q_targets=q_targets, settings=changes)

@@ -147,6 +147,10 @@ def grid_options(command: Callable) -> Callable:
                      help="also copy each finished cell (its result, its runs' final and best "
                           "weights and curves; no checkpoints) to DIR/OUT-NAME as it finishes, "
                           "a folder to commit; cells kept there are restored, not rerun"),
+        click.option("--tensorboard", is_flag=True,
+                     help="each training run also writes OUT/runs/RUN/tensorboard/ (extra "
+                          "[tb]; view with: tensorboard --logdir OUT/runs); not part of a "
+                          "cell's identity, so kept and finished cells stay valid"),
     ]
     for option in reversed(options):
         command = option(command)
@@ -154,10 +158,12 @@ def grid_options(command: Callable) -> Callable:
 
 
 def make_grid(backend: str, address: str | None, jobs: int | None, threads: int,
-              wait_for_workers: float = 600.0, keep: Path | None = None):
+              wait_for_workers: float = 600.0, keep: Path | None = None,
+              tensorboard: bool = False):
     from rfdan.grid import Grid
     return Grid(backend=backend, address=address, jobs=jobs, threads=threads,
-                wait_for_workers=wait_for_workers, keep=None if keep is None else str(keep))
+                wait_for_workers=wait_for_workers, keep=None if keep is None else str(keep),
+                tensorboard=tensorboard)
 
 
 def settings_option(command: Callable) -> Callable:

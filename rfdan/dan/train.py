@@ -277,8 +277,8 @@ def train(spec: Source, config: TrainConfig, out: str | Path, resume: bool = Fal
             run.write_run_files(config.to_dict(), learner.net.config.to_dict(), spec)
             run.save(learner, config.to_dict())  # iteration 0: resumable from the start
         _debug_config(learner)
-        board = (TensorBoardLog(run.out, learner.config.to_dict(), learner.episodes)
-                 if tensorboard else None)
+        board = (TensorBoardLog(run.out, learner.config.to_dict(), learner.episodes,
+                                learner.spec.steps) if tensorboard else None)
         try:
             return _loop(learner, run, progress, board)
         finally:

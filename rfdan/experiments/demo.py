@@ -49,9 +49,10 @@ TEST_EPISODES = 100
 
 def run_demo(out: str | Path = "results/demo", episodes: int = EPISODES, threads: int = 2,
              test_episodes: int = TEST_EPISODES, log: Callable[[str], None] = LOG,
-             config_ref: str = CONFIG, settings: Settings = ()) -> Path:
+             config_ref: str = CONFIG, settings: Settings = (), tensorboard: bool = False) -> Path:
     """Train the DAN (``config_ref``: a shipped preset or a config file, with
-    ``settings``, ``--set``'s overrides), test it beside the baselines, write ``table.md``,
+    ``settings``, ``--set``'s overrides; ``tensorboard``: its run writes TensorBoard
+    files), test it beside the baselines, write ``table.md``,
     ``results.json`` and ``figure6a.png`` under ``out``; returns the path of ``table.md``."""
     from rfdan.dan.agent import load_agent
     from rfdan.registry import make_controller
@@ -65,7 +66,10 @@ def run_demo(out: str | Path = "results/demo", episodes: int = EPISODES, threads
                            "config": config.to_dict()})
     config = config.replace(threads=threads)
     spec = load_spec(SPEC)
-    ws = Workspace(root, 3 + len(BASELINES), log=log)
+    if tensorboard:  # a missing extra is one line before anything runs
+        from rfdan.dan.tensorboard import check_tensorboard
+        check_tensorboard()
+    ws = Workspace(root, 3 + len(BASELINES), log=log, tensorboard=tensorboard)
     start = time.perf_counter()
     model = ws.train(f"{DAN}-{SPEC}", spec, config)
     trained = time.perf_counter() - start

@@ -31,7 +31,7 @@ from rfdan.control.evaluate import evaluate
 from rfdan.dan.curves import read_curve  # noqa: F401  (the runners read their cells' curves)
 from rfdan.errors import file_name
 from rfdan.feedback.estimate import field_estimate
-from rfdan.grid.cells import record_output
+from rfdan.grid.cells import record_output, tensorboard_wanted
 from rfdan.log import logger
 from rfdan.world.sources import Source
 
@@ -44,9 +44,10 @@ class Workspace:
     """Named, cached steps of an experiment under ``root``; see the module docstring."""
 
     def __init__(self, root: str | Path, total_steps: int, log: Log = LOG,
-                 threads: int | None = None):
+                 threads: int | None = None, tensorboard: bool = False):
         self.root = Path(root)
         self.total, self.done, self.log, self.threads = total_steps, 0, log, threads
+        self.tensorboard = tensorboard  # or the grid's --tensorboard, in a cell
         self.started = time.perf_counter()
 
     def _step(self, what: str) -> float:
@@ -85,7 +86,8 @@ class Workspace:
         start = self._step(f"{'resume' if resume else 'train'} {name}: {config.episodes} episodes"
                            + (f" from {Path(config.parent).parent.name}" if config.parent else ""))
         summary = train(source, config, out, resume=resume,
-                        progress=lambda n, row: self._progress(name, config.episodes, row))
+                        progress=lambda n, row: self._progress(name, config.episodes, row),
+                        tensorboard=self.tensorboard or tensorboard_wanted())
         atomic_write_json(out / "done.json", summary)
         record_output(self.root, out)
         self._finished(name, start, f", eval cumulative IoU {summary['eval_cumulative_iou']}")

@@ -55,6 +55,16 @@ _cell_log: contextvars.ContextVar[Log] = contextvars.ContextVar("rfdan_cell_log"
                                                                default=grid_log)
 
 
+# Whether the running cell's training runs write TensorBoard files (run_cell's argument).
+_tensorboard: contextvars.ContextVar[bool] = contextvars.ContextVar("rfdan_tensorboard",
+                                                                    default=False)
+
+
+def tensorboard_wanted() -> bool:
+    """Whether the grid running this cell asked for TensorBoard files (``--tensorboard``)."""
+    return _tensorboard.get()
+
+
 def cell_log(line: str) -> None:
     """Where a cell's own progress lines go: the log its :func:`run_cell` was given (the
     grid's when the cell runs in this process, ``jobs == 1``; stderr in a worker)."""
@@ -128,10 +138,12 @@ def record_output(root: str | Path, path: str | Path) -> None:
 
 
 def run_cell(root: str, cell: Cell, threads: int, version: str | None = None,
-             keep: str | None = None, log: Log = grid_log) -> dict[str, Any]:
+             keep: str | None = None, log: Log = grid_log,
+             tensorboard: bool = False) -> dict[str, Any]:
     """Run one cell here and write its result: what every backend's worker calls. With
     ``keep``, the finished cell is also copied there (``kept.py``); the cell's lines go
-    to ``log``."""
+    to ``log``; with ``tensorboard``, its training runs write TensorBoard files
+    (:func:`tensorboard_wanted`): how it runs, not what it computes, so not its identity."""
     if version is not None and code_version() != version:
         raise RfdanError(f"--address: this worker runs rfdan {code_version()}, the client "
                          f"{version} (install the same rfdan on every worker)")
@@ -140,6 +152,7 @@ def run_cell(root: str, cell: Cell, threads: int, version: str | None = None,
     with _running_lock:
         _running[0] += 1
     token = _cell_log.set(log)
+    board = _tensorboard.set(tensorboard)
     try:
         with one_run_at_a_time(root, cell.name):
             done = result_path(root, cell.name)
@@ -156,15 +169,18 @@ def run_cell(root: str, cell: Cell, threads: int, version: str | None = None,
                 keep_cell(root, keep, cell.name, cell.function, cell.kwargs)
             return result
     finally:
+        _tensorboard.reset(board)
         _cell_log.reset(token)
         with _running_lock:
             _running[0] -= 1
 
 
 def timed_cell(root: str, cell: Cell, threads: int, version: str | None = None,
-               keep: str | None = None, log: Log = grid_log) -> tuple[dict[str, Any], float]:
+               keep: str | None = None, log: Log = grid_log,
+               tensorboard: bool = False) -> tuple[dict[str, Any], float]:
     start = time.perf_counter()
-    return run_cell(root, cell, threads, version, keep, log), time.perf_counter() - start
+    return (run_cell(root, cell, threads, version, keep, log, tensorboard),
+            time.perf_counter() - start)
 
 
 def worker_init(threads: int) -> None:
@@ -200,11 +216,11 @@ WORKER_GRACE = 1.0  # seconds: a result's message is long sent by then
 
 
 def local_cell(root: str, cell: Cell, threads: int, version: str | None = None,
-               keep: str | None = None) -> tuple[dict[str, Any], float]:
+               keep: str | None = None, tensorboard: bool = False) -> tuple[dict[str, Any], float]:
     """What a local pool's worker runs: a stop asked for between two cells is not the
     next cell's (:func:`_worker_sigterm`)."""
     clear_stop()
-    return timed_cell(root, cell, threads, version, keep)
+    return timed_cell(root, cell, threads, version, keep, tensorboard=tensorboard)
 
 
 class Progress:

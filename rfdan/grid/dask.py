@@ -161,7 +161,7 @@ class DaskBackend:
     def _submit(self, root: str, cell: Cell) -> Any:
         """One run of a cell, under a key of its own (Dask would reuse a finished key)."""
         return self.client.submit(timed_cell, root, cell, self.grid.threads, code_version(),
-                                  self.grid.keep,
+                                  self.grid.keep, tensorboard=self.grid.tensorboard,
                                   pure=False, key=f"rfdan-cell-{cell.name}-{time.time_ns()}")
 
 

@@ -58,7 +58,8 @@ class LocalBackend:
         for cell in todo:
             yield Outcome(Event.STARTED, cell)
             result, seconds = timed_cell(root, cell, self.settings.threads,
-                                         keep=self.settings.keep, log=self.log)
+                                         keep=self.settings.keep, log=self.log,
+                                         tensorboard=self.settings.tensorboard)
             yield Outcome(Event.FINISHED, cell, result, seconds)
 
     def _local_pool(self) -> Any:
@@ -93,7 +94,8 @@ class LocalBackend:
                         cell = queue.popleft()
                         try:
                             future = pool.submit(local_cell, root, cell, self.settings.threads,
-                                                 None, self.settings.keep)
+                                                 None, self.settings.keep,
+                                                 self.settings.tensorboard)
                         except BrokenProcessPool:
                             queue.appendleft(cell)
                             broken = True

@@ -63,9 +63,9 @@ class Grid:
     def __init__(self, backend: str = "local", jobs: int | None = None,
                  address: str | None = None, threads: int = 1, retries: int = 2,
                  connect_timeout: float = 30.0, wait_for_workers: float = 600.0,
-                 keep: str | Path | None = None, log: Log = grid_log):
+                 keep: str | Path | None = None, log: Log = grid_log, tensorboard: bool = False):
         self.settings = GridSettings.checked(backend, jobs, address, threads, retries,
-                                             connect_timeout, wait_for_workers, keep)
+                                             connect_timeout, wait_for_workers, keep, tensorboard)
         self.log = log
         self._backend: Backend = (DaskBackend(self.settings, log) if backend == "dask"
                                   else LocalBackend(self.settings, log))

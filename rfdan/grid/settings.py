@@ -39,12 +39,13 @@ class GridSettings:
     connect_timeout: float = 30.0  # for a scheduler to answer
     wait_for_workers: float = 600.0  # for its first worker to join
     keep: str | None = None        # a folder to commit: finished cells kept, and restored
+    tensorboard: bool = False      # cells' training runs write RUN/tensorboard/ (not in a cell's identity)
 
     @classmethod
     def checked(cls, backend: str = "local", jobs: int | None = None,
                 address: str | None = None, threads: int = 1, retries: int = 2,
                 connect_timeout: float = 30.0, wait_for_workers: float = 600.0,
-                keep: str | Path | None = None) -> GridSettings:
+                keep: str | Path | None = None, tensorboard: bool = False) -> GridSettings:
         """The settings, each value checked (one line naming the option at fault); ``jobs``
         defaults to the usable cores."""
         if backend not in BACKENDS:
@@ -67,8 +68,11 @@ class GridSettings:
             raise RfdanError("--address: only with --backend dask")
         # Resolved: workers may start in another folder.
         kept = None if keep is None else str(Path(keep).resolve())
+        if tensorboard:  # a missing extra is one line before any cell runs
+            from rfdan.dan.tensorboard import check_tensorboard
+            check_tensorboard()
         return cls(backend, jobs, address, threads, retries, connect_timeout,
-                   wait_for_workers, kept)
+                   wait_for_workers, kept, tensorboard)
 
     def where(self) -> str:
         """Where the cells run, as a progress line says it."""

@@ -30,15 +30,17 @@ def test_a_run_writes_the_numbers_of_its_csvs_to_tensorboard(run_cli, tmp_path):
         metrics = list(csv.DictReader(f))
     with (out / "timing.csv").open() as f:
         timing = list(csv.DictReader(f))
-    at = [int(m["episodes"]) for m in metrics]
+    # The x axis is environment steps, as SB3's: episodes x A's 100 steps.
+    at = [int(m["episodes"]) * 100 for m in metrics]
     for column, tag in (("loss_m", "loss/m"), ("loss_q", "loss/q"), ("epsilon", "train/epsilon"),
-                        ("train_iou", "train/iou")):
+                        ("train_iou", "train/iou"), ("epsilon", "rollout/exploration_rate"),
+                        ("loss_q", "train/loss"), ("episodes", "time/episodes")):
         assert [s for s, _ in scalars[tag]] == at, tag
         assert [v for _, v in scalars[tag]] == pytest.approx([float(m[column]) for m in metrics],
                                                              rel=1e-6), tag
-    assert [v for _, v in scalars["speed/env_steps_per_s"]] == [float(t["env_steps_per_s"])
-                                                                 for t in timing]
-    validated = [(int(m["episodes"]), float(m["eval_cumulative_iou"])) for m in metrics
+    for tag in ("speed/env_steps_per_s", "time/fps"):
+        assert [v for _, v in scalars[tag]] == [float(t["env_steps_per_s"]) for t in timing]
+    validated = [(int(m["episodes"]) * 100, float(m["eval_cumulative_iou"])) for m in metrics
                  if m["eval_cumulative_iou"]]
     assert validated and [(s, pytest.approx(v)) for s, v in scalars["validation/cumulative_iou"]] \
         == validated
@@ -49,6 +51,16 @@ def test_a_run_writes_the_numbers_of_its_csvs_to_tensorboard(run_cli, tmp_path):
     import yaml
     saved = yaml.safe_load((out / "config.yaml").read_text())["train"]
     assert yaml.safe_load(text.replace("\n    ", "\n").strip()) == saved
+    # ... and its scalar settings as hyperparameters, in the run's own event file.
+    from tensorboard.plugins.hparams import plugin_data_pb2
+    from tensorboard.backend.event_processing import plugin_event_multiplexer
+    multiplexer = plugin_event_multiplexer.EventMultiplexer({"run": str(out / "tensorboard")})
+    multiplexer.Reload()
+    content = multiplexer.PluginRunToTagToContent("hparams")["run"]
+    start = plugin_data_pb2.HParamsPluginData.FromString(
+        content["_hparams_/session_start_info"]).session_start_info
+    assert start.hparams["lr"].number_value == pytest.approx(saved["lr"])
+    assert start.hparams["agent"].string_value == saved["agent"] == "convlstm"
 
 
 def write_config(tmp_path):
