@@ -11,16 +11,18 @@ from rfdan.world.store import EpisodeStore
 
 @pytest.mark.slow
 def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
-    out = tmp_path / "t4"
+    out, keep = tmp_path / "t4", tmp_path / "keep"
     # Rows 1 and 6 alone first: only the stages they need, a table of those rows...
-    r = run_cli("table", "4", "--budget", "quick", "--rows", "1,6", "--jobs", "1", "--out", out)
+    r = run_cli("table", "4", "--budget", "quick", "--rows", "1,6", "--jobs", "1",
+                "--keep", keep, "--out", out)
     assert r.code == 0, r.err
     assert "| 6 Fine-tuned" in r.out and "| 4 Lab" not in r.out and "reconstructor (hindsight)" not in r.out
     assert not (out / "reconstructor-seed0").exists() and not (out / "runs" / "est-25-seed0").exists()
     first = (out / "cells" / "partial-finetune-seed0.json").read_bytes()
     # ... then the whole table in the same folder reads them back, its cells on a Dask
     # LocalCluster of worker processes (each writing its own store; the client merges).
-    r = run_cli("table", "4", "--budget", "quick", "--backend", "dask", "--jobs", "2", "--out", out)
+    r = run_cli("table", "4", "--budget", "quick", "--backend", "dask", "--jobs", "2",
+                "--keep", keep, "--out", out)
     assert r.code == 0, r.err
     assert (out / "cells" / "partial-finetune-seed0.json").read_bytes() == first
     for row in ("| 1 Lab spec only |", "| 4 Lab + 100 estimated field |",
@@ -69,6 +71,16 @@ def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
         "reconstructor (hindsight)", "persistent state", "elimination (search space)"}
     r = run_cli("table", "4", "--budget", "quick", "--jobs", "1", "--out", out)
     assert r.code == 0 and "cells to run" not in r.err
+    # Every cell recorded what it wrote outside workspace steps (stores, generator, the
+    # example episode), so the keep folder alone gives a fresh folder the whole table.
+    assert {p.name for p in (keep / "cells" / "t4" / "stores").iterdir()} == \
+        {"data.sqlite", "field-data-seed0.sqlite"}
+    fresh = tmp_path / "fresh" / "t4"
+    r = run_cli("table", "4", "--budget", "quick", "--jobs", "1", "--keep", keep, "--out", fresh)
+    assert r.code == 0, r.err
+    assert (fresh / "runs" / "lab-C1-seed0" / "best.pt").is_file()
+    assert not list(fresh.glob("runs/*/checkpoint.pt"))   # nothing trained again
+    assert json.loads((fresh / "results.json").read_text())["rows"] == results["rows"]
 
 
 def test_long_warmup_budget_is_long_plus_the_m_warm_up_only():
@@ -153,24 +165,3 @@ def test_cells_on_several_dask_workers_write_their_own_stores_and_the_client_mer
             pids = {results[c.name]["pid"] for c in cells}
             assert os.getpid() not in pids and len(pids) > 1  # several worker processes wrote
     assert len(contents["dask"]) == 80 and contents["dask"] == contents["serial"]
-
-
-@pytest.mark.slow
-def test_kept_table4_cells_restore_into_a_fresh_folder_and_run_nothing(run_cli, tmp_path):
-    # Every cell records what it writes outside workspace steps (stores, reconstructor,
-    # generator, the example episode), so a clone with the keep folder alone runs nothing.
-    keep, first, second = tmp_path / "keep", tmp_path / "a" / "t4", tmp_path / "b" / "t4"
-    r = run_cli("table", "4", "--budget", "quick", "--rows", "1,3,6", "--jobs", "1",
-                "--keep", keep, "--out", first)
-    assert r.code == 0, r.err
-    kept = {p.name for p in (keep / "cells" / "t4" / "stores").iterdir()}
-    assert kept == {"data.sqlite", "field-data-seed0.sqlite"}
-    r = run_cli("table", "4", "--budget", "quick", "--rows", "1,3,6", "--jobs", "1",
-                "--keep", keep, "--out", second)
-    assert r.code == 0, r.err
-    # Nothing was trained again: a run's checkpoint (its replay, never kept) is not there.
-    assert (second / "runs" / "lab-C1-seed0" / "best.pt").is_file()
-    assert not list(second.glob("runs/*/checkpoint.pt"))
-    assert (second / "stores" / "field-data-seed0.sqlite").is_file()
-    tables = [json.loads((out / "results.json").read_text())["rows"] for out in (first, second)]
-    assert tables[0] == tables[1]
