@@ -5,7 +5,8 @@ looks (section 3.3.2), so the reconstruction must know more than the last thing 
 This artefact chooses Table 4's reconstructor by the rule of
 ``docs/notebook/hindsight-reconstruction.md`` (written before any run) and tests the choice:
 
-- ``lab-seedS``: Predictive-DAN trained on C1 with Table 4's settings (the deployed model);
+- ``lab-seedS``: Predictive-DAN trained on C1 with Table 4's settings (the deployed model;
+  on fresh C1 episodes, where Table 4's row 1 draws from 1,000 stored ones);
 - ``recon-seedS``: Table 4's learned reconstructor, trained as Table 4 trains it;
 - ``score-WORLD-seedS``: lab model ``S`` looks at 100 episodes; every candidate and both
   baselines reconstruct them and are scored on the cells never looked at
@@ -36,6 +37,7 @@ from rfdan.experiments.workspace import Workspace
 from rfdan.grid import Grid
 from rfdan.grid.cells import Cell, cell_log, record_output
 from rfdan.log import logger
+from rfdan.world.spec import Spec
 from rfdan.world.spec_file import load_spec
 from rfdan.world.streams import DEPLOY_TAG, TEST_SEED, VALIDATION_TAG, generators
 
@@ -80,7 +82,7 @@ def recon_cell(root: str, seed: int, budget: ReconstructionBudget, threads: int)
     return {"reconstructor": path.relative_to(root).as_posix()}
 
 
-def _episodes(world: str, seed: int):
+def _episodes(world: str, seed: int) -> tuple[Spec, list[np.random.Generator]]:
     """The world's spec and the generators of its episodes and looks."""
     if world == "S-validation":
         return selection_spec(), generators(VALIDATION_TAG + seed, 2)
