@@ -20,6 +20,7 @@ from rfdan.experiments.budgets import overrides_text
 from rfdan.experiments.report import fmt, markdown_table, save_png, seed_values, summarise
 
 LAST = 33                     # block IoU over the last 33 steps
+NOT_ROWS = ("reconstruction", "reconstruction_seeds")  # in results.json's "rows", not rows
 PAPER = {"1 Lab spec only": 0.58, "2 Lab + 25 estimated field": 0.53,
          "3 Lab + 50 estimated field": 0.70, "4 Lab + 100 estimated field": 0.72,
          "5 Field spec, ground truth": 0.75, "6 Fine-tuned on partial field observations": 0.43}
@@ -58,8 +59,12 @@ def write_table(root: Path, b: Any, budget: str, rows: list[str], done: dict,
         per = [fields[f"field-data-seed{s}"]["reconstruction"][method] for s in b.seeds]
         means = {k: float(np.mean([p[k] for p in per])) for k in per[0]}
         data.setdefault("reconstruction", {})[method] = means
+        # per seed too (since 2026-12-25): a claim of order needs its seeds
+        data.setdefault("reconstruction_seeds", {})[method] = {k: [p[k] for p in per]
+                                                               for k in per[0]}
         recon_rows.append([method] + [f"{means[k]:.3f}" for k in
-                                      ("iou_all", "iou_unobserved", "brier_all", "brier_unobserved")])
+                                      ("iou_all", "iou_unobserved", "brier_all", "brier_unobserved")]
+                          + [" / ".join(f"{p['iou_unobserved']:.3f}" for p in per)])
     seeds = ", ".join(map(str, b.seeds))
     text = (f"# Table 4: field state estimation (block IoU over the last {LAST} steps)\n\n"
             f"Budget {budget}: lab C1, field C2, Predictive-DAN; rows 1 and 5 train on "
@@ -87,7 +92,9 @@ def write_table(root: Path, b: Any, budget: str, rows: list[str], done: dict,
             + (f"\nReconstruction of the {b.deployed} deployed field episodes (the lab model's "
                f"looks; mean over seeds; binarised at 0.5):\n\n"
                + markdown_table(["estimate", "IoU, all cells", "IoU, unobserved cells",
-                                 "Brier, all", "Brier, unobserved"], recon_rows)
+                                 "Brier, all", "Brier, unobserved",
+                                 f"IoU, unobserved, seeds {' / '.join(map(str, b.seeds))}"],
+                                recon_rows)
                if recon_rows else "\nThe rows asked for (`--rows`) need no reconstruction.\n"))
     if fields and plot_example(root / "example.npz", root / "episode.png"):
         text += ("\n![one field episode: truth, looks, reconstruction, generated](episode.png)\n")
@@ -131,7 +138,7 @@ def results_table(r: Mapping[str, Any]) -> str:
     # The pooled reading (docs/metrics.md) is in results made since it was added.
     pooled = any("pooled_iou_last33" in row for row in r["rows"].values())
     for name, row in r["rows"].items():
-        if name == "reconstruction":
+        if name in NOT_ROWS:
             continue
         extra = []
         if pooled and isinstance(row.get("pooled_iou_last33"), dict):
@@ -151,5 +158,5 @@ def results_table(r: Mapping[str, Any]) -> str:
     if steps:  # recorded since row 6 took row 4's (issue 30)
         headers.append("gradient steps, seeds 0 / 1 / 2")
         rows = [[*line, " / ".join(map(str, steps[name])) if name in steps else ""]
-                for line, name in zip(rows, [n for n in r["rows"] if n != "reconstruction"])]
+                for line, name in zip(rows, [n for n in r["rows"] if n not in NOT_ROWS])]
     return markdown_table(headers, rows)

@@ -67,6 +67,8 @@ def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
     assert results["rows"]["6 Fine-tuned on partial field observations"]["gradient_steps"] == \
         [steps["partial-finetune"]]
     assert "pooled IoU, last 33 steps" in r.out
+    assert set(results["rows"]["reconstruction_seeds"]) == set(results["rows"]["reconstruction"])
+    assert len(results["rows"]["reconstruction_seeds"]["persistent state"]["iou_unobserved"]) == 1
     assert set(results["rows"]["reconstruction"]) == {
         "reconstructor (hindsight)", "persistent state", "elimination (search space)"}
     r = run_cli("table", "4", "--budget", "quick", "--jobs", "1", "--out", out)
