@@ -161,6 +161,9 @@ def make_grid(backend: str, address: str | None, jobs: int | None, threads: int,
               wait_for_workers: float = 600.0, keep: Path | None = None,
               tensorboard: bool = False):
     from rfdan.grid import Grid
+    if tensorboard:  # a missing extra is one line before any cell runs (the grid knows no DAN)
+        from rfdan.dan.tensorboard import check_tensorboard
+        check_tensorboard()
     return Grid(backend=backend, address=address, jobs=jobs, threads=threads,
                 wait_for_workers=wait_for_workers, keep=None if keep is None else str(keep),
                 tensorboard=tensorboard)

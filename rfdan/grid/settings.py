@@ -68,9 +68,6 @@ class GridSettings:
             raise RfdanError("--address: only with --backend dask")
         # Resolved: workers may start in another folder.
         kept = None if keep is None else str(Path(keep).resolve())
-        if tensorboard:  # a missing extra is one line before any cell runs
-            from rfdan.dan.tensorboard import check_tensorboard
-            check_tensorboard()
         return cls(backend, jobs, address, threads, retries, connect_timeout,
                    wait_for_workers, kept, tensorboard)
 
