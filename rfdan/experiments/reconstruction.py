@@ -93,7 +93,7 @@ def _episodes(world: str, seed: int) -> tuple[Spec, list[np.random.Generator]]:
 
 def score_cell(root: str, world: str, seed: int, budget: ReconstructionBudget) -> dict[str, Any]:
     from rfdan.dan.agent import load_agent
-    from rfdan.fieldstate.hindsight import hindsight_state
+    from rfdan.fieldstate.hindsight import hindsight_parts, with_undiscovered
     from rfdan.fieldstate.reconstructor import look_grid
     from rfdan.fieldstate.train_reconstructor import (
         elimination_state,
@@ -107,9 +107,10 @@ def score_cell(root: str, world: str, seed: int, budget: ReconstructionBudget) -
     actions, observed, truth = looked_episodes(load_agent(_lab_model(root, seed)), spec,
                                                budget.episodes, env_rng, look_rng)
     net, _ = load_reconstructor(Path(root) / f"reconstructor-seed{seed}" / "reconstructor.pt")
+    tracked, find = hindsight_parts(actions, observed, spec)   # one estimator pass, both
     estimates = {
-        "hindsight": hindsight_state(actions, observed, spec),
-        "hindsight+undiscovered": hindsight_state(actions, observed, spec, undiscovered=True),
+        "hindsight": tracked,
+        "hindsight+undiscovered": with_undiscovered(tracked, find),
         "birnn": reconstruct(net, actions, observed, spec.bands),
         "persistent state": persistent_state(actions, observed, spec.bands),
         "elimination (causal)": elimination_state(actions, observed, spec)}

@@ -95,8 +95,6 @@ def look_names(looks: str, lab_model: Path) -> tuple[str, ...]:
     return tuple(str(lab_model) if name == "LAB" else name for name in LOOKS[looks])
 
 
-
-
 @dataclass(frozen=True)
 class Table4Budget:
     unique: int                    # stored lab / field episodes of rows 1 and 5

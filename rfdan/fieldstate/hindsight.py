@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rfdan.control.controllers import PersistentState
 from rfdan.control.elimination import EliminationEstimator
 from rfdan.feedback.estimate import SearchSpace
 from rfdan.world.spec import Spec
@@ -43,38 +44,54 @@ def hindsight_state(actions: np.ndarray, observed: np.ndarray, geometry: Spec,
 
     ``assumed`` replaces the search space (a tiny spec, in tests); it needs the records'
     bands, steps and receiver bands."""
+    tracked, find = hindsight_parts(actions, observed, geometry, space, backend, assumed)
+    return with_undiscovered(tracked, find) if undiscovered else tracked
+
+
+def with_undiscovered(tracked: np.ndarray, find: np.ndarray) -> np.ndarray:
+    """The tracks' P with the undiscovered pairs' chance added: ``1 - (1 - p)(1 - q)``."""
+    return 1.0 - (1.0 - tracked) * (1.0 - find)
+
+
+def hindsight_parts(actions: np.ndarray, observed: np.ndarray, geometry: Spec,
+                    space: SearchSpace | None = None, backend: str = "numba",
+                    assumed: Spec | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """One pass of the estimator, both terms: the tracks' P (the persistent state where no
+    track covers a band) and the undiscovered pairs' chance, each ``(n, T, F)`` float32."""
     if assumed is None:
         space = space or SearchSpace()
         assumed = space.as_spec(geometry.bands, geometry.steps, geometry.receiver_bands)
     n, steps = actions.shape
-    out = np.zeros((n, steps, geometry.bands), np.float32)
+    tracked = np.zeros((n, steps, geometry.bands), np.float32)
+    find = np.zeros_like(tracked)
     estimator = EliminationEstimator(assumed, backend)
     for lo in range(0, n, CHUNK):
         rows = slice(lo, min(n, lo + CHUNK))
-        out[rows] = _chunk(estimator, actions[rows], observed[rows], geometry.bands, undiscovered)
-    return out
+        tracked[rows], find[rows] = _chunk(estimator, actions[rows], observed[rows],
+                                           geometry.bands)
+    return tracked, find
 
 
 def _chunk(estimator: EliminationEstimator, actions: np.ndarray, observed: np.ndarray,
-           bands: int, undiscovered: bool) -> np.ndarray:
+           bands: int) -> tuple[np.ndarray, np.ndarray]:
     n, steps, k = observed.shape
     estimator.reset(n)
-    persistent = np.zeros((n, bands), np.float32)       # the causal fallback, as the belief's
+    persistent = PersistentState(n, bands)              # the causal fallback, as the belief's
     fallback = np.zeros((n, steps, bands), np.float32)
     rows = np.arange(n)
     for t in range(steps):
+        sampled = np.zeros((n, bands), bool)
         seen = np.zeros((n, bands), np.uint8)
         for j in range(k):
+            sampled[rows, actions[:, t] + j] = True
             seen[rows, actions[:, t] + j] = observed[:, t, j]
-            persistent[rows, actions[:, t] + j] = observed[:, t, j]
-        fallback[:, t] = persistent
+        fallback[:, t] = persistent.update(sampled, seen)
         estimator.update(t, actions[:, t], seen)
     # The sets now hold what every look allows; read each step from them.
-    out = np.zeros((n, steps, bands), np.float32)
+    tracked = np.zeros((n, steps, bands), np.float32)
+    find = np.zeros_like(tracked)
     for t in range(steps):
         p_track, covered, p_find = estimator.probabilities(t)     # each (n, F)
-        p = np.where(covered, p_track, fallback[:, t])
-        if undiscovered:
-            p = 1.0 - (1.0 - p) * (1.0 - p_find)
-        out[:, t] = p
-    return out
+        tracked[:, t] = np.where(covered, p_track, fallback[:, t])
+        find[:, t] = p_find
+    return tracked, find
