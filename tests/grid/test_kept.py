@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -97,3 +98,18 @@ def test_reproduce_run_again_on_finished_kept_cells_leaves_their_kept_table(run_
     assert "table2: the kept tables are left as they were" in r.err
     assert b"ran 0 cells" in (tmp_path / "second" / "table2" / "table.md").read_bytes()
     assert kept.read_bytes() == made
+
+
+DOCS = Path(__file__).parents[2] / "docs"
+
+
+@pytest.mark.parametrize("folder", sorted({p.parent.parent for p in DOCS.glob("**/cells/*.kept.json")}),
+                         ids=lambda p: str(p.relative_to(DOCS)))
+def test_every_kept_cell_in_the_repository_holds_every_file_it_lists(folder):
+    """A fresh clone resumes a long grid from its committed keep folder: each kept cell's
+    files are in the repository, as they were kept (a .gitignore that dropped the runs'
+    weights would make the same command refuse the cell in the next session)."""
+    from rfdan.grid.kept import verified_files
+    for manifest_file in sorted((folder / "cells").glob("*.kept.json")):
+        manifest = json.loads(manifest_file.read_text())
+        assert verified_files(folder, manifest, manifest_file), manifest_file
