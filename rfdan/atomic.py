@@ -115,13 +115,16 @@ def atomic_write_json(path: str | Path, data: Any) -> Path:
     return atomic_write_text(path, json.dumps(data, indent=2) + "\n")
 
 
-def save_png(fig: Any, path: str | Path) -> Path:
+def save_png(fig: Any, path: str | Path, tight: bool = True) -> Path:
     """A matplotlib figure to a PNG, written atomically, and closed (matplotlib is the
-    optional ``[plot]`` extra, imported only here, where a picture is drawn)."""
+    optional ``[plot]`` extra, imported only here, where a picture is drawn). ``tight``:
+    margins fitted to the labels (a layout pass); a figure drawn at every run's end sets
+    its own instead."""
     import io
 
     import matplotlib.pyplot as plt
-    fig.tight_layout()
+    if tight:
+        fig.tight_layout()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=100, metadata={"Software": WRITTEN_BY})
     plt.close(fig)

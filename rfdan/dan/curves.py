@@ -117,7 +117,11 @@ def plot_runs(runs: list[Path], out: Path, reference: Reference | None = None,
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, (by_episode, by_time) = plt.subplots(1, 2, figsize=(10, 4), sharey=True)
+    # Fixed margins, not a layout pass: every training run draws this at its end.
+    fig, (by_episode, by_time) = plt.subplots(1, 2, figsize=(10, 4), sharey=True,
+                                              gridspec_kw=dict(left=0.07, right=0.98,
+                                                               bottom=0.12, top=0.89,
+                                                               wspace=0.06))
     for name, curve in curves.items():
         label = Path(name).name or name
         by_episode.plot([r["episodes"] for r in curve],
@@ -137,5 +141,5 @@ def plot_runs(runs: list[Path], out: Path, reference: Reference | None = None,
     by_episode.legend(fontsize=7)
     by_time.legend(fontsize=7)
     fig.suptitle(title or "learning curves")
-    save_png(fig, Path(out))
+    save_png(fig, Path(out), tight=False)
     return Path(out)

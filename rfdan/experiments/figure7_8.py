@@ -83,8 +83,9 @@ class FeedbackBudget:
 
 
 BUDGETS = {
-    # A smoke test (CI): tiny networks, a few episodes, one seed.
-    "quick": FeedbackBudget(64, 32, 8, 16, (0,), (("batch_episodes", 16), ("learn_batch", 8),
+    # A smoke test (CI): tiny networks, a few episodes, one seed; 8 test episodes, as
+    # scan-and-dwell over the search space takes about half a second an episode here.
+    "quick": FeedbackBudget(64, 32, 8, 8, (0,), (("batch_episodes", 16), ("learn_batch", 8),
                             ("replay_episodes", 64), ("channels", 8), ("layers", 1),
                             ("eval_every", 2), ("eval_episodes", 8), ("threads", 1))),
     # At budgets this short, 16-episode batches learn more per CPU second than the

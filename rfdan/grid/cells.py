@@ -17,6 +17,7 @@ import contextvars
 import hashlib
 import os
 import signal
+import sys
 import threading
 import time
 import traceback
@@ -86,10 +87,15 @@ def code_version() -> str:
 
 
 def set_threads(threads: int) -> None:
-    """Torch and numba threads of this process (numba's within its pool's size)."""
+    """Torch and numba threads of this process (numba's within its pool's size). Torch is
+    not imported for it: a cell that never uses torch (a hand-coded controller's test, a
+    toy cell) would pay seconds of import in every fresh worker; a torch imported later
+    starts its pool from OMP_NUM_THREADS, set here first."""
     import numba
-    import torch
-    torch.set_num_threads(threads)
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = str(threads)
+    if "torch" in sys.modules:
+        sys.modules["torch"].set_num_threads(threads)
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
 
 

@@ -47,7 +47,6 @@ from rfdan.atomic import read_json
 from rfdan.errors import Interrupted, RfdanError, Terminated, file_name
 from rfdan.grid.backend import Backend, Event
 from rfdan.grid.cells import Cell, Log, Progress, grid_log, result_path
-from rfdan.grid.dask import DaskBackend
 from rfdan.grid.kept import check_keep_folder, checked_restore
 from rfdan.grid.local import LocalBackend
 from rfdan.grid.settings import GridSettings
@@ -67,8 +66,12 @@ class Grid:
         self.settings = GridSettings.checked(backend, jobs, address, threads, retries,
                                              connect_timeout, wait_for_workers, keep, tensorboard)
         self.log = log
-        self._backend: Backend = (DaskBackend(self.settings, log) if backend == "dask"
-                                  else LocalBackend(self.settings, log))
+        self._backend: Backend
+        if backend == "dask":  # distributed's import (a second) only for a grid that asks
+            from rfdan.grid.dask import DaskBackend
+            self._backend = DaskBackend(self.settings, log)
+        else:
+            self._backend = LocalBackend(self.settings, log)
         # The cells this grid ran, and those it read back that no run of it made (finished
         # by an earlier invocation), as ROOT/NAME: what a report's "this invocation took"
         # covers.

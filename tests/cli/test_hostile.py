@@ -304,8 +304,10 @@ def _children(pid: int) -> set[int]:
 
 @pytest.mark.slow
 def test_sigterm_to_a_grid_stops_its_workers_and_the_grid_resumes(tmp_path):
-    out = tmp_path / "t3"
-    args = [*RFDAN, "table", "3", "--budget", "quick", "--jobs", "2", "--out", str(out)]
+    # Table 2's three cells on two workers: when the first result lands, the third cell has
+    # only begun (a training run of seconds), so the signal finds the grid still working.
+    out = tmp_path / "t2"
+    args = [*RFDAN, "table", "2", "--budget", "quick", "--jobs", "2", "--out", str(out)]
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
     client = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                               env=env, cwd=tmp_path)
@@ -320,7 +322,7 @@ def test_sigterm_to_a_grid_stops_its_workers_and_the_grid_resumes(tmp_path):
     client.send_signal(signal.SIGTERM)
     _, err = client.communicate(timeout=120)
     assert client.returncode == 130, err
-    assert err.strip().splitlines()[-1].startswith("rfdan table 3: grid: stopped by SIGTERM")
+    assert err.strip().splitlines()[-1].startswith("rfdan table 2: grid: stopped by SIGTERM")
     time.sleep(1.0)
     alive = {pid for pid in workers if Path(f"/proc/{pid}").exists()
              and "(Z)" not in Path(f"/proc/{pid}/stat").read_text()[:200]

@@ -295,14 +295,14 @@ def _wait_for(path: Path, proc: subprocess.Popen, seconds: float = 60) -> None:
 
 @pytest.mark.slow
 def test_sigterm_saves_a_resumable_checkpoint(tmp_path):
-    spec, config = tiny_files(tmp_path, episodes=800, eval_every=5)
+    spec, config = tiny_files(tmp_path, episodes=320, eval_every=5)
     args = ["train", "--spec", spec, "--config", config]
     whole = _start(args + ["--out", tmp_path / "whole"], tmp_path)
     assert whole.wait(120) == 0
     cut = _start(args + ["--out", tmp_path / "cut"], tmp_path)
     metrics = tmp_path / "cut" / "metrics.csv"
     _wait_for(metrics, cut)
-    while len(metrics.read_text().splitlines()) < 11:  # in the loop: 10 of 50 iterations
+    while len(metrics.read_text().splitlines()) < 6:  # in the loop: 5 of 20 iterations
         assert cut.poll() is None
         time.sleep(0.02)
     cut.send_signal(signal.SIGTERM)

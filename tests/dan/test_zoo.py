@@ -29,17 +29,19 @@ def test_a_shipped_agent_is_the_one_recorded(e):
 
 @pytest.mark.parametrize("e", ENTRIES)
 def test_the_command_reproduces_the_start_of_the_shipped_run(e, run_cli, tmp_path):
-    """Two iterations of the entry's own command write the shipped metrics.csv's first rows
-    (losses to every printed digit): the run that made the agent is the one stated."""
+    """The first iteration of the entry's own command writes the shipped metrics.csv's
+    first row (its first batch's losses after the first gradient step, to every printed
+    digit): the run that made the agent is the one stated. One iteration, not two: it
+    pins the spec, config, seed and code as well, in half the suite's time."""
     shipped = e.metrics_path.read_text().splitlines()
     header = shipped[0].split(",")
-    two_iterations = shipped[2].split(",")[header.index("episodes")]  # 2 batches' episodes
+    one_iteration = shipped[1].split(",")[header.index("episodes")]  # one batch's episodes
     args = e.command(out=str(tmp_path / "run")).split()[2:]
-    args[args.index("--episodes") + 1] = two_iterations
+    args[args.index("--episodes") + 1] = one_iteration
     result = run_cli("train", *args)
     assert result.code == 0, result.err
     ours = (tmp_path / "run" / "metrics.csv").read_text().splitlines()
-    assert len(ours) == 3 and ours == shipped[:3]
+    assert len(ours) == 2 and ours == shipped[:2]
 
 
 def test_a_command_names_the_agent_where_the_config_is_not_the_agents_own():

@@ -24,9 +24,11 @@ def rows(out, table):
 
 
 @pytest.mark.slow
-def test_reproduce_quick_on_the_local_pool_and_a_local_cluster_agree(run_cli, tmp_path):
+def test_reproduce_quick_in_this_process_and_on_a_local_cluster_agree(run_cli, tmp_path):
+    # --jobs 1 runs the cells in this process: the suite's other worker keeps the second
+    # core (a local pool of two is tested on Table 2 in tests/cli/test_hostile.py).
     local, cluster = tmp_path / "local", tmp_path / "cluster"
-    r = run_cli("reproduce", "all", "--budget", "quick", "--jobs", "2", "--out", local)
+    r = run_cli("reproduce", "all", "--budget", "quick", "--jobs", "1", "--out", local)
     assert r.code == 0, r.err
     report = (local / "report.md").read_text()
     for heading in ("## Table 2", "## Table 3", "## Table 4", "## Figure 6", "(Figure 7a)",
@@ -44,13 +46,14 @@ def test_reproduce_quick_on_the_local_pool_and_a_local_cluster_agree(run_cli, tm
                 "| Predictive-DAN | all-action (rfdan's) |", "| InfoMax-DAN | supervised (no RL) |"):
         assert row in table3, row
 
-    # Two targets on the cluster keep the suite short: a table of independent cells and
-    # the bootstrapping chain, whose cells wait on each other.
-    r = run_cli("reproduce", "table2", "fig8", "--budget", "quick", "--backend", "dask",
+    # Two targets on the cluster keep the suite short: a table of trained cells and a
+    # figure of hand-coded ones (Table 4's stages, cells that wait on others, run on a
+    # cluster in tests/experiments/test_table4.py).
+    r = run_cli("reproduce", "table2", "fig6", "--budget", "quick", "--backend", "dask",
                 "--jobs", "2", "--out", cluster)
     assert r.code == 0, r.err
     assert "dask, 2 at a time" in r.err
-    for table in ("table2", "feedback/bootstrap"):  # same seeds, same numbers, either backend
+    for table in ("table2", "figure6"):  # same seeds, same numbers, either backend
         assert rows(cluster, table) == rows(local, table), table
 
     r = run_cli("reproduce", "table3", "--budget", "quick", "--out", local)
