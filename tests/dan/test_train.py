@@ -257,16 +257,17 @@ def test_learns_a_tiny_spec(tmp_path, q_targets):
     scores = []
     for seed in (0, 1, 2):
         config = TrainConfig().replace(q_targets=q_targets, episodes=3000, batch_episodes=16,
-                                       learn_batch=32, channels=16, layers=1, eval_every=1000,
+                                       learn_batch=16, channels=16, layers=1, eval_every=1000,
                                        eval_episodes=50, epsilon_decay_episodes=1000,
                                        threads=1, seed=seed)
         train(spec, config, tmp_path / f"run{seed}")
         agent = load_agent(tmp_path / f"run{seed}" / "model.pt")
         scores.append(evaluate(agent, spec, episodes=200, seed=0).cumulative_iou)
     scan = evaluate(make_controller("scan"), spec, episodes=200, seed=0)
-    # measured (2026-12-18, chunks counted in band-rows): seeds 0 / 1 / 2 taken 0.748 /
-    # 0.599 / 0.763, all 0.672 / 0.733 / 0.682, against scan's 0.324, 12-16 s a seed
-    # (commit b9a1e24's chunks, all: 0.506 / 0.777 / 0.695)
+    # measured (2026-12-25, learn_batch 16): seeds 0 / 1 / 2 taken 0.678 / 0.763 / 0.713,
+    # all 0.733 / 0.666 / 0.703, against scan's 0.324, 24-27 s a seed beside a busy core
+    # (learn_batch 32 until then: taken 0.748 / 0.599 / 0.763, all 0.672 / 0.733 / 0.682,
+    # 31-39 s a seed)
     assert np.median(scores) > scan.cumulative_iou + 0.2, (scores, scan.cumulative_iou)
 
 
