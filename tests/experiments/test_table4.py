@@ -19,10 +19,10 @@ def test_table4_quick_runs_stores_its_episodes_and_resumes(run_cli, tmp_path):
     assert "| 6 Fine-tuned" in r.out and "| 4 Lab" not in r.out and "reconstructor (hindsight)" not in r.out
     assert not (out / "reconstructor-seed0").exists() and not (out / "runs" / "est-25-seed0").exists()
     first = (out / "cells" / "partial-finetune-seed0.json").read_bytes()
-    # ... then the whole table in the same folder reads them back, its cells on a Dask
-    # LocalCluster of worker processes (each writing its own store; the client merges).
-    r = run_cli("table", "4", "--budget", "quick", "--backend", "dask", "--jobs", "2",
-                "--keep", keep, "--out", out)
+    # ... then the whole table in the same folder reads them back (in this process: cells
+    # on Dask workers, each writing its own store that the client merges, are tested below
+    # on the grid and in tests/experiments/test_reproduce.py on whole tables).
+    r = run_cli("table", "4", "--budget", "quick", "--jobs", "1", "--keep", keep, "--out", out)
     assert r.code == 0, r.err
     assert (out / "cells" / "partial-finetune-seed0.json").read_bytes() == first
     for row in ("| 1 Lab spec only |", "| 4 Lab + 100 estimated field |",

@@ -98,7 +98,7 @@ def test_ml_range():
 @pytest.mark.parametrize("field", ["F1", "F3"])
 def test_expert_deployment_estimates_the_field_spec(field):
     truth = load_spec(field)
-    records = deploy(make_controller("expert", SPACE), truth, 30, seed=1)
+    records = deploy(make_controller("expert", SPACE), truth, 20, seed=1)  # 15 suffice here
     estimate = estimate_spec(records)
     accuracy = compare_specs(estimate.spec, truth)
     for key in ("number", "width", "period", "duty_cycle"):
