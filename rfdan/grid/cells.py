@@ -90,13 +90,15 @@ def set_threads(threads: int) -> None:
     """Torch and numba threads of this process (numba's within its pool's size). Torch is
     not imported for it: a cell that never uses torch (a hand-coded controller's test, a
     toy cell) would pay seconds of import in every fresh worker; a torch imported later
-    starts its pool from OMP_NUM_THREADS, set here first."""
+    starts its pool from OMP_NUM_THREADS, set here first. Numba before torch: numba's
+    first ``set_num_threads`` starts its OpenMP pool, which puts torch's count back to the
+    cores (measured: torch's 1 became 2)."""
     import numba
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
         os.environ[var] = str(threads)
+    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(threads)
-    numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
 
 
 def result_path(root: str | Path, name: str) -> Path:

@@ -12,7 +12,7 @@ import grid_cells
 import pytest
 
 from rfdan.errors import Interrupted, RfdanError
-from rfdan.grid.cells import Cell, code_version, result_path
+from rfdan.grid.cells import Cell, code_version, result_path, set_threads
 from rfdan.grid import Grid
 
 
@@ -114,6 +114,33 @@ def test_local_workers_compile_numba_when_the_main_module_imported_it(tmp_path):
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.split()[-1] == "42"
+
+
+def test_a_cells_threads_reach_a_torch_imported_after_they_were_set():
+    """set_threads does not import torch (seconds in every fresh worker): a torch the cell
+    imports later takes the count from OMP_NUM_THREADS. One thread: not the default of a
+    machine of two cores or more (as CI's; torch caps the variable at the cores)."""
+    code = ("import sys\nfrom rfdan.grid.cells import set_threads\nset_threads(1)\n"
+            "assert 'torch' not in sys.modules\nimport torch\nprint(torch.get_num_threads())")
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0 and done.stdout.split() == ["1"], (done.stdout, done.stderr[-2000:])
+
+
+def test_a_cells_threads_reach_a_torch_imported_before_they_were_set():
+    # Numba's first set_num_threads starts its OpenMP pool, and in a pytest process that
+    # put torch's count back to the cores (torch set first: 2 here, not 1). set_threads
+    # sets numba first. Once numba's pool runs (an earlier test in this worker may have
+    # started it) the order no longer matters, and this passes either way.
+    import torch
+    before = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        set_threads(1)
+        assert torch.get_num_threads() == 1
+    finally:
+        torch.set_num_threads(before)
 
 
 @pytest.mark.slow
