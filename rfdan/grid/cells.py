@@ -94,11 +94,16 @@ def set_threads(threads: int) -> None:
     first ``set_num_threads`` starts its OpenMP pool, which puts torch's count back to the
     cores (measured: torch's 1 became 2)."""
     import numba
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = str(threads)
+    _thread_variables(threads)
     numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(threads)
+
+
+def _thread_variables(threads: int) -> None:
+    """The variables a torch (and MKL) imported after this reads its pool size from."""
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = str(threads)
 
 
 def result_path(root: str | Path, name: str) -> Path:
@@ -196,8 +201,7 @@ def worker_init(threads: int) -> None:
     # size. Not NUMBA_NUM_THREADS: the worker's main module (the `rfdan` script) may have
     # imported numba already, and numba refuses, at its next compile, a pool size changed
     # after its threads started; `set_threads` limits numba at run time instead.
-    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = str(threads)
+    _thread_variables(threads)
     signal.signal(signal.SIGTERM, _worker_sigterm)
     # Ctrl-C reaches the whole process group; the client stops the workers (SIGTERM), so
     # an idle worker ignores it rather than print a traceback. A training run sets its own

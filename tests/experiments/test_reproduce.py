@@ -47,8 +47,8 @@ def test_reproduce_quick_in_this_process_and_on_a_local_cluster_agree(run_cli, t
         assert row in table3, row
 
     # Two targets on the cluster keep the suite short: a table of trained cells and a
-    # figure of hand-coded ones (Table 4's stages, cells that wait on others, run on a
-    # cluster in tests/experiments/test_table4.py).
+    # figure of hand-coded ones (no staged table runs on a cluster in the suite; the
+    # grid's own cluster runs are in tests/grid/test_runner.py).
     r = run_cli("reproduce", "table2", "fig6", "--budget", "quick", "--backend", "dask",
                 "--jobs", "2", "--out", cluster)
     assert r.code == 0, r.err
