@@ -125,13 +125,15 @@ def reproduce_command(targets: tuple[str, ...], budget: str, agent: str, q_targe
 
 @click.command("kept-report")
 @click.argument("keep", type=click.Path(file_okay=False, path_type=Path))
-@budget_option(EXPERIMENT_BUDGETS, help="the budget the kept grid ran (its cells and episodes)")
+@budget_option(TABLE_BUDGETS, help="the budget the kept grid ran (its cells and episodes; "
+                                   "long-warmup: a Table 4 run's)")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="write the report here (atomically) [default: print it]")
 @force_option("--out")
 def kept_report_command(keep: Path, budget: str, out: Path | None, force: bool) -> None:
-    """Tables 2-3 and Figures 7-8 from a grid's kept cells (--keep KEEP): scores so far,
-    whether each run had flattened, and the cost."""
+    """Tables 2-4 and Figures 7-8 from a grid's kept cells (--keep KEEP): scores so far,
+    whether each run had flattened, and the cost (Table 4 where a run of it keeps its
+    cells there)."""
     from rfdan.experiments.kept_report import kept_report, write_kept_report
     if out is None:
         click.echo(kept_report(keep, budget), nl=False)

@@ -37,7 +37,8 @@ class RunRequest:
 
 Runner = Callable[[RunRequest], list[Path]]        # -> the table.md files it wrote
 Renderer = Callable[[Mapping[str, Any]], str]      # a results.json -> its markdown table
-KeptSection = Callable[[Path, str], tuple[str, str, Any]]  # (keep, budget) -> (label, text, target)
+# (keep, budget) -> (label, text, target), or None where none of its cells are kept there
+KeptSection = Callable[[Path, str], tuple[str, str, Any] | None]
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,4 @@
-"""The report of a kept grid: Tables 2-3 and Figures 7-8 from the cells committed so far.
+"""The report of a kept grid: Tables 2-4 and Figures 7-8 from the cells committed so far.
 
 Not a paper concept, but how the long grid of issue 34 (``rfdan reproduce table2 table3
 fig7 fig8 --budget long --keep docs/reproduce-long``) is read while it runs over many
@@ -153,18 +153,25 @@ def kept_report(keep: str | Path, budget: str = "default") -> str:
     if not keep.is_dir():
         raise RfdanError(f"{keep}: no such folder of kept cells")
     check_layout(keep)
-    kept = [a for a in paper.ARTEFACTS if a.kept is not None]
-    if any(budget not in a.budgets for a in kept):
-        known = [b for b in kept[0].budgets if all(b in a.budgets for a in kept)]
+    # The artefacts that know this budget (Table 4 alone knows long-warmup); of those, a
+    # section that finds none of its runs kept here (Table 4's) is left out.
+    kept = [a for a in paper.ARTEFACTS if a.kept is not None and budget in a.budgets]
+    if not kept:
+        known = dict.fromkeys(b for a in paper.ARTEFACTS if a.kept for b in a.budgets)
         raise RfdanError(f"--budget: unknown budget {budget!r} (choose from "
                          f"{', '.join(known)})")
     sections: list[str] = []
     targets: dict[str, KeptTarget] = {}
     for artefact in kept:
         assert artefact.kept is not None
-        label, text, target = artefact.kept(keep, budget)
-        sections.append(text)
-        targets[label] = target
+        section = artefact.kept(keep, budget)
+        if section is not None:
+            label, text, target = section
+            sections.append(text)
+            targets[label] = target
+    if not targets:
+        raise RfdanError(f"{keep}: keeps no cells of a {budget} run of "
+                         + ", ".join(a.title for a in kept))
     finished = sum(t.finished for t in targets.values())
     cells = sum(len(t.names) for t in targets.values())
     head = (f"# {_titles(list(targets))}, {budget} budget: {finished} of {cells} cells "

@@ -80,14 +80,15 @@ class KeptTarget:
     def finished(self) -> int:
         return len(self.results)
 
-    def values(self, names: list[str]) -> list[float]:
-        """The cumulative IoU of each of these cells that is finished."""
+    def values(self, names: list[str], key: str = "cumulative_iou") -> list[float]:
+        """The figure ``key`` (cumulative IoU unless said) of each of these cells that is
+        finished."""
         values = []
         for name in (n for n in names if n in self.results):
-            value = self.results[name].get("cumulative_iou")
+            value = self.results[name].get(key)
             if not isinstance(value, int | float) or isinstance(value, bool):
                 raise RfdanError(f"{self.folder / 'cells' / name}.json: a kept cell's result "
-                                 f"has no number cumulative_iou (got {brief(value, 40)})")
+                                 f"has no number {key} (got {brief(value, 40)})")
             values.append(float(value))
         return values
 

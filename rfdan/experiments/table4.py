@@ -51,23 +51,27 @@ import numpy as np
 
 from rfdan.atomic import read_json
 from rfdan.dan.config import TrainConfig, load_config
-from rfdan.errors import RfdanError
 from rfdan.experiments.artefact import Artefact, RunRequest
 from rfdan.experiments.budgets import SHORT_BUDGET, Settings, open_experiment
+from rfdan.experiments.kept_target import KeptTarget
 from rfdan.experiments.report import InvocationClock
 from rfdan.experiments.table4_report import (
     EXTRA,
     FRESH,
     LAST,
     PAPER,
+    REFERENCES,
     ROWS,
     SLUG,
+    kept_table,
+    pick_rows,
     results_table,
     write_table,
 )
 from rfdan.experiments.workspace import Workspace
 from rfdan.grid import Grid
 from rfdan.grid.cells import Cell, cell_log, record_output
+from rfdan.grid.kept import find_kept_root
 from rfdan.log import logger
 from rfdan.registry import make_controller, make_controllers
 from rfdan.world.episode_set import store_spec_episodes
@@ -349,24 +353,20 @@ def run_table4(budget: str = "default", out: str | Path | None = None, grid: Gri
                                     log, table=4, settings=settings)
     clock = InvocationClock(grid)
     log(f"Table 4 ({budget} budget) in {root}")
-    t = grid.threads
-    picked = pick_rows(rows)
-    row_cells = {r: [Cell(f"{SLUG[r]}-seed{s}", row_cell, dict(row=r, seed=s, budget=b, threads=t))
-                     for s in b.seeds] for r in picked}
-    references = [Cell(f"reference-{n}", reference_cell, dict(name=n, budget=b))
-                  for n in ("scan", "expert")]
+    cells, picked = table_cells(b, grid.threads), pick_rows(rows)
+    row_cells = {r: [cells[f"{SLUG[r]}-seed{s}"] for s in b.seeds] for r in picked}
+    references = [cells[f"reference-{n}"] for n in REFERENCES]
     # Four stages, each waiting only for what it reads: the stored episodes; then what needs
     # only them (the lab models, row 5, the references); then each lab model's
     # reconstructor (trained on its looks) and field records; then the rows that retrain.
     # Between stages the client alone writes the shared store (rfdan/world/store.py).
-    merge_stores(root, [grid.run(root, [Cell("data", data_cell, dict(budget=b))])["data"]])
+    merge_stores(root, [grid.run(root, [cells["data"]])["data"]])
     needs_lab = any(r not in (ROWS[4], *FRESH) for r in picked)
-    grid.run(root, [*[Cell(f"lab-seed{s}", lab_cell, dict(seed=s, budget=b, threads=t))
-                      for s in b.seeds if needs_lab], *row_cells.get(ROWS[4], []), *references])
+    grid.run(root, [*[cells[f"lab-seed{s}"] for s in b.seeds if needs_lab],
+                    *row_cells.get(ROWS[4], []), *references])
     fields = {}
     if any(r in (*ROWS[1:4], EXTRA) for r in picked):
-        fields = grid.run(root, [Cell(f"field-data-seed{s}", field_data_cell,
-                                      dict(seed=s, budget=b, threads=t)) for s in b.seeds])
+        fields = grid.run(root, [cells[f"field-data-seed{s}"] for s in b.seeds])
         merge_stores(root, [fields[f"field-data-seed{s}"] for s in b.seeds])
     done = grid.run(root, [cell for r in picked for cell in row_cells[r]] + references)
     path = write_table(root, b, budget, picked, done, fields, clock.text())
@@ -374,18 +374,27 @@ def run_table4(budget: str = "default", out: str | Path | None = None, grid: Gri
     return path
 
 
-ROW_KEYS = [*"123456", "G", "1F", "5F"]
+def table_cells(b: Table4Budget, threads: int) -> dict[str, Cell]:
+    """Every cell of the whole table by name, as ``run_table4`` runs them (and the kept
+    report reads them): the data, then per seed the lab model and its field records, each
+    row's seeds, the references."""
+    cells = [Cell("data", data_cell, dict(budget=b))]
+    cells += [Cell(f"lab-seed{s}", lab_cell, dict(seed=s, budget=b, threads=threads))
+              for s in b.seeds]
+    cells += [Cell(f"field-data-seed{s}", field_data_cell, dict(seed=s, budget=b, threads=threads))
+              for s in b.seeds]
+    cells += [Cell(f"{SLUG[r]}-seed{s}", row_cell, dict(row=r, seed=s, budget=b, threads=threads))
+              for r in [*ROWS, EXTRA, *FRESH] for s in b.seeds]
+    cells += [Cell(f"reference-{n}", reference_cell, dict(name=n, budget=b)) for n in REFERENCES]
+    return {cell.name: cell for cell in cells}
 
 
-def pick_rows(keys: tuple[str, ...] | None) -> list[str]:
-    """Row names for ``rows`` keys, in the table's order; an unknown key is one line."""
-    if keys is None:
-        return [*ROWS, EXTRA, *FRESH]
-    unknown = sorted(set(keys) - set(ROW_KEYS))
-    if unknown or not keys:
-        raise RfdanError(f"--rows: unknown row {unknown[0]!r} (choose from {', '.join(ROW_KEYS)})"
-                         if unknown else "--rows: name at least one row")
-    return [row for key, row in zip(ROW_KEYS, [*ROWS, EXTRA, *FRESH]) if key in keys]
+def kept_section(keep: Path, budget: str) -> tuple[str, str, KeptTarget] | None:
+    """Table 4 from the cells kept under ``keep`` (``rfdan kept-report``), or None where no
+    Table 4 run keeps its cells there."""
+    root = find_kept_root(keep, "data", data_cell)
+    return None if root is None else \
+        kept_table(keep, root, list(table_cells(BUDGETS[budget], 1).values()), BUDGETS[budget])
 
 
 def run_artefact(request: RunRequest) -> list[Path]:
@@ -395,4 +404,4 @@ def run_artefact(request: RunRequest) -> list[Path]:
 ARTEFACT = Artefact(
     name="table4", title="Table 4", section="4.4", budgets=tuple(BUDGETS), run=run_artefact,
     folders=("table4",), paper=PAPER, table="4",
-    options=frozenset({"rows"}), render=results_table)
+    options=frozenset({"rows"}), kept=kept_section, render=results_table)

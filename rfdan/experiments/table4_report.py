@@ -16,8 +16,11 @@ from typing import Any
 import numpy as np
 
 from rfdan.atomic import atomic_write_json, atomic_write_text
+from rfdan.errors import RfdanError
 from rfdan.experiments.budgets import overrides_text
+from rfdan.experiments.kept_target import KeptTarget, progress_note
 from rfdan.experiments.report import fmt, markdown_table, save_png, seed_values, summarise
+from rfdan.grid.cells import Cell
 
 LAST = 33                     # block IoU over the last 33 steps
 NOT_ROWS = ("reconstruction", "reconstruction_seeds")  # in results.json's "rows", not rows
@@ -32,6 +35,19 @@ FRESH = ["1F Lab spec, fresh episodes", "5F Field spec, fresh episodes"]
 SLUG = dict(zip([*ROWS, EXTRA, *FRESH], ["lab-only", "est-25", "est-50", "est-100",
                                          "field-truth", "partial-finetune", "generated",
                                          "lab-fresh", "field-fresh"]))
+ROW_KEYS = [*"123456", "G", "1F", "5F"]  # --rows
+REFERENCES = ("scan", "expert")          # baselines on the same test episodes
+
+
+def pick_rows(keys: tuple[str, ...] | None) -> list[str]:
+    """Row names for ``rows`` keys, in the table's order; an unknown key is one line."""
+    if keys is None:
+        return [*ROWS, EXTRA, *FRESH]
+    unknown = sorted(set(keys) - set(ROW_KEYS))
+    if unknown or not keys:
+        raise RfdanError(f"--rows: unknown row {unknown[0]!r} (choose from {', '.join(ROW_KEYS)})"
+                         if unknown else "--rows: name at least one row")
+    return [row for key, row in zip(ROW_KEYS, [*ROWS, EXTRA, *FRESH]) if key in keys]
 
 
 def write_table(root: Path, b: Any, budget: str, rows: list[str], done: dict,
@@ -47,7 +63,7 @@ def write_table(root: Path, b: Any, budget: str, rows: list[str], done: dict,
         rule = "taken-action DQN" if row == ROWS[5] else "all-action targets"
         paper = f"{PAPER[row]:.2f}" if row in PAPER else "- (rfdan's extra row)"
         lines.append([row, fmt(last), fmt(pooled), paper, rule])
-    for name in ("scan", "expert"):
+    for name in REFERENCES:
         r = done[f"reference-{name}"]
         data[name] = {"block_iou_last33": r["block_iou_last33"],
                       "pooled_iou_last33": r["pooled_iou_last33"]}
@@ -160,3 +176,57 @@ def results_table(r: Mapping[str, Any]) -> str:
         rows = [[*line, " / ".join(map(str, steps[name])) if name in steps else ""]
                 for line, name in zip(rows, [n for n in r["rows"] if n not in NOT_ROWS])]
     return markdown_table(headers, rows)
+
+
+def kept_table(keep: Path, root: str, cells: list[Cell], b: Any) -> tuple[str, str, KeptTarget]:
+    """Table 4 from a run's cells kept under ``keep`` (``rfdan kept-report``; ``root``: the
+    run's folder name there, ``cells``: every cell of the whole table, ``b``: its budget):
+    each row's two readings over the seeds finished so far, the references, and the
+    reconstruction's unobserved IoU per finished seed. A row whose training had not
+    flattened says so, as Table 3's do."""
+    target = KeptTarget(keep, root, cells)
+    seeds = " / ".join(map(str, b.seeds))
+    lines = []
+    for row in [*ROWS, EXTRA, *FRESH]:
+        names = [f"{SLUG[row]}-seed{s}" for s in b.seeds]
+        readings = [_kept_reading(target, names, key)
+                    for key in ("block_iou_last33", "pooled_iou_last33")]
+        note = progress_note(target, names)
+        lab_marks = target.not_flat([f"lab-seed{s}" for s in b.seeds])
+        if row == ROWS[0] and lab_marks:  # row 1 tests the lab models, trained in their cells
+            note = "; ".join([*([note] if note else []), "not flat: " + ", ".join(lab_marks)])
+        per_seed = " / ".join(_kept_reading(target, [n], "block_iou_last33") for n in names)
+        lines.append([row, readings[0] + (f" ({note})" if note else ""), per_seed, readings[1],
+                      f"{PAPER[row]:.2f}" if row in PAPER else "-"])
+    for name in REFERENCES:
+        names = [f"reference-{name}"]
+        block, pooled = (_kept_reading(target, names, key)
+                         for key in ("block_iou_last33", "pooled_iou_last33"))
+        lines.append([f"{name} (reference{', assumes C2' if name == 'expert' else ''})",
+                      block, "", pooled, ""])
+    recon: dict[str, list[str]] = {}
+    for s in b.seeds:
+        found = target.results.get(f"field-data-seed{s}", {}).get("reconstruction", {})
+        for method, scores in found.items():
+            recon.setdefault(method, ["–"] * len(b.seeds))[b.seeds.index(s)] = \
+                f"{scores['iou_unobserved']:.3f}"
+    text = (f"## Table 4: field state estimation (`{root}`)\n\n"
+            f"Block IoU over the last {LAST} steps on the {b.test_episodes} held-out field "
+            f"episodes (both readings, docs/metrics.md); mean ± sd over the seeds finished "
+            f"so far; rows 1, 5, 1F and 5F train {b.train_episodes:,} episodes, rows 2-4 and "
+            f"G retrain for {b.retrain_episodes:,}.\n\n"
+            + markdown_table(["row", "block IoU, last 33 steps (mean of 5-step curve)",
+                              f"seeds {seeds}", "pooled IoU, last 33 steps", "paper"], lines)
+            + (f"\nReconstruction of the deployed field episodes, IoU on unobserved cells, "
+               f"seeds {seeds}:\n\n"
+               + markdown_table(["estimate", f"seeds {seeds}"],
+                                [[m, " / ".join(v)] for m, v in recon.items()])
+               if recon else ""))
+    return "Table 4", text, target
+
+
+def _kept_reading(target: KeptTarget, names: list[str], key: str) -> str:
+    values = target.values(names, key)
+    if not values:
+        return "–"
+    return fmt(summarise(values)) if len(values) > 1 else f"{values[0]:.3f}"

@@ -64,6 +64,28 @@ def kept_root(keep: str | Path, root: str | Path) -> Path:
     return Path(keep) / "cells" / Path(root).name
 
 
+def find_kept_root(keep: str | Path, name: str, function: Callable[..., Any]) -> str | None:
+    """The one grid root under ``KEEP/cells`` that keeps a cell ``name`` made by
+    ``function`` (Table 4's ``data`` cell names its run's folder, whatever ``--out`` was),
+    None where no root does; two are refused in one line."""
+    wanted = f"{function.__module__}.{function.__qualname__}"
+    found = []
+    for folder in sorted(Path(keep, "cells").glob("*/")):
+        path = manifest_path(folder, name)
+        if path.is_file():
+            try:
+                made_by = json.loads(path.read_text())["cell"]["function"]
+            except (ValueError, KeyError, TypeError):
+                raise RfdanError(f"{path}: not a kept cell's manifest (JSON with "
+                                 "cell.function)") from None
+            if made_by == wanted:
+                found.append(folder.name)
+    if len(found) > 1:
+        raise RfdanError(f"{keep}: keeps {len(found)} runs of {wanted.rsplit('.', 1)[0]} "
+                         f"({', '.join(found)}); keep each in its own folder")
+    return found[0] if found else None
+
+
 def outputs_path(root: str | Path, name: str) -> Path:
     return Path(root) / "cells" / f"{name}.outputs.json"
 

@@ -146,3 +146,72 @@ def test_damaged_kept_files_are_one_line(run_cli, keep):
     from rfdan.experiments.figure7_8_report import kept_section
     with pytest.raises(RfdanError, match="not UTF-8 text"):
         kept_section(keep, [], [])
+
+
+# -- Table 4: a run kept in its own folder, whatever its --out was --------------------------
+def _table4_cell(keep, root_name, name, result, values=None, budget="default"):
+    """A finished cell of a Table 4 run (``root_name``: its --out folder's name), kept."""
+    from rfdan.experiments import table4
+    from rfdan.grid.kept import keep_cell
+    root = keep.parent / "roots" / root_name
+    (root / "cells").mkdir(parents=True, exist_ok=True)
+    outputs = []
+    if values is not None:
+        _run(root / "runs" / name, 2_304, values)
+        outputs = [f"runs/{name}"]
+    (root / "cells" / f"{name}.json").write_text(json.dumps(result))
+    (root / "cells" / f"{name}.outputs.json").write_text(json.dumps(outputs))
+    cell = table4.table_cells(table4.BUDGETS[budget], 1)[name]
+    keep_cell(root, keep, name, cell.function, cell.kwargs)
+
+
+def _reading(block, pooled):
+    return {"block_iou_last33": block, "pooled_iou_last33": pooled, "cumulative_iou": 0.5}
+
+
+@pytest.fixture
+def table4_keep(tmp_path):
+    keep = tmp_path / "t4keep"
+    _table4_cell(keep, "my-table4", "data", {"store": "stores/data.sqlite"})
+    _table4_cell(keep, "my-table4", "field-truth-seed0", _reading(0.8, 0.7), FLAT)
+    _table4_cell(keep, "my-table4", "field-truth-seed1", _reading(0.6, 0.5), RISING)
+    _table4_cell(keep, "my-table4", "reference-expert", _reading(0.95, 0.9))
+    _table4_cell(keep, "my-table4", "lab-seed0", {"model": "runs/lab-seed0/best.pt"}, RISING)
+    _table4_cell(keep, "my-table4", "lab-only-seed0", _reading(0.3, 0.3))
+    _table4_cell(keep, "my-table4", "field-data-seed1", {"store": "s", "reconstruction": {
+        "reconstructor (hindsight)": {"iou_unobserved": 0.4},
+        "persistent state": {"iou_unobserved": 0.2}}})
+    return keep
+
+
+def test_a_kept_table4_run_is_tabulated_with_both_readings_and_its_unflat_runs(table4_keep):
+    report = kept_report(table4_keep, "default")
+    assert "## Table 4: field state estimation (`my-table4`)" in report
+    row5 = next(line for line in report.splitlines() if line.startswith("| 5 Field spec"))
+    # block: mean 0.7, sample sd 0.1414 over two of three seeds; pooled 0.6 ± 0.1414
+    assert row5 == ("| 5 Field spec, ground truth | 0.700 ± 0.141 (2 of 3 seeds; not flat: "
+                    "seed 1 +0.100) | 0.800 / 0.600 / – | 0.600 ± 0.141 | 0.75 |")
+    # row 1 tests the lab models: their runs' flattening is its
+    assert ("| 1 Lab spec only | 0.300 (1 of 3 seeds; not flat: seed 0 +0.100) | 0.300 / – / – "
+            "| 0.300 | 0.58 |") in report
+    assert "| 2 Lab + 25 estimated field | – (0 of 3 seeds) | – / – / – | – | 0.53 |" in report
+    assert "| expert (reference, assumes C2) | 0.950 |  | 0.900 |  |" in report
+    assert "| reconstructor (hindsight) | – / 0.400 / – |" in report
+    assert "| Table 4 | field-truth-seed1 | 2,304 | +0.100 | no |" in report
+    assert "| Table 4 | 7 of 36 | 3 | 3,000 |" in report  # its cost line, beside the others'
+    assert "## Table 3" in report  # the default budget's other kept sections stay
+
+
+def test_table4_alone_knows_long_warmup_and_a_folder_without_its_runs_is_one_line(
+        run_cli, table4_keep, keep):
+    r = run_cli("kept-report", keep, "--budget", "long-warmup")  # Table 3's cells only
+    assert r.code == 2 and len(r.err.strip().splitlines()) == 1
+    assert "keeps no cells of a long-warmup run of Table 4" in r.err
+    assert "## Table 4" not in kept_report(keep, "long")  # no Table 4 run kept there
+
+
+def test_two_table4_runs_in_one_keep_folder_are_refused_in_one_line(run_cli, table4_keep):
+    _table4_cell(table4_keep, "other-run", "data", {"store": "stores/data.sqlite"})
+    r = run_cli("kept-report", table4_keep)
+    assert r.code == 2 and len(r.err.strip().splitlines()) == 1
+    assert "keeps 2 runs of rfdan.experiments.table4 (my-table4, other-run)" in r.err
