@@ -10,7 +10,7 @@ episodes.
 """
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,6 +22,7 @@ from rfdan.control.search import first_detections, search_summary
 from rfdan.errors import RfdanError
 from rfdan.limits import check_fits
 from rfdan.world import metrics
+from rfdan.world.ceiling import ceiling_iou
 from rfdan.world.episode_set import EpisodeSet
 from rfdan.world.sim import EpisodeBatch
 from rfdan.world.sources import Source, cover_of, sample_source
@@ -138,6 +139,27 @@ def score(batch: EpisodeBatch, result: Rollout, block: int,
     return curves
 
 
+def _chunks(source: Source, fixed: EpisodeSet | None, episodes: int,
+            env_rng: np.random.Generator, backend: str) -> Iterator[EpisodeBatch]:
+    """The episodes an evaluation scores, ``CHUNK`` at a time, every draw from ``env_rng``."""
+    for lo in range(0, episodes, CHUNK):
+        hi = min(lo + CHUNK, episodes)
+        yield (fixed.take(lo, hi, env_rng) if fixed is not None else
+               sample_source(source, hi - lo, env_rng, backend=backend))
+
+
+def ceiling_score(source: Source, episodes: int = 100, seed: int = 0) -> float:
+    """The world's ceiling (``rfdan/world/ceiling.py``) on the very episodes
+    :func:`evaluate` scores with this ``seed``: the mean cumulative IoU of an oracle that
+    has seen every band before and looks at the best window now."""
+    fixed = source if isinstance(source, EpisodeSet) else None
+    spec = cover_of(source)
+    scores = [ceiling_iou(batch.classes if batch.classes is not None else batch.state,
+                          spec.receiver_bands)
+              for batch in _chunks(source, fixed, episodes, generators(seed, 2)[0], "numba")]
+    return float(np.concatenate(scores).mean())
+
+
 def evaluate(controller: Controller, source: Source, episodes: int = 100, seed: int = 0,
              block: int = 5, late_from: int | None = None, label: str | None = None,
              progress: Callable[[int], None] | None = None,
@@ -177,10 +199,7 @@ def evaluate(controller: Controller, source: Source, episodes: int = 100, seed: 
     sums = {k: np.zeros(spec.steps) for k in ("instant", "block", "cumulative")}
     finals, objectness, per_class, coverage, last = [], [], [], [], []
     signals, firsts = [], []  # the search diagnostics (rfdan/control/search.py)
-    for lo in range(0, episodes, CHUNK):
-        hi = min(lo + CHUNK, episodes)
-        batch = (fixed.take(lo, hi, env_rng) if fixed is not None else
-                 sample_source(source, hi - lo, env_rng, backend=backend))
+    for batch in _chunks(source, fixed, episodes, env_rng, backend):
         played = rollout(controller, batch, ctrl_rng)
         curves = score(batch, played, block, last_block)
         signals.append(batch.params.count)

@@ -67,6 +67,16 @@ PAPER = {"ConvLSTM-DAN w/ db_iou": (0.62, 0.37, 0.50), "ConvLSTM-DAN w/ in_iou":
          "Predictive-DAN": (0.68, 0.45, 0.44), "InfoMax-DAN": (0.75, 0.39, 0.52)}
 RULE = {"all": "all-action (rfdan's)", "taken": "taken-action DQN (paper's rule)"}
 BASELINES = ("scan", "expert")
+# A reference row computed from the test episodes' truth, no cell (rfdan/world/ceiling.py).
+CEILING = "ceiling (an oracle that saw every band before)"
+
+
+def ceiling_row(b: TableBudget) -> dict[str, dict[str, Any]]:
+    """The ceiling of each world on the seeds' test episodes (the very ones the cells are
+    scored on): mean ± sd over seeds, as the rows are."""
+    from rfdan.control.evaluate import ceiling_score
+    return {env: {"cumulative_iou": summarise([ceiling_score(load_spec(env), b.test_episodes, s)
+                                               for s in b.seeds])} for env in WORLDS}
 
 
 def paper_figure(row: str) -> tuple[float, ...] | None:
@@ -196,6 +206,7 @@ def write_table(root: Path, b: TableBudget, budget: str, results: dict, timing: 
                 entry["learning_curves"] = {s: read_curve(root / "runs" / cell_name(row, env, s))
                                             for s in b.seeds}
             data[row][env] = entry
+    data[CEILING] = ceiling_row(b)
     everything = {"budget": budget, "seeds": list(b.seeds), "episodes": b.episodes,
                   "multiclass_episodes": b.multiclass_episodes, "rows": data, "paper": PAPER}
     progress_rows = [[row, rule(row), *(progress_marks(list(data[row][env]["learning_curves"]
@@ -281,6 +292,7 @@ def kept_section(keep: Path, budget_name: str) -> tuple[str, str, KeptTarget]:
                 rows[row][env] = {"cumulative_iou": summarise(values)}
             notes[row, env] = progress_note(target, by_env[env])
             finished[row, env] = [target.results[n] for n in by_env[env] if n in target.results]
+    rows[CEILING] = ceiling_row(budget)
     return "Table 3", ("## Table 3: cumulative IoU per environment\n\n"
                        f"{budget.episodes:,} training episodes a 20-band cell, "
                        f"{budget.multiclass_episodes:,} a multi-class cell; "
