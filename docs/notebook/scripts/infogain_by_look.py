@@ -15,6 +15,11 @@ available, the mean IoU reward and the mean information-gain term (already times
 how often the best look by each reward (IoU alone, the gain alone, their sum) is of that kind,
 and how often the agent's own look is.
 
+A variant of the gain is scored beside it (added 2026-12-25, not a reward rfdan trains
+with): the **unseen gain**, the same belief change counted only on the bands not looked at
+before step t this episode, ``weight * sum_{b unseen} |P_t - M_t| / F`` (the same scale as
+the mean over all bands), and how often the best look by IoU plus it is of each kind.
+
 Run: .venv/bin/python docs/notebook/scripts/infogain_by_look.py MODEL.pt [--spec stationary]
          [--episodes 200] [--seed 0] [--from-step 20] [--weight 10]
 """
@@ -38,8 +43,10 @@ from rfdan.world.streams import generators
 KINDS = ("tracks", "searches", "revisits")
 
 
-def look_kinds(batch, actions: np.ndarray, t: int, n_actions: int) -> np.ndarray:
-    """(n, A) int: the kind (index in KINDS) of every look at step ``t``."""
+def look_kinds(batch, actions: np.ndarray, t: int,
+               n_actions: int) -> tuple[np.ndarray, np.ndarray]:
+    """(n, A) int: the kind (index in KINDS) of every look at step ``t``; and (n, F) bool:
+    the bands looked at before ``t``."""
     n, steps, bands = batch.state.shape
     k = batch.spec.receiver_bands
     band = np.arange(bands)
@@ -55,7 +62,7 @@ def look_kinds(batch, actions: np.ndarray, t: int, n_actions: int) -> np.ndarray
                    & found[:, :, None]).any(axis=1)                         # (n, F)
     tracks = (windows[None] & found_bands[:, None]).any(-1)                 # (n, A)
     searches = ~tracks & (windows[None] & ~looked[:, None]).any(-1)
-    return np.where(tracks, 0, np.where(searches, 1, 2))
+    return np.where(tracks, 0, np.where(searches, 1, 2)), looked
 
 
 def main() -> None:
@@ -81,8 +88,9 @@ def main() -> None:
     truth = torch.from_numpy(batch.state.copy()).float()
     inputs = episode_inputs(detections, torch.from_numpy(actions).long(), k,
                             on_off=net.config.on_off_ages)                 # (n, T+1, X, F)
-    sums = {kind: np.zeros(3) for kind in KINDS}  # looks, IoU reward, gain term
-    best = {name: np.zeros(3) for name in ("IoU", "gain", "IoU + gain", "agent's look")}
+    sums = {kind: np.zeros(4) for kind in KINDS}  # looks, IoU reward, gain, unseen gain
+    best = {name: np.zeros(3) for name in ("IoU", "gain", "IoU + gain", "IoU + unseen gain",
+                                           "agent's look")}
     state = net.initial_state(n)
     with torch.no_grad():
         out, state = net.step(inputs[:, 0], state)
@@ -90,16 +98,24 @@ def main() -> None:
             m_after = every_action(net, state, detections[:, t], inputs[:, t], k)[0]  # (n, A, F)
             iou = rewards.instantaneous_iou(truth[:, t, None], m_after, soft=True)   # (n, A)
             gain = torch.zeros_like(iou)  # a network with no P head (not Predictive-DAN)
+            unseen_gain = torch.zeros_like(iou)
+            if t >= args.from_step:
+                kinds, looked = look_kinds(batch, actions, t, n_actions)    # (n, A), (n, F)
             if out.p is not None:
                 p_before = torch.sigmoid(out.p)                             # (n, F): P_t
                 gain = args.weight * rewards.information_gain(p_before[:, None], m_after)
+                if t >= args.from_step:
+                    unseen = torch.from_numpy(~looked).float()[:, None]     # (n, 1, F)
+                    unseen_gain = args.weight * ((p_before[:, None] - m_after).abs()
+                                                 * unseen).sum(-1) / bands  # (n, A)
             if t >= args.from_step:
-                kinds = look_kinds(batch, actions, t, n_actions)            # (n, A)
                 for i, kind in enumerate(KINDS):
                     mask = kinds == i
-                    sums[kind] += [mask.sum(), iou.numpy()[mask].sum(), gain.numpy()[mask].sum()]
+                    sums[kind] += [mask.sum(), iou.numpy()[mask].sum(), gain.numpy()[mask].sum(),
+                                   unseen_gain.numpy()[mask].sum()]
                 rows = np.arange(n)
-                for name, score in (("IoU", iou), ("gain", gain), ("IoU + gain", iou + gain)):
+                for name, score in (("IoU", iou), ("gain", gain), ("IoU + gain", iou + gain),
+                                    ("IoU + unseen gain", iou + unseen_gain)):
                     choice = score.numpy().argmax(1)
                     best[name] += np.bincount(kinds[rows, choice], minlength=3)
                 best["agent's look"] += np.bincount(kinds[rows, actions[:, t]], minlength=3)
@@ -109,13 +125,14 @@ def main() -> None:
           f"{args.from_step}..{steps - 1}, gain weight {args.weight}"
           + ("" if net.config.predictive else " (no P head: no gain)")
           + f"; {int(total):,} looks scored")
-    print(f"{'kind':>9} {'share':>6} {'IoU reward':>10} {'gain term':>9}   best by: "
-          + "  ".join(f"{name:>12}" for name in best))
+    print(f"{'kind':>9} {'share':>6} {'IoU reward':>10} {'gain term':>9} {'unseen gain':>11}"
+          "   best by: " + "  ".join(f"{name:>17}" for name in best))
     for i, kind in enumerate(KINDS):
-        looks, iou_sum, gain_sum = sums[kind]
-        shares = "  ".join(f"{b[i] / b.sum():>12.1%}" for b in best.values())
+        looks, iou_sum, gain_sum, unseen_sum = sums[kind]
+        shares = "  ".join(f"{b[i] / b.sum():>17.1%}" for b in best.values())
         print(f"{kind:>9} {looks / total:>6.1%} {iou_sum / max(looks, 1):>10.3f} "
-              f"{gain_sum / max(looks, 1):>9.3f}             {shares}")
+              f"{gain_sum / max(looks, 1):>9.3f} {unseen_sum / max(looks, 1):>11.3f}"
+              f"             {shares}")
 
 
 if __name__ == "__main__":
