@@ -24,6 +24,7 @@ REWARDS = ("db_iou", "in_iou")
 DEVICES = ("auto", "cpu", "cuda")
 SUPERVISION = ("full", "looked")
 Q_TARGETS = ("all", "taken")  # rfdan/dan/counterfactual.py, rfdan/dan/dqn.py
+INFOGAIN_BANDS = ("all", "unseen")  # the paper's gain over every band; rfdan's, unseen ones
 ENGINES = ("sequence", "step")  # as rfdan/dan/networks.py's unroll takes them (no torch here)
 
 
@@ -68,6 +69,8 @@ class TrainConfig:
     grad_clip: float = 10.0
     empty_weight: float = 0.3        # WBCE weight of no-signal positions (paper: 0.1)
     infogain_weight: float = 10.0    # Predictive-DAN's auxiliary reward weight (paper: 10)
+    infogain_bands: str = "all"      # all: the paper's gain, the mean over every band; unseen:
+                                     # rfdan's, only bands unseen for AGE_CAP steps (rewards.py)
     soft_reward: bool = True         # IoU reward from probabilities instead of thresholded
     block: int = 5                   # db_iou block length
     net: NetSize = NetSize()         # in a file: net: {channels: 24, ...} (or, as before, flat)
@@ -206,6 +209,8 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
          "step takes; 0 would learn nothing)"),
         ("empty_weight", config.empty_weight >= 0, "must be at least 0"),
         ("infogain_weight", config.infogain_weight >= 0, "must be at least 0"),
+        ("infogain_bands", config.infogain_bands in INFOGAIN_BANDS,
+         f"must be one of {', '.join(INFOGAIN_BANDS)}"),
         ("lr", 0 < config.lr <= 1, "must be in (0, 1]"),
         ("net.kernel_size", net.kernel_size >= 1 and net.kernel_size % 2 == 1,
          "must be odd and at least 1"),

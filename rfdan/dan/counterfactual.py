@@ -132,16 +132,22 @@ def _correct(config, class_logits, classes_t):
 
 def action_rewards(config, truth_t: torch.Tensor, m_after: torch.Tensor, p_before,
                    past: tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None,
-                   correct: torch.Tensor | None = None) -> torch.Tensor:
+                   correct: torch.Tensor | None = None,
+                   inputs_t: torch.Tensor | None = None) -> torch.Tensor:
     """The reward of each action at one step: truth (B, F), M'_a (B, A', F) -> (B, A').
 
     ``in_iou``: the IoU of M'_a. ``db_iou``: ``BIoU(t-N..t) - BIoU(t-N..t-1)``, with
     ``past`` = (I, U, BIoU(t-N..t-1)), each (B,), of the taken trajectory's last N steps
     (:func:`past_block`). Predictive-DAN adds ``infogain_weight * mean|P_t - M'_a|``;
-    InfoMax-DAN's reward is the gain alone.
+    InfoMax-DAN's reward is the gain alone. ``inputs_t`` (B, X, F), the inputs before the
+    step's look, say which bands are unseen for ``infogain_bands: unseen``.
     """
+    unseen = None
+    if config.infogain_bands == "unseen":
+        assert inputs_t is not None  # the caller passes them where the gain needs them
+        unseen = rewards.unseen_bands(inputs_t)[:, None]                     # (B, 1, F)
     if agent_of(config.agent).supervised:  # InfoMax-DAN
-        return rewards.information_gain(p_before[:, None], m_after)
+        return rewards.information_gain(p_before[:, None], m_after, unseen)
     inter, union = rewards.intersection_union(truth_t[:, None], m_after, config.soft_reward,
                                               correct)                       # (B, A')
     if config.reward == "db_iou":
@@ -152,7 +158,7 @@ def action_rewards(config, truth_t: torch.Tensor, m_after: torch.Tensor, p_befor
         reward = rewards.iou_ratio(inter, union)
     if p_before is not None:
         reward = reward + config.infogain_weight * rewards.information_gain(p_before[:, None],
-                                                                            m_after)
+                                                                            m_after, unseen)
     return reward
 
 
@@ -205,7 +211,7 @@ def counterfactual_targets_stepwise(target, inputs: torch.Tensor, truth: torch.T
             past = (past_block(history, config.block, batch, truth.device)
                     if config.reward == "db_iou" else None)
             reward = action_rewards(config, truth[:, t], m_after, p_now, past,
-                                    _correct(config, c_after, classes_t))
+                                    _correct(config, c_after, classes_t), inputs[:, t])
             if t < n_steps - 1 and gamma > 0:
                 reward = reward + gamma * q_after.max(dim=2).values
             targets.append(reward)
@@ -327,7 +333,8 @@ def counterfactual_targets(target, inputs: torch.Tensor, truth: torch.Tensor,
         past_rows = None if past is None else tuple(
             each[:, first:first + per_call].transpose(0, 1).flatten() for each in past)
         reward = action_rewards(config, _rows(truth, chunk), m_after,
-                                _rows(p_before, chunk), past_rows, correct)  # (S'*B, A')
+                                _rows(p_before, chunk), past_rows, correct,
+                                _rows(inputs, chunk))                        # (S'*B, A')
         if gamma > 0:
             last = (chunk == n_steps - 1).repeat_interleave(batch)[:, None]  # no bootstrap
             q_next = o.q.view(rows, branches, -1).max(dim=2).values

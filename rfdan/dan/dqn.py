@@ -61,8 +61,10 @@ def dqn_losses(online, target, inputs: torch.Tensor, truth: torch.Tensor,
     if out.p is not None:
         p_logits = out.p[:, :-1]                        # (B, T, F): P of step t, before seeing it
         losses["loss_p"] = rewards.wbce(p_logits, truth, config.empty_weight, looked)
+        unseen = rewards.unseen_bands(inputs[:, :-1]) if config.infogain_bands == "unseen" \
+            else None                                   # (B, T, F): before step t's look
         reward = reward + config.infogain_weight * rewards.information_gain(
-            torch.sigmoid(p_logits).detach(), prob)
+            torch.sigmoid(p_logits).detach(), prob, unseen)
     q_taken = out.q[:, :-1].gather(2, actions[..., None]).squeeze(2)   # (B, T)
     with torch.no_grad():
         q_next = unroll(target, inputs, engine=config.engine)[0].q[:, 1:-1]  # (B, T-1, A)

@@ -11,6 +11,8 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F_
 
+from rfdan.world.observation import AGE
+
 THRESHOLD = 0.5
 
 
@@ -85,10 +87,23 @@ def differential_block_iou(truth: torch.Tensor, prob: torch.Tensor, block: int,
     return with_t - torch.cat([torch.zeros_like(with_t[..., :1]), before], dim=-1)
 
 
-def information_gain(p_before: torch.Tensor, m_after: torch.Tensor) -> torch.Tensor:
+def information_gain(p_before: torch.Tensor, m_after: torch.Tensor,
+                     unseen: torch.Tensor | None = None) -> torch.Tensor:
     """``mean(|P_t - M_{t+1}|)`` over bands: how much an observation changed the belief
-    about the state it observed. Probabilities (..., F) -> (...)."""
-    return (p_before - m_after).abs().mean(-1)
+    about the state it observed. Probabilities (..., F) -> (...).
+
+    ``unseen`` (broadcasting against them; rfdan's ``infogain_bands: unseen``, not the
+    paper's) counts the change only where it is 1, still divided by every band:
+    ``sum(unseen * |P_t - M_{t+1}|) / F``, so a look at a band long unseen pays and one at a
+    band just tracked does not (docs/notebook/converged-dans.md)."""
+    change = (p_before - m_after).abs()
+    return change.mean(-1) if unseen is None else (change * unseen).sum(-1) / change.shape[-1]
+
+
+def unseen_bands(inputs_before: torch.Tensor) -> torch.Tensor:
+    """1 where a band's age channel is full (never looked at, or not for ``AGE_CAP`` steps):
+    the inputs of the position before a step's look, (..., X, F) -> (..., F) float."""
+    return (inputs_before[..., AGE, :] >= 1.0).float()
 
 
 def step_reward(kind: str, truth: torch.Tensor, prob: torch.Tensor, block: int,

@@ -41,6 +41,7 @@ from __future__ import annotations
 import numpy as np
 
 CHANNELS = 4
+AGE = 3  # the age channel's index
 ON_OFF_CHANNELS = 2
 AGE_CAP = 32
 

@@ -206,3 +206,23 @@ def test_the_config_names_the_engine():
     with pytest.raises(ValueError, match="engine"):
         unroll(_net("convlstm", False, 1, 0, False, torch.float32), torch.zeros(1, 2, 4, 9),
                engine="fast")
+
+
+@pytest.mark.parametrize("agent, sampled", [("predictive", 0), ("predictive", 4), ("infomax", 0)])
+def test_the_unseen_gain_agrees_across_engines_and_changes_the_targets(agent, sampled):
+    """``infogain_bands: unseen`` (rfdan's, not the paper's): the batched targets equal the
+    step-wise walk's, and differ from the paper's gain over every band."""
+    net = _net("convlstm", True, 1, 0, False, torch.float64, bands=8)
+    truth, actions, codes, scores = _episodes(1)
+    inputs = episode_inputs(truth, actions, 1).double()
+    steps = cf.target_steps(9, 1, 1)
+    found = {}
+    for bands in ("unseen", "all"):
+        config = TrainConfig(agent=agent, counterfactual_stride=1, counterfactual_actions=sampled,
+                             infogain_bands=bands)
+        a, b = (walk(net, inputs, truth, truth, actions, config, 1, steps, None, None,
+                     np.random.default_rng(2))[0]
+                for walk in (cf.counterfactual_targets_stepwise, cf.counterfactual_targets))
+        _close(a, b, torch.float64)
+        found[bands] = b
+    assert not torch.allclose(found["unseen"], found["all"])

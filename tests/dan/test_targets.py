@@ -72,6 +72,18 @@ def test_rewards_by_hand():
     p_before = torch.tensor([0.5, 0.0, 1.0])
     m_after = torch.tensor([1.0, 0.0, 0.25])
     assert rewards.information_gain(p_before, m_after).item() == pytest.approx((0.5 + 0.75) / 3)
+    # rfdan's unseen gain: only bands 0 and 1 unseen, still over the 3 bands
+    unseen = torch.tensor([1.0, 1.0, 0.0])
+    assert rewards.information_gain(p_before, m_after, unseen).item() == pytest.approx(0.5 / 3)
+
+
+def test_a_band_is_unseen_where_its_age_channel_is_full():
+    # Bands 0-3, one band a look: band 2 at step 0, band 0 at step 1. Before step 2 (input
+    # position 2) bands 1 and 3 were never looked at; band 2 was, two steps ago.
+    detections = torch.zeros(1, 3, 4, dtype=torch.uint8)
+    inputs = episode_inputs(detections, torch.tensor([[2, 0, 1]]), 1)       # (1, 4, 4, 4)
+    assert rewards.unseen_bands(inputs[:, 2]).tolist() == [[0.0, 1.0, 0.0, 1.0]]
+    assert rewards.unseen_bands(inputs[:, 0]).tolist() == [[1.0] * 4]       # the blank step
 
 
 def test_class_loss_by_hand():
@@ -97,13 +109,15 @@ def test_wbce_weights_by_hand():
     assert rewards.wbce(logits, truth, 0.1).item() == pytest.approx(expected)
 
 
-@pytest.mark.parametrize("agent, reward", [("convlstm", "in_iou"), ("convlstm", "db_iou"),
-                                           ("predictive", "in_iou")])
-def test_counterfactual_target_of_the_taken_action(agent, reward):
+@pytest.mark.parametrize("agent, reward, bands", [
+    ("convlstm", "in_iou", "all"), ("convlstm", "db_iou", "all"), ("predictive", "in_iou", "all"),
+    ("predictive", "in_iou", "unseen")])
+def test_counterfactual_target_of_the_taken_action(agent, reward, bands, monkeypatch):
     """The all-action target of the taken action is the real step's reward plus the
     discounted max of the target network's next Q."""
     torch.manual_seed(3)
-    config = TrainConfig(agent=agent, reward=reward, counterfactual_stride=1, block=2)
+    config = TrainConfig(agent=agent, reward=reward, counterfactual_stride=1, block=2,
+                         infogain_bands=bands)
     net = build_network(NetConfig(bands=6, channels=4, predictive=agent == "predictive"))
     rng = np.random.default_rng(5)
     truth = torch.from_numpy((rng.random((2, 7, 6)) < 0.3).astype(np.uint8))
@@ -116,10 +130,22 @@ def test_counterfactual_target_of_the_taken_action(agent, reward):
     m = torch.sigmoid(out.m[:, 1:])
     expected = rewards.step_reward(reward, truth, m, config.block, soft=True)
     if agent == "predictive":
-        expected = expected + 10.0 * rewards.information_gain(torch.sigmoid(out.p[:, :-1]), m)
+        unseen = rewards.unseen_bands(inputs[:, :-1]) if bands == "unseen" else None
+        expected = expected + 10.0 * rewards.information_gain(torch.sigmoid(out.p[:, :-1]), m,
+                                                              unseen)
     expected[:, :-1] += config.gamma * out.q[:, 1:-1].max(dim=2).values
     taken = targets.gather(2, actions[..., None])[..., 0]
     torch.testing.assert_close(taken, expected, rtol=1e-5, atol=1e-6)
+    # The paper's DQN (q_targets: taken) bootstraps the same reward of the step it took.
+    import rfdan.dan.dqn as dqn
+    seen: list[torch.Tensor] = []
+    def capture(reward, q_next, gamma):
+        seen.append(reward)
+        return td_targets(reward, q_next, gamma)
+    monkeypatch.setattr(dqn, "td_targets", capture)
+    dqn_losses(net, net, inputs, truth, actions, config.replace(q_targets="taken"))
+    expected[:, :-1] -= config.gamma * out.q[:, 1:-1].max(dim=2).values
+    torch.testing.assert_close(seen[0], expected, rtol=1e-5, atol=1e-6)
 
 
 def test_the_papers_dqn_learns_a_pair_that_never_moves(tmp_path):

@@ -189,6 +189,7 @@ def test_numbers_as_people_write_them_and_each_bad_value_blamed_on_its_key(tmp_p
             ({"grad_clip": -1.0}, "grad_clip: must be above 0"),
             ({"empty_weight": -0.1}, "empty_weight: must be at least 0"),
             ({"infogain_weight": -1.0}, "infogain_weight: must be at least 0"),
+            ({"infogain_bands": "seen"}, "infogain_bands: must be one of all, unseen"),
             ({"seed": 2**64}, "seed: must be in 0..2"),
             ({"net": {"kernel_size": -1}}, "net.kernel_size: must be odd and at least 1")):
         with pytest.raises(ConfigError, match=re.escape(f"c.yaml: {message}")):
