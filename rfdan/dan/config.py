@@ -22,6 +22,7 @@ from rfdan.shipped import CONFIG_DIR, parse_yaml, parse_yaml_value, shipped_name
 
 REWARDS = ("db_iou", "in_iou")
 DEVICES = ("auto", "cpu", "cuda")
+PRECISIONS = ("float32", "bf16")  # bf16: autocast in the gradient step (rfdan/dan/learner.py)
 SUPERVISION = ("full", "looked")
 Q_TARGETS = ("all", "taken")  # rfdan/dan/counterfactual.py, rfdan/dan/dqn.py
 INFOGAIN_BANDS = ("all", "unseen")  # the paper's gain over every band; rfdan's, unseen ones
@@ -79,6 +80,8 @@ class TrainConfig:
     eval_episodes: int = 100
     threads: int = 1                 # torch threads: 1, so a busy machine does not collapse
     device: str = "auto"             # where torch computes: auto (CUDA when present), cpu, cuda
+    precision: str = "float32"       # bf16: the gradient step's forward and backward under
+                                     # bfloat16 autocast, float32 weights and losses (rfdan's)
     seed: int = 0
     stream: int = 0                  # generator stream: 0 from scratch, parent's + 1 fine-tuning
     parent: str = ""                 # model.pt to start from (fine-tuning); "" = from scratch
@@ -201,6 +204,7 @@ def config_from_dict(data: Any, source: str) -> TrainConfig:
         ("m_warmup_batch", 0 <= config.m_warmup_batch <= config.replay_episodes,
          "must be in [0, replay_episodes]"),
         ("device", config.device in DEVICES, f"must be one of {', '.join(DEVICES)}"),
+        ("precision", config.precision in PRECISIONS, f"must be one of {', '.join(PRECISIONS)}"),
         ("gamma", 0 <= config.gamma < 1, "must be in [0, 1)"),
         ("epsilon_start", 0 <= config.epsilon_start <= 1, "must be in [0, 1]"),
         ("epsilon_end", 0 <= config.epsilon_end <= config.epsilon_start,

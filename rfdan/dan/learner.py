@@ -180,7 +180,11 @@ class DANLearner:
         size = self.curriculum.warm_up_batch if m_only else c.learn_batch
         index = self.replay_rng.integers(0, self.replay.size, size=size)
         self.net.train()
-        losses = self.m_losses(index) if m_only else self.losses(index)
+        # bf16 (rfdan's, opt-in): the forward under autocast, weights and losses float32.
+        with torch.autocast(self.device.type, dtype=torch.bfloat16,
+                            enabled=c.precision == "bf16"):
+            losses = self.m_losses(index) if m_only else self.losses(index)
+        losses = {k: v.float() for k, v in losses.items()}
         self.optimizer.zero_grad()
         reduce(operator.add, losses.values()).backward()
         torch.nn.utils.clip_grad_norm_(self.net.parameters(), c.grad_clip)
