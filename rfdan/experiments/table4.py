@@ -64,6 +64,7 @@ from rfdan.experiments.table4_report import (
     ROWS,
     SLUG,
     kept_table,
+    last_steps_readings,
     pick_rows,
     results_table,
     write_table,
@@ -330,15 +331,6 @@ def _test(ws: Workspace, root: str, name: str, make: Callable, label: str, budge
     result = ws.evaluate(name, make, _set(root, ["test-C2"], FIELD), budget.test_episodes,
                          seed, label, last_block=LAST)
     return {**result, **last_steps_readings(result)}
-
-
-def last_steps_readings(result: dict[str, Any]) -> dict[str, float]:
-    """The two readings of "block IoU over the last 33 steps" (docs/metrics.md): the mean
-    of the 5-step block IoU curve over steps 67-99 (the headline, as shipped since the
-    table's first run), and one IoU pooled over those 33 steps (section 3.2.2's definition
-    of a block IoU, computed by the evaluation), each averaged over the test episodes."""
-    return {"block_iou_last33": float(np.mean(result["block_iou"][-LAST:])),
-            "pooled_iou_last33": float(result["last_block_iou"])}
 
 
 # -- the table ----------------------------------------------------------------------------

@@ -50,6 +50,15 @@ def pick_rows(keys: tuple[str, ...] | None) -> list[str]:
     return [row for key, row in zip(ROW_KEYS, [*ROWS, EXTRA, *FRESH]) if key in keys]
 
 
+def last_steps_readings(result: dict[str, Any]) -> dict[str, float]:
+    """The two readings of "block IoU over the last 33 steps" (docs/metrics.md): the mean
+    of the 5-step block IoU curve over steps 67-99 (the headline, as shipped since the
+    table's first run), and one IoU pooled over those 33 steps (section 3.2.2's definition
+    of a block IoU, computed by the evaluation), each averaged over the test episodes."""
+    return {"block_iou_last33": float(np.mean(result["block_iou"][-LAST:])),
+            "pooled_iou_last33": float(result["last_block_iou"])}
+
+
 def write_table(root: Path, b: Any, budget: str, rows: list[str], done: dict,
                 fields: dict, timing: str) -> Path:
     lines, data = [], {}
