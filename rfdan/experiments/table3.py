@@ -1,7 +1,8 @@
 """The paper's Table 3: four DAN configurations in three environments (section 4.2).
 
 Rows: ConvLSTM-DAN with the ``db_iou`` reward, ConvLSTM-DAN with ``in_iou``,
-Predictive-DAN and InfoMax-DAN, plus the scan and expert baselines. Columns: the
+Predictive-DAN and InfoMax-DAN, plus the scan and expert baselines and each world's
+ceiling (``rfdan/world/ceiling.py``, computed from the test episodes' truth). Columns: the
 stationary, non-stationary and multi-class environments (``specs/stationary.yaml``,
 ``specs/nonstationary.yaml``, ``specs/multiclass.yaml``). A cell is trained for each seed
 and scored by cumulative IoU on fresh test episodes (in the multi-class world a detection
