@@ -201,9 +201,10 @@ def kept_table(keep: Path, root: str, cells: list[Cell], b: Any) -> tuple[str, s
         readings = [_kept_reading(target, names, key)
                     for key in ("block_iou_last33", "pooled_iou_last33")]
         note = progress_note(target, names)
-        lab_marks = target.not_flat([f"lab-seed{s}" for s in b.seeds])
-        if row == ROWS[0] and lab_marks:  # row 1 tests the lab models, trained in their cells
-            note = "; ".join([*([note] if note else []), "not flat: " + ", ".join(lab_marks)])
+        if row == ROWS[0]:  # row 1 tests the lab models, trained in their own cells
+            lab_marks = target.not_flat([f"lab-seed{s}" for s in b.seeds])
+            if lab_marks:
+                note = "; ".join([*([note] if note else []), "not flat: " + ", ".join(lab_marks)])
         per_seed = " / ".join(_kept_reading(target, [n], "block_iou_last33") for n in names)
         lines.append([row, readings[0] + (f" ({note})" if note else ""), per_seed, readings[1],
                       f"{PAPER[row]:.2f}" if row in PAPER else "-"])

@@ -71,15 +71,9 @@ def find_kept_root(keep: str | Path, name: str, function: Callable[..., Any]) ->
     wanted = f"{function.__module__}.{function.__qualname__}"
     found = []
     for folder in sorted(Path(keep, "cells").glob("*/")):
-        path = manifest_path(folder, name)
-        if path.is_file():
-            try:
-                made_by = json.loads(path.read_text())["cell"]["function"]
-            except (ValueError, KeyError, TypeError):
-                raise RfdanError(f"{path}: not a kept cell's manifest (JSON with "
-                                 "cell.function)") from None
-            if made_by == wanted:
-                found.append(folder.name)
+        manifest = read_manifest(folder, name)  # its form checked, as a restore checks it
+        if manifest is not None and manifest["cell"].get("function") == wanted:
+            found.append(folder.name)
     if len(found) > 1:
         raise RfdanError(f"{keep}: keeps {len(found)} runs of {wanted.rsplit('.', 1)[0]} "
                          f"({', '.join(found)}); keep each in its own folder")
